@@ -1,0 +1,42 @@
+"""rattlejax: a differentiable, batched simulator of the rattleback (celt) in JAX.
+
+Implements Nanda, Singla & Karami, "Spontaneous spinning of a rattleback placed on
+vibrating platform" (J. Sound Vib. 369 (2016) 195-208), with its errata corrected.
+"""
+
+import jax as _jax
+
+_jax.config.update("jax_enable_x64", True)
+
+from importlib.metadata import PackageNotFoundError as _PNF, version as _version
+
+try:
+    __version__ = _version("rattlejax")
+except _PNF:  # pragma: no cover - running from a source tree without install
+    __version__ = "0.0.0"
+
+from ._body import Rattleback as Rattleback
+from ._dissipation import (
+    AbstractDissipation as AbstractDissipation,
+    Dissipations as Dissipations,
+    QuadraticDrag as QuadraticDrag,
+    SpinLoad as SpinLoad,
+    ViscousTorque as ViscousTorque,
+    paper_drag as paper_drag,
+)
+from ._dynamics import (
+    ContactForce as ContactForce,
+    Model as Model,
+    com_height as com_height,
+    contact_force as contact_force,
+    contact_vector as contact_vector,
+    dissipated_power as dissipated_power,
+    energy as energy,
+    injected_power as injected_power,
+    spin_rate as spin_rate,
+    vector_field as vector_field,
+)
+from ._excitation import AbstractExcitation as AbstractExcitation, Sinusoid as Sinusoid
+from ._presets import PAPER_DELTA as PAPER_DELTA, PRESETS as PRESETS, get_preset as get_preset
+from ._simulate import Solution as Solution, simulate as simulate, upright_state as upright_state
+from ._validate import UnstableUprightWarning as UnstableUprightWarning, check_body as check_body

@@ -1,0 +1,69 @@
+"""Vertical platform excitations. Each adds its acceleration to gravity: $g_{app}(t) = g + a(t)$."""
+
+from __future__ import annotations
+
+import abc
+
+import equinox as eqx
+import jax.numpy as jnp
+from jaxtyping import Array, ArrayLike, Float
+
+
+class AbstractExcitation(eqx.Module):
+    """Vertical acceleration of the platform, upward positive, in m/s^2.
+
+    Subclasses implement `accel(t)`. The dynamics only ever see the apparent gravity
+    $g + $ `accel(t)` (paper section 3), so a new waveform needs nothing else.
+    `peak_accel()` bounds $|a(t)|$ and is used to refuse excitations that would throw the
+    body off the platform.
+    """
+
+    @abc.abstractmethod
+    def accel(self, t: Float[ArrayLike, ""]) -> Float[Array, ""]:
+        """Platform acceleration (m/s^2, upward) at time `t` (s)."""
+
+    @abc.abstractmethod
+    def peak_accel(self) -> Float[Array, ""]:
+        """An upper bound of $|a(t)|$ over all t (m/s^2)."""
+
+
+class Sinusoid(AbstractExcitation):
+    r"""The paper's harmonic platform motion: $a(t) = A \cos(2\pi f t + \phi)$.
+
+    With $A = A_0\omega_0^2$ this is the paper's $g_{c,app} = g_c + A_0\omega_0^2\cos\omega_0 t$.
+    The paper holds $A = 3$ m/s^2 at every frequency.
+
+    **Fields:**
+
+    - `accel_amplitude`: $A$ in m/s^2.
+    - `freq_hz`: $f$ in Hz.
+    - `phase`: $\phi$ in rad (default 0, the paper's choice).
+    """
+
+    accel_amplitude: Float[Array, ""]
+    freq_hz: Float[Array, ""]
+    phase: Float[Array, ""]
+
+    def __init__(self, accel_amplitude: ArrayLike, freq_hz: ArrayLike, phase: ArrayLike = 0.0):
+        self.accel_amplitude = jnp.asarray(accel_amplitude, dtype=jnp.float64)
+        self.freq_hz = jnp.asarray(freq_hz, dtype=jnp.float64)
+        self.phase = jnp.asarray(phase, dtype=jnp.float64)
+
+    @classmethod
+    def from_displacement(
+        cls, displacement_amplitude: ArrayLike, freq_hz: ArrayLike, phase: ArrayLike = 0.0
+    ) -> "Sinusoid":
+        r"""Sinusoid given by the platform's displacement amplitude $A_0$ (m).
+
+        The acceleration amplitude is $A_0 (2\pi f)^2$; the platform position is
+        $-A_0\cos(2\pi f t + \phi)$, so that its acceleration is the paper's
+        $+A_0\omega_0^2\cos(\omega_0 t)$.
+        """
+        f = jnp.asarray(freq_hz, dtype=jnp.float64)
+        return cls(jnp.asarray(displacement_amplitude) * (2 * jnp.pi * f) ** 2, f, phase)
+
+    def accel(self, t):
+        return self.accel_amplitude * jnp.cos(2 * jnp.pi * self.freq_hz * t + self.phase)
+
+    def peak_accel(self):
+        return jnp.abs(self.accel_amplitude)

@@ -1,0 +1,32 @@
+"""Named bodies from the paper, with every assumption stated."""
+
+from __future__ import annotations
+
+from ._body import Rattleback
+
+#: Paper delta. The paper prints no delta; 0.1638 rad reproduces its Rattleback-I
+#: eigenvalues together with the semi-axes of `paper-I` (see docs/presets.md).
+PAPER_DELTA = 0.1638
+
+PRESETS: dict[str, Rattleback] = {
+    # Reconstruction of the paper's Rattleback-I: a homogeneous solid ellipsoid whose
+    # a2, a3 round to the table's 1.0e-2 m and which reproduces every eigenvalue the
+    # paper reports (section 4.3: +-j63.225, +-j7.24 at rest; -0.4558 +- j63.226 and
+    # 0.006 +- j7.246 at w3 = +0.5).
+    "paper-I": Rattleback.solid_ellipsoid(7e-4, (47.0e-3, 10.366e-3, 9.968e-3), PAPER_DELTA),
+    # The table's values literally. With a2 = a3 the roll radius of curvature a2^2/a3
+    # equals the centre-of-mass height a3: no roll stiffness, marginally stable upright.
+    "paper-I-table": Rattleback.solid_ellipsoid(7e-4, (4.7e-2, 1.0e-2, 1.0e-2), PAPER_DELTA),
+    # Rattleback-II table (M, a1, a2, a3); inertia and delta are assumptions
+    # (solid ellipsoid, same delta as paper-I). Does not reproduce the paper's
+    # +-j10.62, +-j1.203 (docs/presets.md).
+    "paper-II": Rattleback.solid_ellipsoid(4.5, (0.845, 0.268, 0.259), PAPER_DELTA),
+}
+
+
+def get_preset(name: str) -> Rattleback:
+    """Return the preset `name`; raise `ValueError` listing the valid names otherwise."""
+    try:
+        return PRESETS[name]
+    except KeyError:
+        raise ValueError(f"unknown preset {name!r}; valid presets: {', '.join(sorted(PRESETS))}") from None

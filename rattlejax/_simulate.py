@@ -1,0 +1,200 @@
+"""Time integration of the rattleback model with diffrax."""
+
+from __future__ import annotations
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, ArrayLike, Float
+
+from ._dynamics import Model, vector_field
+from ._validate import check_model, check_state, check_times
+
+
+def upright_state(
+    tilt: tuple[float, float] | ArrayLike = (0.02, 0.02),
+    omega: tuple[float, float, float] | ArrayLike = (0.0, 0.0, 0.0),
+) -> Float[Array, "6"]:
+    r"""The paper's initial condition: a slightly tilted upright body.
+
+    $u = (t_1, t_2, -\sqrt{1 - t_1^2 - t_2^2})$, which for the default tilt is the
+    paper's $(0.02, 0.02, -0.9996)$ made exactly unit.
+
+    **Arguments:**
+
+    - `tilt`: $(u_1, u_2)$, the horizontal components of the vertical in body axes
+        (about the roll and pitch angles in rad for small values).
+    - `omega`: initial angular velocity $(\omega_1, \omega_2, \omega_3)$ in rad/s. The
+        spin rate is $n \approx \omega_3$ near upright.
+
+    **Returns:**
+
+    The state, shape (6,).
+
+    **Raises:**
+
+    `ValueError` if `tilt` is not finite or $t_1^2 + t_2^2 \ge 1$.
+    """
+    t = np.asarray(tilt, dtype=np.float64)
+    w = np.asarray(omega, dtype=np.float64)
+    if t.shape != (2,) or w.shape != (3,):
+        raise ValueError(f"tilt must have shape (2,) and omega (3,), got {t.shape} and {w.shape}")
+    if not (np.all(np.isfinite(t)) and np.all(np.isfinite(w))):
+        raise ValueError("tilt and omega must be finite")
+    s = float(t @ t)
+    if s >= 1.0:
+        raise ValueError(f"tilt must satisfy tilt[0]^2 + tilt[1]^2 < 1, got {s!r}")
+    return jnp.asarray(np.concatenate([w, t, [-np.sqrt(1.0 - s)]]))
+
+
+class Solution(eqx.Module):
+    """Result of `simulate`.
+
+    **Fields:**
+
+    - `ts`: save times (s), shape (n,).
+    - `ys`: states, shape (n, 6).
+    - `stats`: dict of solver statistics (`num_steps`, `num_accepted_steps`,
+        `num_rejected_steps`, `max_steps`).
+    - `result`: the diffrax `RESULTS` value.
+    """
+
+    ts: Float[Array, " n"]
+    ys: Float[Array, "n 6"]
+    stats: dict
+    result: diffrax.RESULTS
+
+    @property
+    def spin(self) -> Float[Array, " n"]:
+        """Spin rate $n = -\\omega\\cdot\\hat u$ at the save times (rad/s)."""
+        return -jnp.sum(self.ys[:, :3] * self.ys[:, 3:], axis=-1)
+
+
+def _default_dtmax(base) -> float:
+    freq = getattr(base, "freq_hz", None)
+    if freq is None:
+        return float("inf")
+    f = np.max(np.abs(np.asarray(freq, dtype=np.float64)))
+    return float("inf") if f == 0 else 0.1 / f
+
+
+@eqx.filter_jit
+def _solve(model, y0, t0, t1, ts, rtol, atol, dtmax, solver, max_steps, adjoint):
+    term = diffrax.ODETerm(vector_field)
+    controller = diffrax.PIDController(rtol=rtol, atol=atol, dtmax=dtmax)
+    return diffrax.diffeqsolve(
+        term,
+        solver,
+        t0,
+        t1,
+        None,
+        y0,
+        args=model,
+        saveat=diffrax.SaveAt(ts=ts),
+        stepsize_controller=controller,
+        max_steps=max_steps,
+        adjoint=adjoint,
+        throw=False,
+    )
+
+
+def simulate(
+    model: Model,
+    y0: Float[ArrayLike, "6"],
+    t1: float,
+    *,
+    t0: float = 0.0,
+    ts: Float[ArrayLike, " n"] | None = None,
+    n_save: int = 1001,
+    rtol: float = 1e-10,
+    atol: float = 1e-12,
+    solver: diffrax.AbstractSolver | None = None,
+    dtmax: float | None = None,
+    max_steps: int = 1_000_000,
+    adjoint: diffrax.AbstractAdjoint | None = None,
+    throw: bool = True,
+    validate: bool = True,
+) -> Solution:
+    r"""Integrate the rattleback from `y0` over $[t_0, t_1]$ (diffrax, adaptive steps).
+
+    $|\hat u| = 1$ is kept by the structure of the equations, not by projection:
+    $\dot{\hat u} = \hat u\times\omega$ is orthogonal to $\hat u$, so $|\hat u|$ drifts only
+    by the solver's local truncation error (about `rtol` per unit time; measured in
+    `tests/test_simulate.py`).
+
+    **Arguments:**
+
+    - `model`: a `Model`.
+    - `y0`: initial state $(\omega, \hat u)$, shape (6,), e.g. from `upright_state`.
+    - `t1`: final time (s).
+    - `t0`: initial time (s).
+    - `ts`: save times (s); default `n_save` equally spaced points in $[t_0, t_1]$.
+    - `n_save`: number of save points when `ts` is not given.
+    - `rtol`, `atol`: tolerances of the PID step-size controller. The defaults (with
+        Dopri8) conserve energy to about 1e-11 relative over 10 s and converge the
+        paper's 10 s runs.
+    - `solver`: a diffrax solver (default `diffrax.Dopri8()`).
+    - `dtmax`: largest step (s); default a tenth of the excitation period for a
+        `Sinusoid` base, so steps cannot skip over forcing cycles.
+    - `max_steps`: step limit.
+    - `adjoint`: diffrax adjoint (default `RecursiveCheckpointAdjoint`; use
+        `diffrax.ForwardMode()` with `jax.jacfwd` for a few parameters).
+    - `throw`: raise on failure (default). With `throw=False` a failure is reported in
+        `Solution.result` instead.
+    - `validate`: check the inputs first (default); set `False` only inside traced code.
+
+    **Returns:**
+
+    A `Solution` with `ts`, `ys`, `stats` and `result`.
+
+    **Raises:**
+
+    - `ValueError` for invalid inputs (see `rattlejax._validate`), before compilation.
+    - `RuntimeError` if the solver fails (step limit, non-finite state) and `throw`.
+    """
+    if validate:
+        check_model(model)
+        check_state(y0)
+        check_times(t0, t1)
+        if not (isinstance(max_steps, int) and max_steps > 0):
+            raise ValueError(f"max_steps must be a positive int, got {max_steps!r}")
+        check_rtol = np.asarray(rtol), np.asarray(atol)
+        if not (np.all(check_rtol[0] > 0) and np.all(check_rtol[1] > 0)):
+            raise ValueError(f"rtol and atol must be > 0, got rtol={rtol!r}, atol={atol!r}")
+    if ts is None:
+        if not (isinstance(n_save, int) and n_save >= 2):
+            raise ValueError(f"n_save must be an int >= 2, got {n_save!r}")
+        ts = jnp.linspace(t0, t1, n_save)
+    ts = jnp.asarray(ts, dtype=jnp.float64)
+    if validate:
+        tsn = np.asarray(ts)
+        if tsn.ndim != 1 or np.any(np.diff(tsn) < 0) or tsn[0] < float(t0) or tsn[-1] > float(t1):
+            raise ValueError("ts must be a non-decreasing 1-D array inside [t0, t1]")
+    if dtmax is None:
+        dtmax = _default_dtmax(model.base)
+    sol = _solve(
+        model,
+        jnp.asarray(y0, dtype=jnp.float64),
+        jnp.asarray(t0, dtype=jnp.float64),
+        jnp.asarray(t1, dtype=jnp.float64),
+        ts,
+        jnp.asarray(rtol, dtype=jnp.float64),
+        jnp.asarray(atol, dtype=jnp.float64),
+        jnp.asarray(dtmax, dtype=jnp.float64),
+        diffrax.Dopri8() if solver is None else solver,
+        max_steps,
+        diffrax.RecursiveCheckpointAdjoint() if adjoint is None else adjoint,
+    )
+    stats = dict(sol.stats)
+    out = Solution(sol.ts, sol.ys, stats, sol.result)
+    if throw and not isinstance(sol.ys, jax.core.Tracer):
+        if sol.result != diffrax.RESULTS.successful:
+            raise RuntimeError(
+                f"simulation failed: {sol.result} after {int(stats['num_steps'])} steps "
+                f"(max_steps={max_steps}); try a larger max_steps or looser rtol"
+            )
+        if not bool(jnp.all(jnp.isfinite(sol.ys))):
+            raise RuntimeError("simulation produced a non-finite state")
+    return out
