@@ -40,3 +40,16 @@ from ._excitation import AbstractExcitation as AbstractExcitation, Sinusoid as S
 from ._presets import PAPER_DELTA as PAPER_DELTA, PRESETS as PRESETS, get_preset as get_preset
 from ._simulate import Solution as Solution, simulate as simulate, upright_state as upright_state
 from ._validate import UnstableUprightWarning as UnstableUprightWarning, check_body as check_body
+from ._linear import (
+    jacobian as jacobian,
+    jacobian_analytic as jacobian_analytic,
+    mode_frequencies as mode_frequencies,
+    predicted_resonance_hz as predicted_resonance_hz,
+    rest_eigenvalues as rest_eigenvalues,
+)
+
+# --- linear analysis exports (issue 3) ---
+# --- sweep exports (issue 4) ---
+# --- design exports (issue 5) ---
+# --- applications exports (issue 6) ---
+# --- attitude/animation exports (issue 7) ---
