@@ -1,0 +1,36 @@
+import os
+
+os.environ.setdefault("MPLBACKEND", "Agg")
+
+import jax
+
+jax.config.update("jax_enable_x64", True)
+
+import pytest
+
+import rattlejax as rj
+
+
+@pytest.fixture(scope="session")
+def paper1():
+    return rj.PRESETS["paper-I"]
+
+
+@pytest.fixture(scope="session")
+def rng():
+    import numpy as np
+
+    return np.random.default_rng(20261213)
+
+
+def random_body(rng, with_offset=True):
+    """A random valid solid-ellipsoid rattleback with stable upright rest."""
+    import numpy as np
+
+    a1 = rng.uniform(0.02, 0.08)
+    a2 = rng.uniform(0.3, 0.6) * a1
+    a3 = rng.uniform(0.6, 0.95) * a2
+    h = rng.uniform(-0.3, 0.3) * a3 if with_offset else 0.0
+    delta = rng.uniform(0.05, 0.5)
+    mass = rng.uniform(1e-4, 1e-1)
+    return rj.Rattleback.solid_ellipsoid(mass, np.array([a1, a2, a3]), delta, h)
