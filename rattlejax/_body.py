@@ -24,7 +24,9 @@ class Rattleback(eqx.Module):
     $$I = \begin{pmatrix} I_{11}\cos^2\delta + I_{22}\sin^2\delta &
     \tfrac12 (I_{11}-I_{22})\sin 2\delta & 0 \\
     \tfrac12 (I_{11}-I_{22})\sin 2\delta & I_{11}\sin^2\delta + I_{22}\cos^2\delta & 0\\
-    0 & 0 & I_{33}\end{pmatrix}.$$
+    0 & 0 & I_{33}\end{pmatrix},$$
+
+    i.e. the principal axis of $I_{11}$ is $(\cos\delta, \sin\delta, 0)$ in body axes.
 
     All leaves are float64 arrays, so a batch of bodies is a `Rattleback` whose leaves
     carry a leading batch axis (use `jax.vmap` over it).
