@@ -37,7 +37,7 @@ def check_finite(name, x):
         return
     bad = ~np.isfinite(x)
     if bad.any():
-        raise ValueError(f"{name} must be finite, got {x[bad].ravel()[0]!r}{_where(bad)}")
+        raise ValueError(f"{name} must be finite, got {float(x[bad].ravel()[0])!r}{_where(bad)}")
 
 
 def check_positive(name, x, unit=""):
@@ -48,7 +48,7 @@ def check_positive(name, x, unit=""):
     bad = ~(x > 0)
     if bad.any():
         raise ValueError(
-            f"{name} must be > 0 {unit}".rstrip() + f", got {x[bad].ravel()[0]!r}{_where(bad)}"
+            f"{name} must be > 0 {unit}".rstrip() + f", got {float(x[bad].ravel()[0])!r}{_where(bad)}"
         )
 
 
@@ -60,7 +60,7 @@ def check_nonnegative(name, x, unit=""):
     bad = ~(x >= 0)
     if bad.any():
         raise ValueError(
-            f"{name} must be >= 0 {unit}".rstrip() + f", got {x[bad].ravel()[0]!r}{_where(bad)}"
+            f"{name} must be >= 0 {unit}".rstrip() + f", got {float(x[bad].ravel()[0])!r}{_where(bad)}"
         )
 
 
@@ -100,8 +100,8 @@ def check_body(body, *, warn_unstable: bool = True):
         bad = ~(np.abs(h) < a[..., 2])
         if bad.any():
             raise ValueError(
-                f"com_offset must lie inside the body, |h| < a3; got h={np.broadcast_to(h, bad.shape)[bad][0]!r}"
-                f" with a3={a[..., 2][bad][0]!r} m{_where(bad)}"
+                f"com_offset must lie inside the body, |h| < a3; got h={float(np.broadcast_to(h, bad.shape)[bad][0])!r}"
+                f" with a3={float(a[..., 2][bad][0])!r} m{_where(bad)}"
             )
         if warn_unstable:
             rho = np.minimum(a[..., 0] ** 2, a[..., 1] ** 2) / a[..., 2]
@@ -130,7 +130,7 @@ def check_state(y0, *, tol: float = 1e-6):
     if bad.any():
         raise ValueError(
             f"y0[3:6] (the vertical u) must be a unit vector, |u| = 1 within {tol:g}; "
-            f"got |u| = {norm[bad].ravel()[0]!r}{_where(bad)}"
+            f"got |u| = {float(norm[bad].ravel()[0])!r}{_where(bad)}"
         )
 
 
@@ -147,7 +147,7 @@ def check_model(model, *, warn_unstable: bool = True):
                 raise ValueError(
                     "base acceleration amplitude must be below g "
                     f"({float(np.min(g)):.4g} m/s^2), otherwise the body leaves the platform; got "
-                    f"{np.broadcast_to(peak, bad.shape)[bad].ravel()[0]!r} m/s^2{_where(bad)}"
+                    f"{float(np.broadcast_to(peak, bad.shape)[bad].ravel()[0])!r} m/s^2{_where(bad)}"
                 )
     if model.drag is not None:
         for leaf in jax.tree_util.tree_leaves(model.drag):
