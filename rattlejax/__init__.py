@@ -50,6 +50,7 @@ from ._linear import (
 
 # --- linear analysis exports (issue 3) ---
 # --- sweep exports (issue 4) ---
+from ._sweep import STATUS_MEANINGS as STATUS_MEANINGS, sweep as sweep
 # --- design exports (issue 5) ---
 # --- applications exports (issue 6) ---
 # --- attitude/animation exports (issue 7) ---

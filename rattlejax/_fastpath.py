@@ -1,0 +1,130 @@
+r"""Fixed-step explicit Runge-Kutta integration in a `lax` loop: the sweep's fast path.
+
+The adaptive diffrax path is the reference; this path trades step-size control for a
+cheap loop whose running statistics (peak rates, contact force) are taken at *every*
+step for free: the first stage of each step evaluates the accelerations at $y_n$, and the
+contact force is assembled from them without another vector-field evaluation.
+
+Every tableau here is cross-checked against `diffrax` with `ConstantStepSize` in
+`tests/test_sweep.py` (same tableau, same steps, same answer to round-off).
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ._dynamics import Model, _accelerations, _cross
+
+
+def _tableau(name: str):
+    """Return (c, a_lower, b) as numpy arrays for a named explicit RK method."""
+    if name == "rk4":
+        c = np.array([0.5, 0.5, 1.0])
+        a = (np.array([0.5]), np.array([0.0, 0.5]), np.array([0.0, 0.0, 1.0]))
+        b = np.array([1 / 6, 1 / 3, 1 / 3, 1 / 6])
+        return c, a, b
+    if name in ("tsit5", "dopri5", "dopri8"):
+        import diffrax
+
+        solver = {"tsit5": diffrax.Tsit5, "dopri5": diffrax.Dopri5, "dopri8": diffrax.Dopri8}[name]
+        tab = solver.tableau
+        return np.asarray(tab.c), tuple(np.asarray(x) for x in tab.a_lower), np.asarray(tab.b_sol)
+    raise ValueError(f"unknown fixed-step method {name!r}")
+
+
+#: Fixed-step methods and their number of vector-field evaluations per step.
+FIXED_METHODS = {"rk4": 4, "tsit5": 6, "dopri5": 6, "dopri8": 12}
+
+
+def rhs_and_contact(t, y, model: Model):
+    """Vector field and the contact force's normal and tangential parts at one state.
+
+    Same formulas as `rattlejax.contact_force`, sharing one call to `_accelerations`.
+    """
+    wdot, udot, r, rdot, v, f_d = _accelerations(t, y, model)
+    w, u = y[:3], y[3:]
+    M = model.body.mass
+    dvdt = -_cross(wdot, r) - _cross(w, rdot) + _cross(w, v)
+    f = M * dvdt + M * model.g_app(t) * u - f_d
+    fn = jnp.dot(f, u)
+    ft_vec = f - fn * u
+    ft = jnp.sqrt(jnp.dot(ft_vec, ft_vec))
+    return jnp.concatenate([wdot, udot]), fn, ft
+
+
+def _lane_stats(y, fn, ft):
+    mu = jnp.where(fn > 0, ft / jnp.where(fn > 0, fn, 1.0), jnp.inf)
+    return jnp.stack([jnp.abs(y[0]), jnp.abs(y[1]), fn, mu])
+
+
+def _merge(stats, new):
+    return jnp.stack(
+        [
+            jnp.maximum(stats[0], new[0]),
+            jnp.maximum(stats[1], new[1]),
+            jnp.minimum(stats[2], new[2]),
+            jnp.maximum(stats[3], new[3]),
+        ]
+    )
+
+
+def fixed_step_solve(method: str, model: Model, y0, t1, n_steps, window):
+    r"""Integrate one lane from 0 to `t1` in `n_steps` equal steps, keeping running statistics.
+
+    **Arguments:**
+
+    - `method`: a key of `FIXED_METHODS`.
+    - `model`: a `Model` (one lane).
+    - `y0`: state, shape (6,).
+    - `t1`: final time (s), scalar array.
+    - `n_steps`: number of steps (int array; may differ between vmapped lanes, the
+        loop then runs to the largest and masks the others).
+    - `window`: `(t_a, t_b)` in s: the spin is averaged over the grid points inside it.
+
+    **Returns:**
+
+    A dict with the final state `y1`, `stats` = (max |w1|, max |w2|, min normal force,
+    max friction demand) over all grid points, `win_mean` (mean spin over the window's
+    grid points) and `ok` (final state finite).
+    """
+    c, a_lower, b = _tableau(method)
+    dt = t1 / n_steps
+    ta, tb = window
+
+    def spin(y):
+        return -jnp.dot(y[:3], y[3:])
+
+    def body(i, carry):
+        y, stats, wsum, wcnt = carry
+        t = i * dt
+        k1, fn, ft = rhs_and_contact(t, y, model)
+        stats = _merge(stats, _lane_stats(y, fn, ft))
+        inwin = (t >= ta) & (t <= tb)
+        wsum = wsum + jnp.where(inwin, spin(y), 0.0)
+        wcnt = wcnt + inwin
+        ks = [k1]
+        for ci, ai in zip(c, a_lower):
+            yi = y
+            for aij, kj in zip(ai, ks):
+                if aij != 0.0:
+                    yi = yi + (dt * float(aij)) * kj
+            wdot, udot, *_ = _accelerations(t + float(ci) * dt, yi, model)
+            ks.append(jnp.concatenate([wdot, udot]))
+        incr = 0.0
+        for bi, ki in zip(b, ks):
+            if bi != 0.0:
+                incr = incr + float(bi) * ki
+        return y + dt * incr, stats, wsum, wcnt
+
+    init_stats = jnp.array([0.0, 0.0, jnp.inf, -jnp.inf])
+    carry = (y0, init_stats, jnp.zeros(()), jnp.zeros((), dtype=jnp.int32))
+    y1, stats, wsum, wcnt = jax.lax.fori_loop(0, n_steps, body, carry)
+    _, fn, ft = rhs_and_contact(t1, y1, model)
+    stats = _merge(stats, _lane_stats(y1, fn, ft))
+    inwin = (t1 >= ta) & (t1 <= tb)
+    wsum = wsum + jnp.where(inwin, spin(y1), 0.0)
+    wcnt = wcnt + inwin
+    ok = jnp.all(jnp.isfinite(y1))
+    return dict(y1=y1, stats=stats, win_mean=wsum / jnp.maximum(wcnt, 1), ok=ok)

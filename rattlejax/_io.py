@@ -1,0 +1,223 @@
+"""Sweep results on disk: chunk-by-chunk NetCDF with resume, CSV, and the Dataset layout."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+
+import jax
+import numpy as np
+import xarray as xr
+
+_UNITS = {
+    "spin": "rad/s",
+    "spin_t1": "rad/s",
+    "peak_w1": "rad/s",
+    "peak_w2": "rad/s",
+    "min_normal_force": "N",
+    "max_friction_demand": "1",
+    "num_steps": "1",
+    "num_rejected_steps": "1",
+    "accel_amplitude": "m/s^2",
+    "displacement_amplitude": "m",
+    "freq": "Hz",
+    "mass": "kg",
+    "a1": "m",
+    "a2": "m",
+    "a3": "m",
+    "I11": "kg m^2",
+    "I22": "kg m^2",
+    "I33": "kg m^2",
+    "delta": "rad",
+    "com_offset": "m",
+}
+
+_LONG = {
+    "spin": "spin rate n = -w.u (at t1, or averaged over the window)",
+    "spin_t1": "spin rate at t1",
+    "status": "solver status (0 successful, 1 max_steps_reached, 2 dt_min_reached, 3 other diffrax failure, "
+    "10 non-finite state, -1 not computed)",
+    "failed": "lane failed (status != 0); its spin is NaN",
+    "num_steps": "solver steps taken",
+    "num_rejected_steps": "rejected adaptive steps",
+    "peak_w1": "max |w1| (roll rate, body axis b1) over the run",
+    "peak_w2": "max |w2| (pitch rate, body axis b2) over the run",
+    "min_normal_force": "min normal contact force over the run (<= 0: lift-off)",
+    "max_friction_demand": "max tangential/normal contact force over the run (friction coefficient needed)",
+    "lift_off": "min_normal_force <= 0: the rolling contact model is invalid",
+    "invalid": "lift_off, or friction demand above friction_limit",
+    "accel_amplitude": "platform acceleration amplitude",
+}
+
+
+def sweep_key(meta: dict, leaves: dict, freqs, amp, y0, drag) -> str:
+    """A hash of everything that determines a sweep's result and chunk layout."""
+    h = hashlib.sha256()
+    h.update(json.dumps(meta, sort_keys=True).encode())
+    for k in sorted(leaves):
+        h.update(k.encode())
+        h.update(np.ascontiguousarray(leaves[k], np.float64).tobytes())
+    for a in (freqs, amp, y0):
+        h.update(np.ascontiguousarray(a, np.float64).tobytes())
+    h.update(repr(jax.tree_util.tree_structure(drag)).encode())
+    for leaf in jax.tree_util.tree_leaves(drag):
+        h.update(np.ascontiguousarray(np.asarray(leaf), np.float64).tobytes())
+    return h.hexdigest()[:32]
+
+
+class ChunkStore:
+    """Finished chunks of one sweep, one small NetCDF file each, beside the final output.
+
+    `out.nc` is written at the end; while the sweep runs its chunks live in
+    `out.nc.parts/` with a manifest holding the sweep's key. A rerun with the same key
+    loads them and computes only the missing chunks; a rerun with other arguments raises
+    unless `resume=False`.
+    """
+
+    def __init__(self, path, key: str, n_chunks: int, *, resume: bool = True):
+        path = os.fspath(path)
+        if not path.endswith((".nc", ".csv")):
+            raise ValueError(f"output must end in .nc (resumable NetCDF) or .csv, got {path!r}")
+        self.path = path
+        self.csv = path.endswith(".csv")
+        self.key = key
+        self.parts = path + ".parts"
+        self.n_chunks = n_chunks
+        if self.csv:
+            return
+        if not resume:
+            shutil.rmtree(self.parts, ignore_errors=True)
+            if os.path.exists(path):
+                os.remove(path)
+        manifest = os.path.join(self.parts, "manifest.json")
+        if os.path.exists(path) and not os.path.exists(self.parts):
+            with xr.open_dataset(path) as old:
+                old_key = old.attrs.get("sweep_key")
+            if old_key != key:
+                raise ValueError(
+                    f"output {path!r} holds a sweep with other arguments (key {old_key}); "
+                    "remove it, choose another path, or pass resume=False to overwrite"
+                )
+        if os.path.exists(manifest):
+            with open(manifest) as f:
+                m = json.load(f)
+            if m.get("key") != key:
+                raise ValueError(
+                    f"{self.parts!r} holds chunks of a sweep with other arguments; "
+                    "remove it or pass resume=False to start over"
+                )
+        else:
+            os.makedirs(self.parts, exist_ok=True)
+            tmp = manifest + ".tmp"
+            with open(tmp, "w") as f:
+                json.dump({"key": key, "n_chunks": n_chunks}, f)
+            os.replace(tmp, manifest)
+
+    def final_ready(self) -> bool:
+        """True when the final NetCDF of this sweep already exists (nothing to compute)."""
+        return (not self.csv) and os.path.exists(self.path) and not os.path.exists(self.parts)
+
+    def load_final(self) -> xr.Dataset:
+        with xr.open_dataset(self.path) as ds:
+            return ds.load()
+
+    def _chunk_path(self, c: int) -> str:
+        return os.path.join(self.parts, f"chunk_{c:06d}.nc")
+
+    def load_done(self) -> dict:
+        if self.csv or not os.path.isdir(self.parts):
+            return {}
+        done = {}
+        for c in range(self.n_chunks):
+            p = self._chunk_path(c)
+            if os.path.exists(p):
+                with xr.open_dataset(p) as ds:
+                    done[c] = {k: ds[k].values for k in ds.data_vars}
+        return done
+
+    def write(self, c: int, out: dict) -> None:
+        if self.csv:
+            return
+        ds = xr.Dataset({k: ("lane_in_chunk", np.asarray(v)) for k, v in out.items()})
+        p = self._chunk_path(c)
+        tmp = p + ".tmp"
+        ds.to_netcdf(tmp, engine="h5netcdf")
+        os.replace(tmp, p)  # atomic: a chunk file is either complete or absent
+
+    def finish(self, ds: xr.Dataset, complete: bool) -> None:
+        if not complete:
+            return
+        if self.csv:
+            ds.to_dataframe().to_csv(self.path)
+            return
+        tmp = self.path + ".tmp"
+        ds.to_netcdf(tmp, engine="h5netcdf")
+        os.replace(tmp, self.path)
+        shutil.rmtree(self.parts, ignore_errors=True)
+
+
+def build_dataset(flat, computed, batched, B, F, freqs, amp, leaves, meta, friction_limit, has_window,
+                  body_dim, body_coords, displacement_amplitude) -> xr.Dataset:
+    """Arrange flat per-lane results (lane = body * F + freq) as an `xarray.Dataset`."""
+    shape = (B, F) if batched else (F,)
+    dims = (body_dim, "freq") if batched else ("freq",)
+
+    def grid(a):
+        return np.asarray(a).reshape(shape)
+
+    status = np.where(computed, flat["status"], -1).astype(np.int32)
+    failed = status != 0
+    spin_t1 = np.where(failed, np.nan, flat["spin_t1"])
+    spin = np.where(failed, np.nan, flat["spin_window"]) if has_window else spin_t1
+    lift = computed & (flat["min_normal_force"] <= 0)
+    invalid = lift.copy()
+    if friction_limit is not None:
+        invalid |= computed & (flat["max_friction_demand"] > friction_limit)
+    data = {
+        "spin": grid(spin),
+        "spin_t1": grid(spin_t1),
+        "status": grid(status),
+        "failed": grid(failed),
+        "num_steps": grid(flat["num_steps"]),
+        "num_rejected_steps": grid(flat["num_rejected_steps"]),
+        "peak_w1": grid(flat["peak_w1"]),
+        "peak_w2": grid(flat["peak_w2"]),
+        "min_normal_force": grid(flat["min_normal_force"]),
+        "max_friction_demand": grid(flat["max_friction_demand"]),
+        "lift_off": grid(lift),
+        "invalid": grid(invalid),
+    }
+    ds = xr.Dataset({k: (dims, v) for k, v in data.items()})
+    ds["accel_amplitude"] = ("freq", np.asarray(amp))
+    if displacement_amplitude is not None:
+        ds["displacement_amplitude"] = ("freq", np.broadcast_to(np.asarray(displacement_amplitude, float), (F,)))
+    coords = {"freq": ("freq", freqs)}
+    bdims = (body_dim,) if batched else ()
+
+    def b(a):
+        return (bdims, a if batched else a[0])
+
+    coords["mass"] = b(leaves["mass"])
+    for i in range(3):
+        coords[f"a{i + 1}"] = b(leaves["semi_axes"][:, i])
+        coords[f"I{i + 1}{i + 1}"] = b(leaves["principal_inertia"][:, i])
+    coords["delta"] = b(leaves["delta"])
+    coords["com_offset"] = b(leaves["com_offset"])
+    if batched:
+        coords[body_dim] = (body_dim, np.arange(B))
+        for k, v in (body_coords or {}).items():
+            coords[k] = (body_dim, np.asarray(v))
+    ds = ds.assign_coords(coords)
+    for k in list(ds.variables):
+        if k in _UNITS:
+            ds[k].attrs["units"] = _UNITS[k]
+        if k in _LONG:
+            ds[k].attrs["long_name"] = _LONG[k]
+    ds.attrs.update({k: (json.dumps(v) if isinstance(v, (list, dict)) else v) for k, v in meta.items()})
+    from . import __version__
+
+    ds.attrs["rattlejax_version"] = __version__
+    ds.attrs["model"] = "Nanda, Singla & Karami (2016) rolling rattleback, platform a(t) = A cos(2 pi f t)"
+    return ds

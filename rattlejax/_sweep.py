@@ -1,0 +1,483 @@
+r"""Batched sweeps: the steady spin over a grid of base frequencies and bodies.
+
+One lane is one (body, frequency) pair. Lanes are sorted by their expected cost
+(frequency drives the step count), cut into fixed-size chunks (the last one padded by
+repeating its last lane, and the padding discarded), and each chunk runs as one vmapped,
+jitted program, compiled once per sweep. With several devices the chunk is split over a
+one-axis mesh with `jax.shard_map`, so that each device runs its own adaptive loop.
+"""
+
+from __future__ import annotations
+
+import functools
+import time
+import typing
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ._body import Rattleback
+from ._dynamics import Model, contact_force, vector_field
+from ._excitation import Sinusoid
+from ._fastpath import FIXED_METHODS, fixed_step_solve
+from ._simulate import upright_state
+from ._validate import check_body, check_finite, check_nonnegative, check_state
+
+#: Adaptive (diffrax) methods accepted by `sweep(method=...)`.
+ADAPTIVE_METHODS = {"dopri8": diffrax.Dopri8, "tsit5": diffrax.Tsit5, "dopri5": diffrax.Dopri5}
+
+#: Meaning of the integer `status` variable of a sweep.
+STATUS_MEANINGS = {
+    0: "successful",
+    1: "max_steps_reached",
+    2: "dt_min_reached",
+    3: "other diffrax failure",
+    10: "non-finite state",
+}
+
+_BODY_FIELDS = ("mass", "semi_axes", "principal_inertia", "delta", "com_offset")
+
+
+class _Cfg(typing.NamedTuple):
+    """Static (hashable) part of a sweep: changes here recompile."""
+
+    method: str
+    adaptive: bool
+    n_stats: int
+    n_window: int
+    max_steps: int
+    has_drag: bool
+    ndev: int
+
+
+class _Lanes(eqx.Module):
+    """Per-lane inputs, leading axis = lanes."""
+
+    body: Rattleback
+    freq: jax.Array
+    amp: jax.Array
+    y0: jax.Array
+    n_steps: jax.Array  # fixed-step paths only (ignored by the adaptive path)
+
+
+class _Shared(eqx.Module):
+    """Inputs common to all lanes (arrays, so new values never recompile)."""
+
+    drag: typing.Any
+    g: jax.Array
+    t1: jax.Array
+    window: jax.Array  # (2,)
+    rtol: jax.Array
+    atol: jax.Array
+    dtmax_periods: jax.Array
+
+
+def _stats_fn(t, y, model):
+    cf = contact_force(t, y, model)
+    return jnp.stack([jnp.abs(y[0]), jnp.abs(y[1]), cf.normal, cf.friction_demand])
+
+
+def _spin_fn(t, y, model):
+    return -jnp.dot(y[:3], y[3:])
+
+
+def _lane_solve(cfg: _Cfg, lane: _Lanes, shared: _Shared):
+    """Solve one lane; returns a dict of scalars. Traced once per sweep (see tests)."""
+    model = Model(lane.body, Sinusoid(lane.amp, lane.freq), shared.drag if cfg.has_drag else None, shared.g)
+    if cfg.adaptive:
+        solver = ADAPTIVE_METHODS[cfg.method]()
+        dtmax = shared.dtmax_periods / lane.freq
+        controller = diffrax.PIDController(rtol=shared.rtol, atol=shared.atol, dtmax=dtmax)
+        ts_stats = jnp.linspace(0.0, shared.t1, cfg.n_stats)
+        subs = [diffrax.SubSaveAt(t1=True), diffrax.SubSaveAt(ts=ts_stats, fn=_stats_fn)]
+        if cfg.n_window:
+            ts_win = jnp.linspace(shared.window[0], shared.window[1], cfg.n_window)
+            subs.append(diffrax.SubSaveAt(ts=ts_win, fn=_spin_fn))
+        sol = diffrax.diffeqsolve(
+            diffrax.ODETerm(vector_field),
+            solver,
+            0.0,
+            shared.t1,
+            None,
+            lane.y0,
+            args=model,
+            saveat=diffrax.SaveAt(subs=subs),
+            stepsize_controller=controller,
+            max_steps=cfg.max_steps,
+            throw=False,
+        )
+        y1 = sol.ys[0][-1]
+        st = sol.ys[1]
+        stats = jnp.stack([jnp.max(st[:, 0]), jnp.max(st[:, 1]), jnp.min(st[:, 2]), jnp.max(st[:, 3])])
+        win_mean = jnp.mean(sol.ys[2]) if cfg.n_window else jnp.nan
+        res = sol.result
+        status = jnp.where(
+            res == diffrax.RESULTS.successful,
+            0,
+            jnp.where(
+                res == diffrax.RESULTS.max_steps_reached,
+                1,
+                jnp.where(res == diffrax.RESULTS.dt_min_reached, 2, 3),
+            ),
+        )
+        num_steps = sol.stats["num_steps"]
+        num_rejected = sol.stats["num_rejected_steps"]
+    else:
+        out = fixed_step_solve(cfg.method, model, lane.y0, shared.t1, lane.n_steps, shared.window)
+        y1, stats, win_mean = out["y1"], out["stats"], out["win_mean"]
+        status = jnp.zeros((), jnp.int32)
+        num_steps = lane.n_steps
+        num_rejected = jnp.zeros((), lane.n_steps.dtype)
+    finite = jnp.all(jnp.isfinite(y1)) & jnp.all(~jnp.isnan(stats))
+    status = jnp.where((status == 0) & ~finite, 10, status).astype(jnp.int32)
+    spin_t1 = -jnp.dot(y1[:3], y1[3:])
+    return dict(
+        spin_t1=spin_t1,
+        spin_window=win_mean,
+        status=status,
+        num_steps=num_steps.astype(jnp.int64),
+        num_rejected_steps=num_rejected.astype(jnp.int64),
+        peak_w1=stats[0],
+        peak_w2=stats[1],
+        min_normal_force=stats[2],
+        max_friction_demand=stats[3],
+    )
+
+
+@functools.lru_cache(maxsize=32)
+def _runner(cfg: _Cfg):
+    """The jitted chunk program for a static configuration (cached across sweeps)."""
+
+    def chunk(lanes, shared):
+        return jax.vmap(lambda ln: _lane_solve(cfg, ln, shared))(lanes)
+
+    if cfg.ndev > 1:
+        from jax.sharding import PartitionSpec as P
+
+        mesh = jax.make_mesh((cfg.ndev,), ("lanes",), axis_types=(jax.sharding.AxisType.Auto,))
+        chunk = jax.shard_map(chunk, mesh=mesh, in_specs=(P("lanes"), P()), out_specs=P("lanes"), check_vma=False)
+    return eqx.filter_jit(chunk)
+
+
+def _run_chunk(runner, lanes, shared):
+    """Run one chunk and bring the results to the host (a seam for tests)."""
+    out = runner(lanes, shared)
+    return {k: np.asarray(v) for k, v in out.items()}
+
+
+def _as_body_batch(body):
+    if not isinstance(body, Rattleback):
+        raise TypeError(f"body must be a rattlejax.Rattleback, got {type(body).__name__}")
+    nd = np.ndim(body.mass)
+    if nd > 1:
+        raise ValueError(f"body may carry at most one batch axis, got mass of shape {np.shape(body.mass)}")
+    shapes = {
+        "mass": (), "semi_axes": (3,), "principal_inertia": (3,), "delta": (), "com_offset": ()
+    }
+    batch = np.shape(body.mass)
+    for name, tail in shapes.items():
+        s = np.shape(getattr(body, name))
+        if s != batch + tail and s != tail:
+            raise ValueError(f"body.{name} has shape {s}; expected {batch + tail} (batch {batch})")
+    B = batch[0] if nd == 1 else 1
+    leaves = {
+        name: np.broadcast_to(np.asarray(getattr(body, name), np.float64), (B,) + tail).copy()
+        for name, tail in shapes.items()
+    }
+    return (nd == 1), B, leaves
+
+
+def lane_step_estimate(freqs_hz, method: str, *, t1: float, steps_per_period: float, dt_max: float):
+    """Number of fixed steps a lane of frequency `freqs_hz` (Hz) takes: `ceil(t1 / dt)`,
+    `dt = min(dt_max, 1 / (steps_per_period f))`."""
+    f = np.asarray(freqs_hz, np.float64)
+    dt = np.minimum(dt_max, 1.0 / (steps_per_period * f))
+    return np.ceil(t1 / dt).astype(np.int64)
+
+
+def sweep(
+    body: Rattleback,
+    freqs_hz,
+    *,
+    accel_amplitude=3.0,
+    displacement_amplitude=None,
+    t1: float = 10.0,
+    y0=None,
+    drag=None,
+    g: float = 9.81,
+    window: tuple[float, float] | None = None,
+    method: str = "dopri8",
+    rtol: float = 1e-8,
+    atol: float = 1e-10,
+    dtmax_periods: float = 0.1,
+    max_steps: int | None = None,
+    steps_per_period: float = 40.0,
+    dt_max: float = 2.5e-3,
+    stats_per_period: float = 8.0,
+    friction_limit: float | None = None,
+    chunk_size: int = 256,
+    sort_lanes: bool = True,
+    devices=None,
+    output=None,
+    resume: bool = True,
+    progress: bool = True,
+    body_dim: str = "body",
+    body_coords: dict | None = None,
+):
+    r"""Steady spin rate over a grid of base frequencies (and bodies), in fixed-shape chunks.
+
+    Each lane integrates the paper's model from `y0` to `t1` on a platform accelerating as
+    $a(t) = A\cos(2\pi f t)$ and reports the spin $n = -\omega\cdot\hat u$ at `t1` (the
+    paper's read-out at 10 s), or averaged over `window`, beside diagnostics.
+
+    **Arguments:**
+
+    - `body`: a `Rattleback`, or a batch of them (leaves with one leading batch axis).
+    - `freqs_hz`: 1-D array of base frequencies in Hz (> 0).
+    - `accel_amplitude`: platform acceleration amplitude $A$ in m/s^2 at every
+        frequency (paper: 3), scalar or one value per frequency; must be below `g`.
+    - `displacement_amplitude`: alternatively the displacement amplitude $A_0$ in m
+        ($A = A_0 (2\pi f)^2$); overrides `accel_amplitude` when given.
+    - `t1`: horizon and read-out time in s (paper: 10).
+    - `y0`: initial state, shape (6,) (default `upright_state()`, the paper's), or an
+        array broadcastable to the lane grid `(bodies, freqs, 6)` / `(freqs, 6)`.
+    - `drag`: an `AbstractDissipation` shared by all lanes (e.g. `paper_drag("cgs")`),
+        or `None` for the conservative model.
+    - `g`: gravity in m/s^2.
+    - `window`: `(t_a, t_b)` in s: report the spin averaged over this window instead
+        of at `t1` (then `spin_t1` holds the value at `t1`).
+    - `method`: `"dopri8"` (default), `"tsit5"`, `"dopri5"`: adaptive diffrax solves;
+        `"rk4"`, `"fixed-tsit5"`, `"fixed-dopri5"`, `"fixed-dopri8"`: the fixed-step fast path
+        (`rattlejax._fastpath`), `dt = min(dt_max, 1/(steps_per_period f))`.
+    - `rtol`, `atol`: adaptive tolerances.
+    - `dtmax_periods`: adaptive largest step as a fraction of the forcing period.
+    - `max_steps`: adaptive step limit (default from the horizon and frequencies).
+    - `steps_per_period`, `dt_max`: fixed-step size rule (steps per forcing period, s).
+    - `stats_per_period`: adaptive path: the peak rates and contact force are sampled
+        this many times per period of the highest frequency (the fixed path takes them
+        at every step).
+    - `friction_limit`: a lane whose friction demand ever exceeds this is `invalid`.
+    - `chunk_size`: lanes per compiled chunk (rounded up to a multiple of the device count).
+    - `sort_lanes`: order lanes by expected cost (frequency) so chunks are homogeneous.
+    - `devices`: number of local devices to use (default all).
+    - `output`: path ending in `.nc` (written chunk by chunk, resumable) or `.csv`
+        (written at the end), or `None`.
+    - `resume`: with a `.nc` output, reuse finished chunks of an earlier run with the
+        same arguments (an existing file from other arguments raises).
+    - `progress`: show a tqdm progress bar (lanes/s); `False` for quiet.
+    - `body_dim`: name of the body-batch dimension.
+    - `body_coords`: extra coordinates along the body dimension, e.g. `{"delta": deltas}`.
+
+    **Returns:**
+
+    An `xarray.Dataset` with dimensions `freq` (Hz) and, for a batched body,
+    `body_dim`; variables `spin` (rad/s), `spin_t1`, `status` (0 = success, see
+    `STATUS_MEANINGS`), `failed`, `num_steps`, `num_rejected_steps`, `peak_w1`,
+    `peak_w2` (rad/s), `min_normal_force` (N), `max_friction_demand`, `lift_off`,
+    `invalid`, `accel_amplitude` (m/s^2); body parameters as coordinates. Failed lanes
+    are kept, flagged, with `spin` NaN.
+
+    **Raises:**
+
+    `ValueError` / `TypeError` for bad input, before anything is compiled.
+    """
+    from . import _io
+
+    # ---------------- validation (eager, before any compile) ----------------
+    batched, B, leaves = _as_body_batch(body)
+    check_body(body)
+    freqs = np.asarray(freqs_hz, dtype=np.float64)
+    if freqs.ndim != 1 or freqs.size == 0:
+        raise ValueError(f"freqs_hz must be a non-empty 1-D array in Hz, got shape {freqs.shape}")
+    if not np.all(np.isfinite(freqs)) or np.any(freqs <= 0):
+        raise ValueError(f"freqs_hz must be finite and > 0 Hz, got min {freqs.min()!r}")
+    F = freqs.size
+    if not (np.isscalar(g) or np.ndim(g) == 0) or not float(g) > 0:
+        raise ValueError(f"g must be a scalar > 0 m/s^2, got {g!r}")
+    g = float(g)
+    t1 = float(t1) if np.ndim(t1) == 0 else None
+    if t1 is None or not np.isfinite(t1) or t1 <= 0:
+        raise ValueError("t1 must be a finite scalar > 0 s")
+    if displacement_amplitude is not None:
+        A0 = np.broadcast_to(np.asarray(displacement_amplitude, np.float64), freqs.shape)
+        check_nonnegative("displacement_amplitude", A0, "m")
+        amp = A0 * (2 * np.pi * freqs) ** 2
+    else:
+        amp = np.broadcast_to(np.asarray(accel_amplitude, np.float64), freqs.shape).copy()
+        check_finite("accel_amplitude", amp)
+    bad = ~(np.abs(amp) < g)
+    if bad.any():
+        i = int(np.argmax(bad))
+        raise ValueError(
+            f"base acceleration amplitude must be below g = {g} m/s^2 (else the body leaves the platform); "
+            f"got {amp[i]!r} m/s^2 at {freqs[i]!r} Hz"
+        )
+    if method in ADAPTIVE_METHODS:
+        adaptive, core = True, method
+    elif method == "rk4" or (method.startswith("fixed-") and method[6:] in FIXED_METHODS):
+        adaptive, core = False, method.removeprefix("fixed-")
+    else:
+        valid = list(ADAPTIVE_METHODS) + ["rk4"] + [f"fixed-{m}" for m in FIXED_METHODS if m != "rk4"]
+        raise ValueError(f"method must be one of {valid}, got {method!r}")
+    for name, val in (("rtol", rtol), ("atol", atol), ("dtmax_periods", dtmax_periods),
+                      ("steps_per_period", steps_per_period), ("dt_max", dt_max),
+                      ("stats_per_period", stats_per_period)):
+        if not (np.ndim(val) == 0 and np.isfinite(val) and val > 0):
+            raise ValueError(f"{name} must be a finite scalar > 0, got {val!r}")
+    if window is not None:
+        w = np.asarray(window, np.float64)
+        if w.shape != (2,) or not (0 <= w[0] < w[1] <= t1):
+            raise ValueError(f"window must be (t_a, t_b) in s with 0 <= t_a < t_b <= t1 = {t1}, got {window!r}")
+        window_arr = w
+    else:
+        window_arr = np.array([t1, t1])
+    if friction_limit is not None and not (np.ndim(friction_limit) == 0 and friction_limit > 0):
+        raise ValueError(f"friction_limit must be a scalar > 0 (a friction coefficient), got {friction_limit!r}")
+    if not (isinstance(chunk_size, (int, np.integer)) and chunk_size >= 1):
+        raise ValueError(f"chunk_size must be an int >= 1, got {chunk_size!r}")
+    if y0 is None:
+        y0 = np.asarray(upright_state())
+    y0 = np.asarray(y0, np.float64)
+    check_state(y0)
+    grid = (B, F) if batched else (F,)
+    try:
+        y0_lanes = np.broadcast_to(y0, grid + (6,))
+    except ValueError:
+        raise ValueError(f"y0 of shape {y0.shape} does not broadcast to the lane grid {grid} + (6,)") from None
+    if drag is not None:
+        for leaf in jax.tree_util.tree_leaves(drag):
+            check_nonnegative("drag coefficients", leaf)
+    nd_avail = len(jax.local_devices())
+    ndev = nd_avail if devices is None else int(devices)
+    if not 1 <= ndev <= nd_avail:
+        raise ValueError(f"devices must be between 1 and {nd_avail} (local devices), got {devices!r}")
+    C = int(-(-chunk_size // ndev) * ndev)
+    if body_coords is not None:
+        if not batched:
+            raise ValueError("body_coords needs a batched body")
+        for k, v in body_coords.items():
+            if np.shape(v) != (B,):
+                raise ValueError(f"body_coords[{k!r}] must have shape ({B},), got {np.shape(v)}")
+
+    # ---------------- lanes ----------------
+    fmax = float(freqs.max())
+    L = B * F
+    bi, fi = np.divmod(np.arange(L), F)
+    lane_freq = freqs[fi]
+    if adaptive:
+        cost = lane_freq
+        n_steps_lane = np.zeros(L, np.int64)
+        if max_steps is None:
+            max_steps = int(max(16 * t1 * fmax / dtmax_periods, 20000))
+        n_stats = int(np.ceil(stats_per_period * t1 * fmax)) + 1
+    else:
+        n_steps_lane = lane_step_estimate(lane_freq, core, t1=t1, steps_per_period=steps_per_period, dt_max=dt_max)
+        cost = n_steps_lane.astype(np.float64)
+        max_steps = 0
+        n_stats = 0
+    if not (isinstance(max_steps, (int, np.integer)) and max_steps >= 1) and adaptive:
+        raise ValueError(f"max_steps must be a positive int, got {max_steps!r}")
+    order = np.argsort(cost, kind="stable") if sort_lanes else np.arange(L)
+    n_chunks = -(-L // C)
+    n_window = 0
+    if window is not None and adaptive:
+        n_window = int(np.ceil(stats_per_period * (window_arr[1] - window_arr[0]) * fmax)) + 2
+    cfg = _Cfg(core, adaptive, n_stats, n_window, int(max_steps), drag is not None, ndev)
+
+    shared = _Shared(
+        drag=drag,
+        g=jnp.asarray(g),
+        t1=jnp.asarray(t1),
+        window=jnp.asarray(window_arr),
+        rtol=jnp.asarray(float(rtol)),
+        atol=jnp.asarray(float(atol)),
+        dtmax_periods=jnp.asarray(float(dtmax_periods)),
+    )
+    y0_flat = np.asarray(y0_lanes, np.float64).reshape(L, 6)
+
+    meta = dict(
+        method=method, rtol=float(rtol), atol=float(atol), t1=t1, g=g,
+        window=list(map(float, window_arr)) if window is not None else "none",
+        friction_limit=float(friction_limit) if friction_limit is not None else "none",
+        dtmax_periods=float(dtmax_periods), steps_per_period=float(steps_per_period), dt_max=float(dt_max),
+        stats_per_period=float(stats_per_period), max_steps=int(max_steps), chunk_size=C,
+        sort_lanes=int(bool(sort_lanes)), n_stats=n_stats, n_window=n_window,
+    )
+    key = _io.sweep_key(meta, leaves, freqs, amp, y0_flat, drag)
+    store = _io.ChunkStore(output, key, n_chunks, resume=resume) if output is not None else None
+    if store is not None and store.final_ready():
+        return store.load_final()
+
+    # ---------------- run ----------------
+    results = {}
+    done = store.load_done() if store is not None else {}
+    results.update(done)
+    todo = [c for c in range(n_chunks) if c not in results]
+    pidx, pcount = jax.process_index(), jax.process_count()
+    todo = [c for c in todo if c % pcount == pidx]
+    runner = _runner(cfg) if todo else None
+    bar = None
+    if progress and todo:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=len(todo) * C, unit="lane", desc="sweep", initial=0)
+    t_start = time.perf_counter()
+    lanes_done = 0
+    try:
+        for c in todo:
+            idx = order[c * C:(c + 1) * C]
+            n_real = idx.size
+            pad = np.concatenate([idx, np.full(C - n_real, idx[-1])])
+            lanes = _Lanes(
+                body=Rattleback(*(jnp.asarray(leaves[k][bi[pad]]) for k in _BODY_FIELDS)),
+                freq=jnp.asarray(lane_freq[pad]),
+                amp=jnp.asarray(amp[fi[pad]]),
+                y0=jnp.asarray(y0_flat[pad]),
+                n_steps=jnp.asarray(n_steps_lane[pad]),
+            )
+            out = _run_chunk(runner, lanes, shared)
+            out = {k: v[:n_real] for k, v in out.items()}
+            out["lane"] = idx
+            results[c] = out
+            if store is not None:
+                store.write(c, out)
+            lanes_done += n_real
+            if bar is not None:
+                bar.update(C)
+                el = time.perf_counter() - t_start
+                bar.set_postfix(lanes_per_s=f"{lanes_done / el:.1f}")
+    finally:
+        if bar is not None:
+            bar.close()
+    missing = [c for c in range(n_chunks) if c not in results]
+    if missing:
+        # multi-process: other processes own these chunks; return what is here.
+        results.update(store.load_done() if store is not None else {})
+        missing = [c for c in range(n_chunks) if c not in results]
+
+    # ---------------- assemble ----------------
+    names = list(next(iter(results.values())).keys()) if results else []
+    flat = {}
+    for k in names:
+        if k == "lane":
+            continue
+        first = next(iter(results.values()))[k]
+        arr = np.full(L, np.nan if first.dtype.kind == "f" else -1, dtype=first.dtype)
+        for c, out in results.items():
+            arr[out["lane"]] = out[k]
+        flat[k] = arr
+    computed = np.zeros(L, bool)
+    for out in results.values():
+        computed[out["lane"]] = True
+    ds = _io.build_dataset(
+        flat, computed, batched, B, F, freqs, amp, leaves, meta, friction_limit, window is not None,
+        body_dim, body_coords, displacement_amplitude,
+    )
+    ds.attrs["sweep_key"] = key
+    ds.attrs["wall_time_s"] = float(time.perf_counter() - t_start)
+    if store is not None:
+        store.finish(ds, complete=not missing)
+    return ds
