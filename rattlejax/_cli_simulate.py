@@ -15,7 +15,7 @@ def add_run_options(p) -> None:
     g.add_argument("--accel", type=float, default=0.0, help="base acceleration amplitude in m/s^2 (must be < g; paper: 3; default 0 = fixed platform)")
     g.add_argument("--displacement", type=float, help="base displacement amplitude in m (alternative to --accel)")
     g.add_argument("--freq", type=float, default=19.0, help="base frequency in Hz (default 19)")
-    g.add_argument("--drag", choices=("none", "cgs", "si"), default="none", help="paper's quadratic drag: none, its table read in cgs units, or literally in SI (default none)")
+    g.add_argument("--drag", choices=("none", "cgs", "mixed", "si"), default="none", help="paper's quadratic drag: none, its table read in cgs units, linear part SI + angular part cgs (mixed), or literally in SI (default none; see docs/paper_errata.md)")
     g.add_argument("--t1", type=float, default=10.0, help="horizon in s (default 10)")
     g.add_argument("--n-save", type=int, default=2001, help="number of saved time points (default 2001)")
     g.add_argument("--rtol", type=float, default=1e-10, help="relative tolerance (default 1e-10)")

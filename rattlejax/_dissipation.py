@@ -123,7 +123,9 @@ def paper_drag(units: str = "cgs") -> QuadraticDrag:
         the paper's 0.7 g body within milliseconds and cannot give the paper's Fig.
         spinresonance2; `"cgs"` reads them as g/cm and g cm^2 (factors 0.1 and 1e-7),
         which gives a resonance peak somewhat lower than the conservative one, as the
-        paper describes. See `docs/paper_errata.md` for the measurements.
+        paper describes; `"mixed"` keeps the linear coefficients in SI (kg/m, a
+        plausible if large air drag) and reads the angular ones in g cm^2. See
+        `docs/paper_errata.md` for the measurements.
 
     **Returns:**
 
@@ -137,4 +139,6 @@ def paper_drag(units: str = "cgs") -> QuadraticDrag:
         return QuadraticDrag(_PAPER_DV, _PAPER_DW)
     if units == "cgs":
         return QuadraticDrag(jnp.asarray(_PAPER_DV) * 0.1, jnp.asarray(_PAPER_DW) * 1e-7)
-    raise ValueError(f"units must be 'si' or 'cgs', got {units!r}")
+    if units == "mixed":
+        return QuadraticDrag(_PAPER_DV, jnp.asarray(_PAPER_DW) * 1e-7)
+    raise ValueError(f"units must be 'si', 'cgs' or 'mixed', got {units!r}")
