@@ -73,7 +73,9 @@ class Solution(eqx.Module):
 
 
 def _default_dtmax(base) -> float:
-    freq = getattr(base, "freq_hz", None)
+    freq = getattr(base, "max_freq_hz", None)  # multi-frequency waveforms (rattlejax._waveforms)
+    if freq is None:
+        freq = getattr(base, "freq_hz", None)
     if freq is None:
         return float("inf")
     f = np.max(np.abs(np.asarray(freq, dtype=np.float64)))
@@ -81,6 +83,7 @@ def _default_dtmax(base) -> float:
 
 
 @eqx.filter_jit
+@eqx.debug.assert_max_traces(max_traces=None)  # counts traces; tests assert one per structure
 def _solve(model, y0, t0, t1, ts, rtol, atol, dtmax, solver, max_steps, adjoint):
     term = diffrax.ODETerm(vector_field)
     controller = diffrax.PIDController(rtol=rtol, atol=atol, dtmax=dtmax)

@@ -107,3 +107,20 @@ def test_solver_failure_is_an_error(paper1):
         rj.simulate(rj.Model(paper1), rj.upright_state(omega=(0, 0, -5.0)), 5.0, max_steps=10)
     sol = rj.simulate(rj.Model(paper1), rj.upright_state(), 5.0, max_steps=10, throw=False)
     assert sol.result != diffrax.RESULTS.successful
+
+
+def test_new_parameter_values_do_not_recompile(paper1):
+    """Bodies, frequencies, tolerances and horizons are arrays: one trace serves them all."""
+    import equinox as eqx
+
+    from rattlejax._simulate import _solve
+
+    def go(f, a1, t1, rtol):
+        body = rj.Rattleback.solid_ellipsoid(7e-4, (a1, 0.0104, 0.0099), 0.16)
+        rj.simulate(rj.Model(body, base=rj.Sinusoid(2.5, f)), rj.upright_state(), t1, n_save=3, rtol=rtol)
+
+    go(11.0, 0.047, 0.05, 1e-8)
+    n = eqx.debug.get_num_traces(_solve)
+    go(13.0, 0.045, 0.07, 1e-9)
+    go(27.5, 0.050, 0.06, 1e-7)
+    assert eqx.debug.get_num_traces(_solve) == n
