@@ -53,4 +53,20 @@ from ._linear import (
 from ._sweep import STATUS_MEANINGS as STATUS_MEANINGS, sweep as sweep
 # --- design exports (issue 5) ---
 # --- applications exports (issue 6) ---
+from ._waveforms import (
+    MultiTone as MultiTone,
+    PeriodicWave as PeriodicWave,
+    RandomVibration as RandomVibration,
+    RecordedAccel as RecordedAccel,
+    read_accel_csv as read_accel_csv,
+)
+from ._harvest import (
+    HarvestResult as HarvestResult,
+    OptimalLoad as OptimalLoad,
+    coil_load as coil_load,
+    harvest as harvest,
+    harvest_dataset as harvest_dataset,
+    harvested_power as harvested_power,
+    optimal_load as optimal_load,
+)
 # --- attitude/animation exports (issue 7) ---

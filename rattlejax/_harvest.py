@@ -1,0 +1,563 @@
+r"""A rattleback as a vibration-energy harvester: an electromagnetic load on its spin.
+
+A magnet in the body and a coil under the platform give a torque opposing spin about
+the vertical, $\tau = -c_e(\omega\cdot\hat u)\hat u$ (`SpinLoad`), which absorbs
+$c_e n^2$ with $n$ the spin rate. With a coil of internal resistance $R_c$ feeding a
+load $R_L$, $c_e = k^2/(R_L + R_c)$ for a motor constant $k$ and the load receives the
+fraction $R_L/(R_L + R_c)$ of it (`coil_load`).
+
+The works are integrated as three extra states beside $(\omega, \hat u)$, in units of
+the body's energy scale $E_0 = M g a_3$ so the solver's tolerances apply to them as to
+the rest: the work injected by the platform, the work absorbed by the load, and the
+work dissipated in total. Energy bookkeeping is then
+$W_{inj} = W_{load} + W_{other} + \Delta E$, closed to solver tolerance.
+"""
+
+from __future__ import annotations
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, ArrayLike, Float
+
+from ._body import Rattleback
+from ._dissipation import AbstractDissipation, Dissipations, SpinLoad
+from ._dynamics import Model, dissipated_power, energy, injected_power, spin_rate, vector_field
+from ._excitation import AbstractExcitation, Sinusoid
+from ._simulate import upright_state
+from ._validate import check_body, check_finite, check_state
+
+
+def _energy_scale(body):
+    return body.mass * 9.81 * body.semi_axes[2]
+
+
+def _harvest_field(t, z, args):
+    model, load, e0 = args
+    y = z[:6]
+    dy = vector_field(t, y, model)
+    n = spin_rate(y)
+    p_inj = injected_power(t, y, model)
+    p_diss = -dissipated_power(y, model)  # >= 0 for passive dissipation
+    p_load = load * n**2
+    return jnp.concatenate([dy, jnp.stack([p_inj, p_load, p_diss]) / e0])
+
+
+class HarvestResult(eqx.Module):
+    r"""Outcome of one (or a batch of) harvesting runs; every field has the batch shape.
+
+    **Fields:**
+
+    - `power`: mean electrical power delivered to the load over the window,
+        $\phi\,c_e\langle n^2\rangle$ (W), NaN on a failed lane.
+    - `absorbed_power`: mean power the electromagnetic load absorbs, $c_e\langle n^2\rangle$ (W).
+    - `injected_power`: mean power the platform injects over the window (W).
+    - `dissipated_power`: mean power dissipated by everything (load included) (W).
+    - `efficiency`: `power / injected_power` over the window.
+    - `mean_spin`: RMS spin rate $\sqrt{\langle n^2\rangle}$ over the window (rad/s).
+    - `final_spin`: spin rate at $t_1$ (rad/s).
+    - `work_injected`, `work_load`, `work_dissipated`, `energy_change`: over $[0, t_1]$ (J).
+    - `bookkeeping_residual`: $W_{inj} - W_{diss} - \Delta E$ over $[0, t_1]$ (J).
+    - `ok`: the solve succeeded and stayed finite.
+    - `num_steps`: solver steps taken.
+    """
+
+    power: Array
+    absorbed_power: Array
+    injected_power: Array
+    dissipated_power: Array
+    efficiency: Array
+    mean_spin: Array
+    final_spin: Array
+    work_injected: Array
+    work_load: Array
+    work_dissipated: Array
+    energy_change: Array
+    bookkeeping_residual: Array
+    ok: Array
+    num_steps: Array
+
+
+def _run_one(body, base, drag, load, load_fraction, y0, t1, t_avg, rtol, atol, dtmax, max_steps):
+    """One harvesting run; pure and traceable (vmap it)."""
+    spin = SpinLoad(load)
+    diss = spin if drag is None else Dissipations((drag, spin))
+    model = Model(body, base, diss)
+    e0 = _energy_scale(body)
+    z0 = jnp.concatenate([y0, jnp.zeros(3)])
+    ts = jnp.stack([t1 - t_avg, t1])
+    sol = diffrax.diffeqsolve(
+        diffrax.ODETerm(_harvest_field),
+        diffrax.Dopri8(),
+        0.0,
+        t1,
+        None,
+        z0,
+        args=(model, load, e0),
+        saveat=diffrax.SaveAt(ts=ts),
+        stepsize_controller=diffrax.PIDController(rtol=rtol, atol=atol, dtmax=dtmax),
+        max_steps=max_steps,
+        throw=False,
+    )
+    za, zb = sol.ys[0], sol.ys[1]
+    ok = (sol.result == diffrax.RESULTS.successful) & jnp.all(jnp.isfinite(sol.ys))
+    w_win = (zb[6:] - za[6:]) * e0 / t_avg  # mean powers over the window
+    p_abs = w_win[1]
+    p_el = load_fraction * p_abs
+    nan = jnp.nan
+    mean_n2 = jnp.where(load > 0, p_abs / jnp.where(load > 0, load, 1.0), nan)
+    dE = energy(zb[:6], model) - energy(y0, model)
+    w_tot = zb[6:] * e0
+    resid = w_tot[0] - w_tot[2] - dE
+
+    def mark(x):
+        return jnp.where(ok, x, nan)
+
+    return HarvestResult(
+        power=mark(p_el),
+        absorbed_power=mark(p_abs),
+        injected_power=mark(w_win[0]),
+        dissipated_power=mark(w_win[2]),
+        efficiency=mark(p_el / w_win[0]),
+        mean_spin=mark(jnp.sqrt(mean_n2)),
+        final_spin=mark(spin_rate(zb[:6])),
+        work_injected=mark(w_tot[0]),
+        work_load=mark(w_tot[1]),
+        work_dissipated=mark(w_tot[2]),
+        energy_change=mark(dE),
+        bookkeeping_residual=mark(resid),
+        ok=ok,
+        num_steps=sol.stats["num_steps"],
+    )
+
+
+@eqx.filter_jit
+def _run_batch(body, base, drag, load, load_fraction, y0, t1, t_avg, rtol, atol, dtmax, max_steps):
+    # lanes: base, load, load_fraction, dtmax carry a leading axis; the rest is shared.
+    def one(b, c, phi, dt):
+        return _run_one(body, b, drag, c, phi, y0, t1, t_avg, rtol, atol, dt, max_steps)
+
+    return jax.vmap(one)(base, load, load_fraction, dtmax)
+
+
+def _is_traced(*xs):
+    return any(isinstance(leaf, jax.core.Tracer) for x in xs for leaf in jax.tree_util.tree_leaves(x))
+
+
+def _check_times(t1, t_avg):
+    t1n, tan = np.asarray(t1, dtype=np.float64), np.asarray(t_avg, dtype=np.float64)
+    if t1n.ndim or tan.ndim:
+        raise ValueError("t1 and t_avg must be scalars (s)")
+    if not (np.isfinite(t1n) and t1n > 0):
+        raise ValueError(f"t1 must be > 0 s, got {t1!r}")
+    if not (np.isfinite(tan) and 0 < tan <= t1n):
+        raise ValueError(f"t_avg must satisfy 0 < t_avg <= t1 = {float(t1n)} s, got {t_avg!r}")
+
+
+def _check_load(load, load_fraction):
+    check_finite("load", load)
+    ln = np.asarray(load, dtype=np.float64)
+    if np.any(ln < 0):
+        raise ValueError(f"load (c_e) must be >= 0 N m s, got {ln[ln < 0].ravel()[0]!r}")
+    fr = np.asarray(load_fraction, dtype=np.float64)
+    if not np.all(np.isfinite(fr) & (fr >= 0) & (fr <= 1)):
+        raise ValueError(f"load_fraction must lie in [0, 1], got {load_fraction!r}")
+
+
+def harvest(
+    body: Rattleback,
+    base: AbstractExcitation,
+    *,
+    load: Float[ArrayLike, "*batch"],
+    t1: float,
+    t_avg: float,
+    load_fraction: Float[ArrayLike, "*batch"] = 1.0,
+    drag: AbstractDissipation | None = None,
+    y0: Float[ArrayLike, "6"] | None = None,
+    rtol: float = 1e-8,
+    atol: float = 1e-10,
+    dtmax: float | None = None,
+    max_steps: int = 200_000,
+    batched_base: bool = False,
+) -> HarvestResult:
+    r"""Run a harvester: the body on `base`, with load $c_e$, and its energy budget.
+
+    **Arguments:**
+
+    - `body`: a single `Rattleback`.
+    - `base`: the platform excitation (any `AbstractExcitation`). With
+        `batched_base=True` its leaves carry a leading batch axis matching `load`.
+    - `load`: load coefficient(s) $c_e$ (N m s, >= 0); an array gives a batch.
+    - `t1`: run length (s); the run starts from `y0` at t = 0.
+    - `t_avg`: averaging window (s), the means are over $[t_1 - t_{avg}, t_1]$.
+    - `load_fraction`: fraction $R_L/(R_L+R_c)$ of the absorbed power that reaches the
+        electrical load (in [0, 1], default 1).
+    - `drag`: other dissipation (e.g. `paper_drag()`), default none (conservative body).
+    - `y0`: initial state, default `upright_state()` (the paper's).
+    - `rtol`, `atol`: solver tolerances (Dopri8 + PID). The works are integrated in
+        units of $M g a_3$, so `atol` is relative to that energy scale for them.
+    - `dtmax`: largest step (s); default a tenth of the shortest period of `base`
+        (`max_freq_hz` or `freq_hz`), per lane.
+    - `max_steps`: step limit per lane.
+    - `batched_base`: whether `base` carries a batch axis.
+
+    **Returns:**
+
+    A `HarvestResult` whose fields have the broadcast shape of `load` and
+    `load_fraction` (and of the base batch). Failed lanes have `ok = False` and NaN values.
+
+    **Raises:**
+
+    `ValueError` for a negative load, `load_fraction` outside [0, 1], bad times, a bad
+    body or state, a base acceleration reaching g.
+    """
+    if y0 is None:
+        y0 = upright_state()
+    traced = _is_traced(body, base, load, load_fraction, y0, t1, t_avg)
+    if not traced:
+        check_body(body)
+        check_state(y0)
+        _check_times(t1, t_avg)
+        _check_load(load, load_fraction)
+        if not (isinstance(max_steps, int) and max_steps > 0):
+            raise ValueError(f"max_steps must be a positive int, got {max_steps!r}")
+        peak = np.asarray(base.peak_accel())
+        if np.any(~(peak < 9.81)):
+            raise ValueError(
+                f"base acceleration peak must be below g (9.81 m/s^2), otherwise the body leaves the platform; got {peak.max()!r} m/s^2"
+            )
+    load = jnp.asarray(load, jnp.float64)
+    load_fraction = jnp.asarray(load_fraction, jnp.float64)
+    if batched_base:
+        nb = jax.tree_util.tree_leaves(base)[0].shape[0]
+        shape = jnp.broadcast_shapes(load.shape, load_fraction.shape, (nb,))
+        if len(shape) != 1:
+            raise ValueError(f"with batched_base, load and load_fraction must be scalars or shape ({nb},)")
+        bases = base
+    else:
+        shape = jnp.broadcast_shapes(load.shape, load_fraction.shape)
+    n = int(np.prod(shape)) if shape else 1
+    if not batched_base:
+        bases = jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, (n,) + jnp.shape(x)), base)
+    if dtmax is None:
+        f = getattr(bases, "max_freq_hz", None)
+        if f is None:
+            f = getattr(bases, "freq_hz", None)
+        if f is None:
+            dt = jnp.full((n,), jnp.inf)
+        else:
+            f = jnp.abs(jnp.asarray(f)).reshape(n, -1).max(axis=1)
+            dt = jnp.where(f > 0, 0.1 / jnp.where(f > 0, f, 1.0), jnp.inf)
+    else:
+        dt = jnp.full((n,), dtmax, dtype=jnp.float64)
+    out = _run_batch(
+        body,
+        bases,
+        drag,
+        jnp.broadcast_to(load, shape).reshape(n),
+        jnp.broadcast_to(load_fraction, shape).reshape(n),
+        jnp.asarray(y0, jnp.float64),
+        jnp.asarray(t1, jnp.float64),
+        jnp.asarray(t_avg, jnp.float64),
+        jnp.asarray(rtol, jnp.float64),
+        jnp.asarray(atol, jnp.float64),
+        dt,
+        max_steps,
+    )
+    return jax.tree_util.tree_map(lambda x: x.reshape(shape), out)
+
+
+def harvested_power(
+    body: Rattleback,
+    freq_hz: Float[ArrayLike, "*batch"],
+    *,
+    accel_amplitude: Float[ArrayLike, "*batch"],
+    load: Float[ArrayLike, "*batch"],
+    t1: float,
+    t_avg: float,
+    load_fraction: Float[ArrayLike, "*batch"] = 1.0,
+    drag: AbstractDissipation | None = None,
+    rtol: float = 1e-8,
+    atol: float = 1e-10,
+    max_steps: int = 200_000,
+) -> Float[Array, "*batch"]:
+    r"""Mean electrical power of a rattleback harvester on a sinusoidally vibrating platform (W).
+
+    $P = \phi\,\frac{1}{t_{avg}}\int_{t_1 - t_{avg}}^{t_1} c_e\,n(t)^2\,dt$, from the
+    paper's initial condition (`upright_state()`) at t = 0, with the platform
+    acceleration $A\cos(2\pi f t)$ and the load torque $-c_e(\omega\cdot\hat u)\hat u$.
+
+    Broadcasts over `freq_hz`, `accel_amplitude`, `load` and `load_fraction` (one
+    compiled, vmapped solve for the whole batch), and can itself be used under
+    `jax.vmap` / `jax.jit` (validation is skipped for traced inputs).
+
+    **Arguments:**
+
+    - `body`: a single `Rattleback`.
+    - `freq_hz`: base frequency $f$ (Hz, > 0).
+    - `accel_amplitude`: base acceleration amplitude $A$ (m/s^2, $|A| < g$).
+    - `load`: load coefficient $c_e$ (N m s, >= 0).
+    - `t1`: run length (s).
+    - `t_avg`: averaging window (s), $0 < t_{avg} \le t_1$.
+    - `load_fraction`: $\phi = R_L/(R_L+R_c)$, in [0, 1] (default 1).
+    - `drag`: other dissipation, default none.
+    - `rtol`, `atol`, `max_steps`: solver settings.
+
+    **Returns:**
+
+    Mean power (W), broadcast shape; NaN on a failed lane.
+
+    **Raises:**
+
+    `ValueError` for a non-positive frequency, negative load, bad window, or an
+    amplitude reaching g.
+    """
+    if not _is_traced(freq_hz, accel_amplitude):
+        fz = np.asarray(freq_hz, dtype=np.float64)
+        if not np.all(np.isfinite(fz) & (fz > 0)):
+            raise ValueError(f"freq_hz must be > 0 Hz, got {fz[~(np.isfinite(fz) & (fz > 0))].ravel()[0]!r}")
+        check_finite("accel_amplitude", accel_amplitude)
+    freq = jnp.asarray(freq_hz, jnp.float64)
+    amp = jnp.asarray(accel_amplitude, jnp.float64)
+    load = jnp.asarray(load, jnp.float64)
+    phi = jnp.asarray(load_fraction, jnp.float64)
+    shape = jnp.broadcast_shapes(freq.shape, amp.shape, load.shape, phi.shape)
+    n = int(np.prod(shape)) if shape else 1
+    base = Sinusoid(jnp.broadcast_to(amp, shape).reshape(n), jnp.broadcast_to(freq, shape).reshape(n))
+    res = harvest(
+        body,
+        base,
+        load=jnp.broadcast_to(load, shape).reshape(n),
+        load_fraction=jnp.broadcast_to(phi, shape).reshape(n),
+        t1=t1,
+        t_avg=t_avg,
+        drag=drag,
+        rtol=rtol,
+        atol=atol,
+        max_steps=max_steps,
+        batched_base=True,
+    )
+    return res.power.reshape(shape)
+
+
+def coil_load(motor_constant: float, r_load: ArrayLike, r_coil: float) -> tuple[Array, Array]:
+    r"""Load coefficient and load fraction of a coil harvester.
+
+    With EMF $k n$ ($k$ the motor constant, V s/rad = N m/A), coil resistance $R_c$ and
+    load $R_L$: current $i = k n/(R_L+R_c)$, torque $k i$, so $c_e = k^2/(R_L+R_c)$ and
+    the load receives $i^2 R_L = \phi\,c_e n^2$ with $\phi = R_L/(R_L+R_c)$.
+
+    **Arguments:**
+
+    - `motor_constant`: $k$ (N m/A, > 0).
+    - `r_load`: $R_L$ (ohm, >= 0).
+    - `r_coil`: $R_c$ (ohm, >= 0), with $R_L + R_c > 0$.
+
+    **Returns:**
+
+    `(c_e, load_fraction)`.
+
+    **Raises:**
+
+    `ValueError` for a non-positive motor constant or negative resistances.
+    """
+    k = float(motor_constant)
+    rl = np.asarray(r_load, dtype=np.float64)
+    rc = float(r_coil)
+    if not (np.isfinite(k) and k > 0):
+        raise ValueError(f"motor_constant must be > 0 N m/A, got {motor_constant!r}")
+    if np.any(rl < 0) or rc < 0 or np.any(rl + rc <= 0):
+        raise ValueError(f"r_load and r_coil must be >= 0 ohm with r_load + r_coil > 0, got {r_load!r}, {r_coil!r}")
+    return jnp.asarray(k**2 / (rl + rc)), jnp.asarray(rl / (rl + rc))
+
+
+class OptimalLoad(eqx.Module):
+    """Result of `optimal_load`.
+
+    **Fields:**
+
+    - `load`: the best load coefficient $c_e$ found (N m s).
+    - `power`: mean power at it (W).
+    - `loads`, `powers`: every load tried and its power (W; NaN for a failed lane),
+        sorted by load.
+    """
+
+    load: float
+    power: float
+    loads: np.ndarray
+    powers: np.ndarray
+
+
+def optimal_load(
+    body: Rattleback,
+    freq_hz: float,
+    *,
+    accel_amplitude: float,
+    t1: float,
+    t_avg: float,
+    bounds: tuple[float, float] = (1e-10, 1e-6),
+    n_grid: int = 13,
+    n_refine: int = 2,
+    load_fraction: float = 1.0,
+    drag: AbstractDissipation | None = None,
+    rtol: float = 1e-8,
+    atol: float = 1e-10,
+) -> OptimalLoad:
+    r"""Load $c_e$ maximising the mean harvested power at one base frequency and amplitude.
+
+    A batched search on a log grid: `n_grid` loads log-spaced in `bounds`, then
+    `n_refine` times a new grid of `n_grid` loads between the neighbours of the best
+    one. Every load of a round runs in one vmapped solve. The power curve of a
+    rattleback is not smooth in $c_e$ (the spin bursts and decays, see
+    docs/applications.md), so a grid search is used, not a gradient method.
+
+    **Arguments:**
+
+    - `body`, `freq_hz` (Hz), `accel_amplitude` (m/s^2), `t1`, `t_avg` (s),
+        `load_fraction`, `drag`, `rtol`, `atol`: as in `harvested_power`.
+    - `bounds`: `(lo, hi)` search bracket for $c_e$ (N m s), 0 < lo < hi.
+    - `n_grid`: loads per round (>= 3).
+    - `n_refine`: refinement rounds (>= 0).
+
+    **Returns:**
+
+    An `OptimalLoad`.
+
+    **Raises:**
+
+    `ValueError` for a bad bracket, grid size, or any input `harvested_power` refuses,
+    and `RuntimeError` when every lane of the first round failed.
+    """
+    lo, hi = (float(x) for x in bounds)
+    if not (0 < lo < hi and np.isfinite(hi)):
+        raise ValueError(f"bounds must satisfy 0 < lo < hi (N m s), got {bounds!r}")
+    if not (isinstance(n_grid, int) and n_grid >= 3):
+        raise ValueError(f"n_grid must be an int >= 3, got {n_grid!r}")
+    if not (isinstance(n_refine, int) and n_refine >= 0):
+        raise ValueError(f"n_refine must be an int >= 0, got {n_refine!r}")
+    loads_all, powers_all = [], []
+    grid = np.geomspace(lo, hi, n_grid)
+    for r in range(n_refine + 1):
+        p = np.asarray(
+            harvested_power(
+                body, freq_hz, accel_amplitude=accel_amplitude, load=grid, t1=t1, t_avg=t_avg,
+                load_fraction=load_fraction, drag=drag, rtol=rtol, atol=atol,
+            )
+        )
+        loads_all.append(grid)
+        powers_all.append(p)
+        if r == 0 and not np.any(np.isfinite(p)):
+            raise RuntimeError("every lane of the load search failed; try a smaller t1 or looser rtol")
+        L = np.concatenate(loads_all)
+        P = np.concatenate(powers_all)
+        k = int(np.nanargmax(P))
+        order = np.argsort(L)
+        Ls = L[order]
+        j = int(np.searchsorted(Ls, L[k]))
+        a = Ls[max(j - 1, 0)]
+        b = Ls[min(j + 1, Ls.size - 1)]
+        grid = np.geomspace(a, b, n_grid + 2)[1:-1]
+    L = np.concatenate(loads_all)
+    P = np.concatenate(powers_all)
+    order = np.argsort(L)
+    k = int(np.nanargmax(P))
+    return OptimalLoad(float(L[k]), float(P[k]), L[order], P[order])
+
+
+def harvest_dataset(
+    body: Rattleback,
+    freq_hz: ArrayLike,
+    accel_amplitude: ArrayLike,
+    load: ArrayLike,
+    *,
+    t1: float,
+    t_avg: float,
+    load_fraction: float = 1.0,
+    drag: AbstractDissipation | None = None,
+    rtol: float = 1e-8,
+    atol: float = 1e-10,
+    chunk: int = 64,
+    progress: bool = False,
+):
+    """Harvester outcomes over the grid frequency x amplitude x load, as an `xarray.Dataset`.
+
+    Runs every grid point (in vmapped chunks of `chunk` lanes, sorted by frequency so
+    lanes of a chunk cost alike) and returns all `HarvestResult` fields as variables on
+    dims `(freq_hz, accel_amplitude, load)`. Failed lanes keep `ok = False` and NaN.
+    For a frequency x amplitude map give one load; for frequency x load, one amplitude.
+
+    **Arguments:**
+
+    - `body`: a single `Rattleback`.
+    - `freq_hz`: base frequencies (Hz), 1-D.
+    - `accel_amplitude`: base amplitudes (m/s^2), 1-D.
+    - `load`: load coefficients $c_e$ (N m s), 1-D.
+    - `t1`, `t_avg`, `load_fraction`, `drag`, `rtol`, `atol`: as in `harvest`.
+    - `chunk`: lanes per compiled solve (the last chunk is padded, so one compile).
+    - `progress`: show a tqdm bar.
+
+    **Returns:**
+
+    An `xarray.Dataset` with variables `power` (W), `absorbed_power`, `injected_power`,
+    `dissipated_power` (W), `efficiency`, `mean_spin`, `final_spin` (rad/s),
+    `bookkeeping_residual` (J), `ok`.
+
+    **Raises:**
+
+    `ValueError` for bad inputs (see `harvest`).
+    """
+    import xarray as xr
+
+    f = np.atleast_1d(np.asarray(freq_hz, dtype=np.float64))
+    A = np.atleast_1d(np.asarray(accel_amplitude, dtype=np.float64))
+    c = np.atleast_1d(np.asarray(load, dtype=np.float64))
+    for name, x in (("freq_hz", f), ("accel_amplitude", A), ("load", c)):
+        if x.ndim != 1 or x.size == 0:
+            raise ValueError(f"{name} must be a non-empty 1-D array")
+    if not np.all(np.isfinite(f) & (f > 0)):
+        raise ValueError("freq_hz must be > 0 Hz")
+    if not (isinstance(chunk, int) and chunk >= 1):
+        raise ValueError(f"chunk must be an int >= 1, got {chunk!r}")
+    _check_load(c, load_fraction)
+    _check_times(t1, t_avg)
+    if np.any(~(np.abs(A) < 9.81)):
+        raise ValueError(f"accel_amplitude must be below g (9.81 m/s^2), got {A[~(np.abs(A) < 9.81)][0]!r}")
+    F, AA, C = np.meshgrid(f, A, c, indexing="ij")
+    ff, aa, cc = F.ravel(), AA.ravel(), C.ravel()
+    order = np.argsort(ff, kind="stable")
+    fields = [k for k in HarvestResult.__dataclass_fields__]
+    out = {k: np.full(ff.size, np.nan) for k in fields}
+    out["ok"] = np.zeros(ff.size, bool)
+    starts = range(0, ff.size, chunk)
+    if progress:
+        from tqdm.auto import tqdm
+
+        starts = tqdm(starts, desc="harvest", unit="chunk")
+    for s in starts:
+        idx = order[s : s + chunk]
+        pad = np.concatenate([idx, np.full(chunk - idx.size, idx[-1])])
+        base = Sinusoid(jnp.asarray(aa[pad]), jnp.asarray(ff[pad]))
+        res = harvest(body, base, load=cc[pad], t1=t1, t_avg=t_avg, load_fraction=load_fraction, drag=drag,
+                      rtol=rtol, atol=atol, batched_base=True)
+        for k in fields:
+            out[k][idx] = np.asarray(getattr(res, k))[: idx.size]
+    dims = ("freq_hz", "accel_amplitude", "load")
+    ds = xr.Dataset(
+        {k: (dims, v.reshape(F.shape)) for k, v in out.items()},
+        coords={"freq_hz": f, "accel_amplitude": A, "load": c},
+        attrs={
+            "t1_s": float(t1), "t_avg_s": float(t_avg), "load_fraction": float(load_fraction),
+            "body_mass_kg": float(body.mass), "initial_condition": "upright_state() (paper)",
+        },
+    )
+    units = {"power": "W", "absorbed_power": "W", "injected_power": "W", "dissipated_power": "W",
+             "mean_spin": "rad/s", "final_spin": "rad/s", "work_injected": "J", "work_load": "J",
+             "work_dissipated": "J", "energy_change": "J", "bookkeeping_residual": "J", "efficiency": "1"}
+    for k, u in units.items():
+        ds[k].attrs["units"] = u
+    ds["freq_hz"].attrs["units"] = "Hz"
+    ds["accel_amplitude"].attrs["units"] = "m/s^2"
+    ds["load"].attrs["units"] = "N m s"
+    return ds
