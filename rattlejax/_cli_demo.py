@@ -13,7 +13,7 @@ def resonance_scan(body, freqs_hz, accel=3.0, t1=10.0):
     import rattlejax as rj
 
     if hasattr(rj, "sweep"):
-        ds = rj.sweep(body, np.asarray(freqs_hz), accel_amplitude=accel, t1=t1, quiet=True)
+        ds = rj.sweep(body, np.asarray(freqs_hz), accel_amplitude=accel, t1=t1, progress=False)
         return np.asarray(ds["spin"].values)
     spins = []
     for f in freqs_hz:
