@@ -6,10 +6,10 @@ $c_e n^2$ with $n$ the spin rate. With a coil of internal resistance $R_c$ feedi
 load $R_L$, $c_e = k^2/(R_L + R_c)$ for a motor constant $k$ and the load receives the
 fraction $R_L/(R_L + R_c)$ of it (`coil_load`).
 
-The works are integrated as three extra states beside $(\omega, \hat u)$, in units of
-the body's energy scale $E_0 = M g a_3$ so the solver's tolerances apply to them as to
-the rest: the work injected by the platform, the work absorbed by the load, and the
-work dissipated in total. Energy bookkeeping is then
+Three extra states are integrated beside $(\omega, \hat u)$: the work injected by the
+platform and the work dissipated in total (`dissipated_power`, load included), both in
+units of the body's energy scale $E_0 = M g a_3$ so the solver's tolerances apply to
+them as to the rest, and $\int n^2 dt$, from which the load's work is $c_e\int n^2 dt$. Energy bookkeeping is then
 $W_{inj} = W_{load} + W_{other} + \Delta E$, closed to solver tolerance.
 """
 
@@ -41,8 +41,7 @@ def _harvest_field(t, z, args):
     n = spin_rate(y)
     p_inj = injected_power(t, y, model)
     p_diss = -dissipated_power(y, model)  # >= 0 for passive dissipation
-    p_load = load * n**2
-    return jnp.concatenate([dy, jnp.stack([p_inj, p_load, p_diss]) / e0])
+    return jnp.concatenate([dy, jnp.stack([p_inj / e0, n**2, p_diss / e0])])
 
 
 class HarvestResult(eqx.Module):
@@ -103,13 +102,14 @@ def _run_one(body, base, drag, load, load_fraction, y0, t1, t_avg, rtol, atol, d
     )
     za, zb = sol.ys[0], sol.ys[1]
     ok = (sol.result == diffrax.RESULTS.successful) & jnp.all(jnp.isfinite(sol.ys))
-    w_win = (zb[6:] - za[6:]) * e0 / t_avg  # mean powers over the window
+    scale = jnp.stack([e0, load, e0])  # extra states: W_inj/e0, int n^2 dt, W_diss/e0
+    w_win = (zb[6:] - za[6:]) * scale / t_avg  # mean powers over the window
+    mean_n2 = (zb[7] - za[7]) / t_avg
     p_abs = w_win[1]
     p_el = load_fraction * p_abs
     nan = jnp.nan
-    mean_n2 = jnp.where(load > 0, p_abs / jnp.where(load > 0, load, 1.0), nan)
     dE = energy(zb[:6], model) - energy(y0, model)
-    w_tot = zb[6:] * e0
+    w_tot = zb[6:] * scale
     resid = w_tot[0] - w_tot[2] - dE
 
     def mark(x):
@@ -235,7 +235,8 @@ def harvest(
         shape = jnp.broadcast_shapes(load.shape, load_fraction.shape, (nb,))
         if len(shape) != 1:
             raise ValueError(f"with batched_base, load and load_fraction must be scalars or shape ({nb},)")
-        bases = base
+        # scalar leaves (e.g. a Sinusoid's default phase) are shared by every lane
+        bases = jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, (nb,)) if jnp.ndim(x) == 0 else x, base)
     else:
         shape = jnp.broadcast_shapes(load.shape, load_fraction.shape)
     n = int(np.prod(shape)) if shape else 1
