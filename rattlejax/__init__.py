@@ -70,3 +70,14 @@ from ._harvest import (
     optimal_load as optimal_load,
 )
 # --- attitude/animation exports (issue 7) ---
+from ._attitude import (
+    AttitudeSolution as AttitudeSolution,
+    attitude_state as attitude_state,
+    attitude_vector_field as attitude_vector_field,
+    bounding_radius as bounding_radius,
+    footprint_radius as footprint_radius,
+    ground_track_report as ground_track_report,
+    heading_angle as heading_angle,
+    simulate_attitude as simulate_attitude,
+)
+from ._animate import animate as animate, film_strip as film_strip, frame_times as frame_times
