@@ -69,6 +69,18 @@ from ._harvest import (
     harvested_power as harvested_power,
     optimal_load as optimal_load,
 )
+from ._sensor import (
+    FrequencyEstimate as FrequencyEstimate,
+    SensorArray as SensorArray,
+    array_response as array_response,
+    calibrate_bias as calibrate_bias,
+    characterise_sensor as characterise_sensor,
+    design_sensor_array as design_sensor_array,
+    estimate_frequency as estimate_frequency,
+    read_sensor_array as read_sensor_array,
+    scaled_body as scaled_body,
+    sensor_array_from_bodies as sensor_array_from_bodies,
+)
 # --- attitude/animation exports (issue 7) ---
 from ._attitude import (
     AttitudeSolution as AttitudeSolution,

@@ -1,0 +1,416 @@
+r"""A vibration-frequency sensor: a bank of rattlebacks tuned over a band.
+
+Each rattleback of the bank spins up fastest when the base frequency is near its own
+spin resonance $2 f_{coupled}$ (`predicted_resonance_hz`, paper eq. resonant). All are
+shaken by the same base; from which of them spin, and how fast, at a read-out time the
+base frequency is estimated.
+
+Bank design (without the inverse-design tool): geometrically similar copies of a
+reference body (same density, same $\delta$). For a body scaled by $s$, every length
+goes as $s$ and every time as $\sqrt{s}$ (the only time scale is $\sqrt{L/g}$), so its
+resonance goes as $s^{-1/2}$: $s_k = (f_{ref}/f_k)^2$. The scaling law is checked
+against `predicted_resonance_hz` in the tests. Spin rates scale like frequencies, so
+the estimator compares the dimensionless spins $n_k/f_k$.
+"""
+
+from __future__ import annotations
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, ArrayLike, Float
+
+from ._body import Rattleback
+from ._dissipation import AbstractDissipation
+from ._dynamics import Model, spin_rate, vector_field
+from ._excitation import AbstractExcitation, Sinusoid
+from ._linear import predicted_resonance_hz
+from ._presets import PRESETS
+from ._simulate import upright_state
+from ._validate import check_body
+
+
+class SensorArray(eqx.Module):
+    """A bank of K rattlebacks, sorted by resonance.
+
+    **Fields:**
+
+    - `bodies`: a batched `Rattleback` (leading axis K).
+    - `resonances_hz`: predicted spin resonance of each (Hz), increasing, shape (K,).
+    """
+
+    bodies: Rattleback
+    resonances_hz: Float[Array, " K"]
+
+    @property
+    def size(self) -> int:
+        return int(self.resonances_hz.shape[0])
+
+    def body(self, k: int) -> Rattleback:
+        """The k-th body as a single `Rattleback`."""
+        return jax.tree_util.tree_map(lambda x: x[k], self.bodies)
+
+
+def _check_k(K):
+    if not (isinstance(K, (int, np.integer)) and not isinstance(K, bool) and K >= 1):
+        raise ValueError(f"K (number of rattlebacks) must be an int >= 1, got {K!r}")
+
+
+def scaled_body(body: Rattleback, scale: float) -> Rattleback:
+    """A geometrically similar copy: lengths x `scale`, mass x `scale`^3, inertia x `scale`^5, same delta."""
+    s = float(scale)
+    if not (np.isfinite(s) and s > 0):
+        raise ValueError(f"scale must be > 0, got {scale!r}")
+    return Rattleback(body.mass * s**3, body.semi_axes * s, body.principal_inertia * s**5, body.delta, body.com_offset * s)
+
+
+def design_array(
+    f_lo: float, f_hi: float, K: int, *, reference: Rattleback | None = None, g: float = 9.81
+) -> SensorArray:
+    r"""A bank of K scaled copies of `reference` with resonances log-spaced over [f_lo, f_hi] Hz.
+
+    The resonances are $f_k = f_{lo}(f_{hi}/f_{lo})^{k/(K-1)}$ (for K = 1, the
+    geometric mean of the band), realised by scaling `reference` by
+    $s_k = (f_{ref}/f_k)^2$; the resonances stored are recomputed from the scaled bodies.
+
+    **Arguments:**
+
+    - `f_lo`, `f_hi`: band edges (Hz), 0 < f_lo <= f_hi (f_lo < f_hi when K > 1).
+    - `K`: number of rattlebacks (>= 1).
+    - `reference`: body to scale (default the `paper-I` preset, resonance 20.13 Hz).
+    - `g`: gravity (m/s^2).
+
+    **Returns:**
+
+    A `SensorArray`.
+
+    **Raises:**
+
+    `ValueError` for K < 1 or a bad band.
+    """
+    _check_k(K)
+    lo, hi = float(f_lo), float(f_hi)
+    if not (np.isfinite(lo) and np.isfinite(hi) and 0 < lo <= hi) or (K > 1 and lo == hi):
+        raise ValueError(f"band must satisfy 0 < f_lo < f_hi (Hz), got f_lo={f_lo!r}, f_hi={f_hi!r}")
+    ref = PRESETS["paper-I"] if reference is None else reference
+    check_body(ref)
+    f_ref = float(predicted_resonance_hz(ref, g))
+    targets = np.array([np.sqrt(lo * hi)]) if K == 1 else np.geomspace(lo, hi, K)
+    scales = (f_ref / targets) ** 2
+    bodies = [scaled_body(ref, s) for s in scales]
+    stacked = jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *bodies)
+    # the similarity law f ~ s^(-1/2) is exact (tests/test_sensor.py checks it against
+    # predicted_resonance_hz), so the scaled bodies' resonances need no new eigen-solve
+    return SensorArray(stacked, jnp.asarray(f_ref / np.sqrt(scales)))
+
+
+def from_bodies(bodies, *, g: float = 9.81) -> SensorArray:
+    """A `SensorArray` from a list of single `Rattleback`s (any designs), sorted by resonance.
+
+    **Raises:**
+
+    `ValueError` for an empty list or an invalid body.
+    """
+    bodies = list(bodies)
+    if len(bodies) < 1:
+        raise ValueError("K (number of rattlebacks) must be >= 1, got an empty list")
+    for b in bodies:
+        check_body(b)
+    f = np.array([float(predicted_resonance_hz(b, g)) for b in bodies])
+    if not np.all(np.isfinite(f)):
+        raise ValueError(f"every body needs a finite predicted resonance (stable upright rest), got {f.tolist()}")
+    order = np.argsort(f)
+    stacked = jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *[bodies[i] for i in order])
+    return SensorArray(stacked, jnp.asarray(f[order]))
+
+
+def _solve_lane(body, base, drag, y0, ts, rtol, atol, dtmax, max_steps):
+    model = Model(body, base, drag)
+    sol = diffrax.diffeqsolve(
+        diffrax.ODETerm(vector_field), diffrax.Dopri8(), 0.0, ts[-1], None, y0, args=model,
+        saveat=diffrax.SaveAt(ts=ts),
+        stepsize_controller=diffrax.PIDController(rtol=rtol, atol=atol, dtmax=dtmax),
+        max_steps=max_steps, throw=False,
+    )
+    ok = (sol.result == diffrax.RESULTS.successful) & jnp.all(jnp.isfinite(sol.ys))
+    n = jax.vmap(spin_rate)(sol.ys)
+    return jnp.where(ok, n, jnp.nan), ok
+
+
+@eqx.filter_jit
+def _solve_lanes(bodies, bases, drag, y0, ts, rtol, atol, dtmax, max_steps):
+    return jax.vmap(lambda b, e, d: _solve_lane(b, e, drag, y0, ts, rtol, atol, d, max_steps))(bodies, bases, dtmax)
+
+
+def _check_times(t_read):
+    t = np.atleast_1d(np.asarray(t_read, dtype=np.float64))
+    if t.ndim != 1 or not np.all(np.isfinite(t) & (t > 0)) or np.any(np.diff(t) < 0):
+        raise ValueError(f"t_read must be read-out time(s) > 0 s, non-decreasing, got {t_read!r}")
+    return t
+
+
+def array_response(
+    array: SensorArray,
+    freq_hz: ArrayLike,
+    *,
+    accel_amplitude: float,
+    t_read: ArrayLike,
+    drag: AbstractDissipation | None = None,
+    rtol: float = 1e-8,
+    atol: float = 1e-10,
+    max_steps: int = 200_000,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Spin of every rattleback of the bank under sinusoidal bases, at the read-out times.
+
+    One vmapped solve over all (frequency, body) lanes, from the paper's initial
+    condition, each body on its own platform moving as $A\\cos(2\\pi f t)$.
+
+    **Arguments:**
+
+    - `array`: a `SensorArray`.
+    - `freq_hz`: base frequencies (Hz), 1-D (or scalar).
+    - `accel_amplitude`: base acceleration amplitude (m/s^2, below g).
+    - `t_read`: read-out time(s) (s), increasing.
+    - `drag`: dissipation (default none, the conservative model).
+    - `rtol`, `atol`, `max_steps`: solver settings.
+
+    **Returns:**
+
+    `(spins, ok)`: spin rates (rad/s) of shape (n_freq, K, n_times), NaN on a failed
+    lane, and the (n_freq, K) success flags.
+
+    **Raises:**
+
+    `ValueError` for bad frequencies, amplitude or times.
+    """
+    f = np.atleast_1d(np.asarray(freq_hz, dtype=np.float64))
+    if f.ndim != 1 or not np.all(np.isfinite(f) & (f > 0)):
+        raise ValueError(f"freq_hz must be > 0 Hz, got {freq_hz!r}")
+    A = float(accel_amplitude)
+    if not (np.isfinite(A) and abs(A) < 9.81):
+        raise ValueError(f"accel_amplitude must be finite and below g (9.81 m/s^2), got {accel_amplitude!r}")
+    ts = _check_times(t_read)
+    K = array.size
+    nf = f.size
+    bodies = jax.tree_util.tree_map(lambda x: jnp.tile(x, (nf,) + (1,) * (x.ndim - 1)), array.bodies)
+    ff = np.repeat(f, K)
+    bases = Sinusoid(jnp.full(nf * K, A), jnp.asarray(ff), jnp.zeros(nf * K))
+    n, ok = _solve_lanes(
+        bodies, bases, drag, upright_state(), jnp.asarray(ts), jnp.asarray(rtol), jnp.asarray(atol),
+        jnp.asarray(0.1 / ff), max_steps,
+    )
+    return np.asarray(n).reshape(nf, K, ts.size), np.asarray(ok).reshape(nf, K)
+
+
+def read_array(
+    array: SensorArray,
+    base: AbstractExcitation,
+    *,
+    t_read: ArrayLike,
+    drag: AbstractDissipation | None = None,
+    dtmax: float | None = None,
+    rtol: float = 1e-8,
+    atol: float = 1e-10,
+    max_steps: int = 200_000,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Spin of every rattleback of the bank under one base excitation (any waveform).
+
+    **Arguments:**
+
+    - `array`: a `SensorArray`; `base`: any `AbstractExcitation` (peak below g).
+    - `t_read`: read-out time(s) (s).
+    - `dtmax`: largest step (s), default a tenth of the base's shortest period.
+    - others as in `array_response`.
+
+    **Returns:**
+
+    `(spins, ok)` of shapes (K, n_times) and (K,).
+    """
+    ts = _check_times(t_read)
+    peak = float(np.max(np.asarray(base.peak_accel())))
+    if not peak < 9.81:
+        raise ValueError(f"base acceleration peak must be below g (9.81 m/s^2), got {peak!r}")
+    if dtmax is None:
+        fm = getattr(base, "max_freq_hz", None)
+        fm = getattr(base, "freq_hz", None) if fm is None else fm
+        dtmax = np.inf if fm is None else 0.1 / float(np.max(np.asarray(fm)))
+    K = array.size
+    bases = jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, (K,) + jnp.shape(x)), base)
+    n, ok = _solve_lanes(
+        array.bodies, bases, drag, upright_state(), jnp.asarray(ts), jnp.asarray(rtol), jnp.asarray(atol),
+        jnp.full(K, dtmax), max_steps,
+    )
+    return np.asarray(n), np.asarray(ok)
+
+
+class FrequencyEstimate(eqx.Module):
+    """The bank's estimate of the base frequency.
+
+    **Fields:**
+
+    - `freq_hz`: estimated base frequency (Hz); NaN when nothing was detected.
+    - `detected`: whether any rattleback spun faster than the threshold.
+    - `index`: index of the rattleback with the largest normalised spin.
+    - `score`: normalised spins $|n_k|/f_k$ (rad/s per Hz), shape (K,).
+    """
+
+    freq_hz: float
+    detected: bool
+    index: int
+    score: np.ndarray
+
+
+def estimate_frequency(
+    array: SensorArray, spins: ArrayLike, *, threshold: float = 1.0, bias: float = 1.0
+) -> FrequencyEstimate:
+    r"""Estimate the base frequency from the bank's spin rates at one read-out time.
+
+    The score of body k is $|n_k|/f_k$ (spin scales like frequency for similar
+    bodies). The estimate is the resonance of the best-scoring body, refined by a
+    parabola through $\log$ score against $\log f_k$ at it and its two neighbours
+    (kept inside the neighbours' resonances). A body "detects" when $|n_k|$ exceeds
+    `threshold` rad/s; with no detection the estimate is NaN.
+
+    **Arguments:**
+
+    - `array`: the `SensorArray`.
+    - `spins`: spin rates (rad/s) of its K bodies, shape (K,).
+    - `threshold`: detection threshold on $|n|$ (rad/s, > 0).
+    - `bias`: ratio (frequency of fastest spin-up)/(predicted resonance) of the bank's
+        bodies, multiplied into the estimate; 1 trusts `predicted_resonance_hz`, and
+        `calibrate_bias` measures it (about 0.94 for paper-I at 3 m/s^2).
+
+    **Returns:**
+
+    A `FrequencyEstimate`.
+
+    **Raises:**
+
+    `ValueError` for a wrong shape or a non-positive threshold.
+    """
+    n = np.asarray(spins, dtype=np.float64)
+    f = np.asarray(array.resonances_hz)
+    if n.shape != f.shape:
+        raise ValueError(f"spins must have shape ({f.size},), one per rattleback, got {n.shape}")
+    if not (np.isfinite(threshold) and threshold > 0):
+        raise ValueError(f"threshold must be > 0 rad/s, got {threshold!r}")
+    score = np.abs(n) / f
+    if not np.any(np.isfinite(score)) or not np.nanmax(np.abs(n)) > threshold:
+        k = int(np.nanargmax(score)) if np.any(np.isfinite(score)) else 0
+        return FrequencyEstimate(float("nan"), False, k, score)
+    k = int(np.nanargmax(score))
+    est = f[k]
+    if 0 < k < f.size - 1 and np.all(score[k - 1 : k + 2] > 0):
+        x = np.log(f[k - 1 : k + 2])
+        y = np.log(score[k - 1 : k + 2])
+        c2, c1, _ = np.polyfit(x, y, 2)
+        if c2 < 0:
+            est = float(np.exp(np.clip(-c1 / (2 * c2), x[0], x[2])))
+    return FrequencyEstimate(float(est) * float(bias), True, k, score)
+
+
+def calibrate_bias(
+    array: SensorArray,
+    *,
+    accel_amplitude: float,
+    t_read: float,
+    n_scan: int = 25,
+    span: tuple[float, float] = (0.8, 1.1),
+    drag: AbstractDissipation | None = None,
+) -> float:
+    """Ratio of the base frequency of fastest spin-up to the predicted resonance, for the bank's middle body.
+
+    Scans the middle body over `span` x its resonance (one vmapped solve, `n_scan`
+    lanes), takes the frequency of largest |spin| at `t_read` refined by a parabola,
+    and divides by the resonance. For similar bodies the ratio is the same for every
+    body only at equal dimensionless read-out time; the middle body's is used.
+
+    **Returns:**
+
+    The ratio (dimensionless), to pass as `estimate_frequency(..., bias=...)`.
+    """
+    if not (isinstance(n_scan, int) and n_scan >= 3):
+        raise ValueError(f"n_scan must be an int >= 3, got {n_scan!r}")
+    k = array.size // 2
+    mid = SensorArray(jax.tree_util.tree_map(lambda x: x[k : k + 1], array.bodies), array.resonances_hz[k : k + 1])
+    f0 = float(array.resonances_hz[k])
+    fs = f0 * np.linspace(span[0], span[1], n_scan)
+    n, _ = array_response(mid, fs, accel_amplitude=accel_amplitude, t_read=[t_read], drag=drag)
+    y = np.abs(n[:, 0, 0])
+    j = int(np.clip(np.nanargmax(y), 1, n_scan - 2))
+    c2, c1, _ = np.polyfit(fs[j - 1 : j + 2], y[j - 1 : j + 2], 2)
+    fpk = -c1 / (2 * c2) if c2 < 0 else fs[j]
+    return float(np.clip(fpk, fs[j - 1], fs[j + 1]) / f0)
+
+
+def characterise(
+    f_lo: float,
+    f_hi: float,
+    K_values,
+    *,
+    accel_amplitudes,
+    t_read,
+    n_test: int = 12,
+    threshold: float = 1.0,
+    reference: Rattleback | None = None,
+    drag: AbstractDissipation | None = None,
+    rtol: float = 1e-8,
+    bias: float = 1.0,
+):
+    """Estimation error of designed banks over their band, vs K, amplitude and read-out time.
+
+    For each K a bank is designed over [f_lo, f_hi] (`design_array`), shaken at
+    `n_test` frequencies spread over the band (offset from the resonances), and
+    read at every `t_read`. `bias` is passed to `estimate_frequency`.
+
+    **Returns:**
+
+    An `xarray.Dataset` on dims `(K, accel_amplitude, t_read, test_freq_hz)` with
+    `estimate_hz`, `error_hz`, `rel_error` (|error|/f), `detected`, and per-(K)
+    `spacing` (relative resonance spacing $(f_{hi}/f_{lo})^{1/(K-1)} - 1$).
+    """
+    import xarray as xr
+
+    Ks = [int(k) for k in np.atleast_1d(K_values)]
+    for k in Ks:
+        _check_k(k)
+    amps = np.atleast_1d(np.asarray(accel_amplitudes, dtype=np.float64))
+    ts = _check_times(t_read)
+    # test frequencies: log-uniform, offset by half a cell so they fall between resonances
+    u = (np.arange(n_test) + 0.5) / n_test
+    ftest = f_lo * (f_hi / f_lo) ** u
+    shape = (len(Ks), amps.size, ts.size, n_test)
+    est = np.full(shape, np.nan)
+    det = np.zeros(shape, bool)
+    for i, K in enumerate(Ks):
+        arr = design_array(f_lo, f_hi, K, reference=reference)
+        for j, A in enumerate(amps):
+            n, _ = array_response(arr, ftest, accel_amplitude=A, t_read=ts, drag=drag, rtol=rtol)
+            for it in range(ts.size):
+                for q in range(n_test):
+                    e = estimate_frequency(arr, n[q, :, it], threshold=threshold, bias=bias)
+                    est[i, j, it, q] = e.freq_hz
+                    det[i, j, it, q] = e.detected
+    err = est - ftest
+    spacing = np.array([(f_hi / f_lo) ** (1 / (K - 1)) - 1 if K > 1 else np.inf for K in Ks])
+    dims = ("K", "accel_amplitude", "t_read", "test_freq_hz")
+    return xr.Dataset(
+        {
+            "estimate_hz": (dims, est),
+            "error_hz": (dims, err),
+            "rel_error": (dims, np.abs(err) / ftest),
+            "detected": (dims, det),
+            "spacing": (("K",), spacing),
+        },
+        coords={"K": Ks, "accel_amplitude": amps, "t_read": ts, "test_freq_hz": ftest},
+        attrs={"f_lo_hz": float(f_lo), "f_hi_hz": float(f_hi), "threshold_rad_s": float(threshold)},
+    )
+
+
+# Public names (rattlejax.<name>), clearer outside this module.
+design_sensor_array = design_array
+sensor_array_from_bodies = from_bodies
+read_sensor_array = read_array
+characterise_sensor = characterise
