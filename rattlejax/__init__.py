@@ -52,6 +52,16 @@ from ._linear import (
 # --- sweep exports (issue 4) ---
 from ._sweep import STATUS_MEANINGS as STATUS_MEANINGS, sweep as sweep
 # --- design exports (issue 5) ---
+from ._design import (
+    DesignConstraints as DesignConstraints,
+    DesignResult as DesignResult,
+    PeakDesign as PeakDesign,
+    Verification as Verification,
+    design_for_resonance as design_for_resonance,
+    peak_estimate as peak_estimate,
+    refine_simulated_peak as refine_simulated_peak,
+    verification_sweep as verification_sweep,
+)
 # --- applications exports (issue 6) ---
 from ._waveforms import (
     MultiTone as MultiTone,

@@ -1,0 +1,1104 @@
+r"""Inverse design: a rattleback whose spin resonance sits at a target frequency.
+
+Two stages.
+
+1. **Linear** (`design_for_resonance`): gradient descent with optax on the
+   differentiable `predicted_resonance_hz` ($2 f_{coupled}$, paper eq. resonant) over
+   the free parameters, multi-start and vmapped. Constraints hold *by construction*:
+   the optimiser moves an unconstrained vector $z$, and a sequential map
+   $z \mapsto$ parameters (`_decode`) sends every $z$ into the feasible set (boxes,
+   ratio bounds, stable upright rest, $\delta\in(0,\pi/4)$, consistent inertia).
+2. **Nonlinear** (`refine_simulated_peak`, or `stage="nonlinear"`): the simulated
+   spin-vs-frequency curve peaks *below* $2 f_{coupled}$ (paper-I: 18.1 Hz simulated at
+   3 m/s^2 against 20.13 Hz predicted). A smooth peak-location estimate (softmax-weighted
+   mean frequency of the spin over a short vmapped diffrax sweep around the target) is
+   differentiated through diffrax in forward mode (`diffrax.ForwardMode()` +
+   `jax.jacfwd`) and driven to the target with `optax.clip_by_global_norm`.
+
+Every design is checked by `verification_sweep`, an independent sweep
+(`rattlejax.simulate`, Dopri8 at tight tolerances, a longer horizon and its own
+frequency grid).
+
+Parameters (decode order): `a1, a2, h, a3, delta, mass, k1, k2, k3`. `h` is the
+centre-of-mass offset `com_offset` (m); when free it is parametrised as the fraction
+$h/a_3$. `k1, k2, k3` are the second-moment fractions $k_j = \int x_j^2\,dm / (M a_j^2)$
+of the "free principal moments" body model ($I_{11} = M(k_2a_2^2 + k_3a_3^2)$ and
+cyclically), which satisfy the triangle inequalities for any $k_j \ge 0$; a
+homogeneous solid ellipsoid has $k_j = 1/5$.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Sequence
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+from ._body import Rattleback
+from ._dynamics import Model, spin_rate, vector_field
+from ._excitation import Sinusoid
+from ._linear import mode_frequencies, predicted_resonance_hz, rest_eigenvalues
+from ._simulate import simulate, upright_state
+from ._validate import check_body
+
+PARAMS = ("a1", "a2", "h", "a3", "delta", "mass", "k1", "k2", "k3")
+_IDX = {n: i for i, n in enumerate(PARAMS)}
+_UNITS = {"a1": "m", "a2": "m", "a3": "m", "h": "m", "delta": "rad", "mass": "kg", "k1": "", "k2": "", "k3": ""}
+_ALIASES = {"com_offset": "h", "density": "mass"}
+_TINY = 1e-12
+
+
+# ----------------------------------------------------------------------------------------
+# Constraints
+# ----------------------------------------------------------------------------------------
+
+
+@dataclasses.dataclass(frozen=True)
+class DesignConstraints:
+    r"""Bounds that keep a design physical and buildable (SI units).
+
+    **Fields:**
+
+    - `a1`, `a2`, `a3`: (low, high) bounds of the semi-axes in m (default 1 mm to 0.5 m).
+    - `delta`: (low, high) in rad, inside $(0, \pi/4)$ (default (0.005, pi/4 - 0.005)).
+    - `h_frac`: (low, high) bounds of $h/a_3$, the centre-of-mass offset as a fraction
+        of $a_3$ (default (-0.5, 0.5); the centre of mass stays inside the body).
+    - `mass`: (low, high) in kg when `mass` is free (the linear prediction does not
+        depend on the mass for either body model: every term scales with $M$).
+    - `density`: kg/m^3 or `None`. When given, the body is a solid of that density,
+        $M = \rho\,\tfrac43\pi a_1a_2a_3$, and `mass` cannot be free.
+    - `stability_margin`: $m \ge 0$; upright rest is required to satisfy
+        $a_1^2/a_3 \ge (1+m)(a_3-h)$ and $a_2^2/a_3 \ge (1+m)(a_3-h)$ (radii of
+        curvature above the centre-of-mass height). Default 0.02.
+    - `a2_over_a1`, `a3_over_a2`: optional (low, high) ratio bounds, or `None`.
+    - `inertia`: `"solid"` (homogeneous solid ellipsoid, $I_{11} = M(a_2^2+a_3^2)/5$,
+        the paper's model) or `"free"` (free principal moments through $k_1,k_2,k_3$,
+        triangle inequalities by construction).
+    - `k`: (low, high) bounds of each $k_j$ for `inertia="free"` (default (0.05, 0.5);
+        a solid has 0.2, a thin shell 1/3).
+    """
+
+    a1: tuple[float, float] = (1e-3, 0.5)
+    a2: tuple[float, float] = (1e-3, 0.5)
+    a3: tuple[float, float] = (1e-3, 0.5)
+    delta: tuple[float, float] = (0.005, math.pi / 4 - 0.005)
+    h_frac: tuple[float, float] = (-0.5, 0.5)
+    mass: tuple[float, float] = (1e-5, 100.0)
+    density: float | None = None
+    stability_margin: float = 0.02
+    a2_over_a1: tuple[float, float] | None = None
+    a3_over_a2: tuple[float, float] | None = None
+    inertia: str = "solid"
+    k: tuple[float, float] = (0.05, 0.5)
+
+    def validate(self) -> None:
+        """Raise `ValueError` naming a bound that is not a valid (low, high) pair."""
+
+        def pair(name, v, lo_ok, hi_ok, rng):
+            try:
+                lo, hi = (float(x) for x in v)
+            except (TypeError, ValueError):
+                raise ValueError(f"constraints.{name} must be a (low, high) pair, got {v!r}") from None
+            if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi and lo_ok(lo) and hi_ok(hi)):
+                raise ValueError(f"constraints.{name} must satisfy {rng} with low < high, got {v!r}")
+
+        for n in ("a1", "a2", "a3"):
+            pair(n, getattr(self, n), lambda x: x > 0, lambda x: True, "0 < low < high (m)")
+        pair("delta", self.delta, lambda x: x > 0, lambda x: x < math.pi / 4, "0 < low < high < pi/4 (rad)")
+        pair("h_frac", self.h_frac, lambda x: x > -1, lambda x: x < 1, "-1 < low < high < 1")
+        pair("mass", self.mass, lambda x: x > 0, lambda x: True, "0 < low < high (kg)")
+        pair("k", self.k, lambda x: x > 0, lambda x: x <= 1, "0 < low < high <= 1")
+        for n in ("a2_over_a1", "a3_over_a2"):
+            if getattr(self, n) is not None:
+                pair(n, getattr(self, n), lambda x: x > 0, lambda x: True, "0 < low < high")
+        if not (math.isfinite(self.stability_margin) and self.stability_margin >= 0):
+            raise ValueError(f"constraints.stability_margin must be >= 0, got {self.stability_margin!r}")
+        if self.density is not None and not (math.isfinite(self.density) and self.density > 0):
+            raise ValueError(f"constraints.density must be > 0 kg/m^3 or None, got {self.density!r}")
+        if self.inertia not in ("solid", "free"):
+            raise ValueError(f"constraints.inertia must be 'solid' or 'free', got {self.inertia!r}")
+
+    def arrays(self) -> dict:
+        """The numeric bounds as float64 arrays (traced, so new values do not recompile)."""
+        inf = np.inf
+        lo = np.array([self.a1[0], self.a2[0], self.h_frac[0], self.a3[0], self.delta[0], self.mass[0]] + [self.k[0]] * 3)
+        hi = np.array([self.a1[1], self.a2[1], self.h_frac[1], self.a3[1], self.delta[1], self.mass[1]] + [self.k[1]] * 3)
+        r21 = self.a2_over_a1 or (0.0, inf)
+        r32 = self.a3_over_a2 or (0.0, inf)
+        return dict(
+            lo=jnp.asarray(lo),
+            hi=jnp.asarray(hi),
+            r21=jnp.asarray(r21, dtype=jnp.float64),
+            r32=jnp.asarray(r32, dtype=jnp.float64),
+            margin=jnp.asarray(self.stability_margin, dtype=jnp.float64),
+            density=jnp.asarray(np.nan if self.density is None else self.density, dtype=jnp.float64),
+        )
+
+
+# Labels of the bounds that can define an interval in `_decode`, for the report.
+_LABELS = {
+    "box_lo": "lower box bound",
+    "box_hi": "upper box bound",
+    "ratio": "ratio bound",
+    "stability": "stability bound (radius of curvature >= (1+margin) x centre-of-mass height)",
+    "com_inside": "centre-of-mass bound (h/a3 within h_frac)",
+}
+
+
+def _times(r, v):
+    """`r * v` for a bound `r` that may be +inf, without a NaN gradient (inf * 0)."""
+    fin = jnp.isfinite(r)
+    return jnp.where(fin, jnp.where(fin, r, 0.0) * v, jnp.inf)
+
+
+def _pick(cands, labels, mode):
+    """Tightest candidate (max for lower bounds, min for upper) and the index of its label."""
+    c = jnp.stack([jnp.asarray(x, jnp.float64) for x in cands])
+    i = jnp.argmax(c) if mode == "max" else jnp.argmin(c)
+    return c[i], i
+
+
+def _decode(z, base, free: tuple, cons: dict, density_mode: bool):
+    r"""Map unconstrained `z` (one entry per free parameter) to feasible parameters.
+
+    Parameters are determined in the order of `PARAMS`. Each free parameter's interval is
+    its box intersected with the ratio bounds against parameters already known and with
+    the stability bound assuming the *later* free parameters at their most favourable
+    box values; the stability condition $\min(a_1,a_2)^2 \ge (1+m)\,a_3\,(a_3-h)$ is
+    monotone in every variable, so the later ones can always complete a feasible design
+    when the box allows one at all. A value is $x = L + (U-L)\,\sigma(z)$ (for the
+    semi-axes and the mass in log space).
+
+    **Returns:**
+
+    `(x, L, U, Li, Ui)`: the 9 parameters (`h` in m), the interval of each parameter
+    and the label indices of the bounds that set it (see `_BOUND_NAMES`).
+    """
+    lo, hi, r21, r32 = cons["lo"], cons["hi"], cons["r21"], cons["r32"]
+    m1 = 1.0 + cons["margin"]
+    vals = {n: base[_IDX[n]] for n in PARAMS}
+    later = set(free)
+    L = {}
+    U = {}
+    Li = {}
+    Ui = {}
+    zi = {n: z[k] for k, n in enumerate(free)}
+
+    def com_lo_fixed_h():
+        # a3 bound that keeps a fixed h inside h_frac: h/a3 <= s_hi (h > 0), h/a3 >= s_lo (h < 0)
+        h = vals["h"]
+        return jnp.where(h > 0, h / hi[_IDX["h"]], jnp.where(h < 0, h / lo[_IDX["h"]], 0.0))
+
+    def a3_min_later():
+        if "a3" not in later:
+            return vals["a3"]
+        if "h" in free:
+            return lo[_IDX["a3"]]
+        return jnp.maximum(lo[_IDX["a3"]], com_lo_fixed_h())
+
+    def c_of(a3):
+        # centre-of-mass height for a given a3: h free (later) -> best case s_hi
+        if "h" in later:
+            return a3 * (1.0 - hi[_IDX["h"]])
+        return jnp.maximum(a3 - vals["h"], 0.0)
+
+    inf = jnp.inf
+    for n in PARAMS:
+        if n not in free:
+            later.discard(n)
+            continue
+        i = _IDX[n]
+        later.discard(n)
+        if n == "a1":
+            a3 = a3_min_later()
+            stab = jnp.sqrt(m1 * a3 * c_of(a3))
+            a2_known = "a2" not in free
+            lcands = [lo[i], jnp.where(a2_known, vals["a2"] / r21[1], 0.0), stab]
+            ucands = [hi[i], jnp.where(a2_known & (r21[0] > 0), vals["a2"] / jnp.maximum(r21[0], _TINY), inf)]
+            llab = [0, 2, 3]
+            ulab = [1, 2]
+        elif n == "a2":
+            a3 = a3_min_later()
+            stab = jnp.sqrt(m1 * a3 * c_of(a3))
+            a3_known = "a3" not in free
+            lcands = [lo[i], r21[0] * vals["a1"], stab, jnp.where(a3_known, vals["a3"] / r32[1], 0.0)]
+            ucands = [hi[i], _times(r21[1], vals["a1"]),
+                      jnp.where(a3_known & (r32[0] > 0), vals["a3"] / jnp.maximum(r32[0], _TINY), inf)]
+            llab = [0, 2, 3, 2]
+            ulab = [1, 2, 2]
+        elif n == "h":
+            # fraction s = h/a3; stability: s >= 1 - min(a1,a2)^2 / ((1+m) a3^2)
+            a3 = a3_min_later()
+            m12 = jnp.minimum(vals["a1"], vals["a2"])
+            lcands = [lo[i], 1.0 - m12**2 / (m1 * a3**2)]
+            ucands = [hi[i]]
+            llab = [0, 3]
+            ulab = [1]
+        elif n == "a3":
+            m12 = jnp.minimum(vals["a1"], vals["a2"])
+            if "h" in free:
+                stab = m12 / jnp.sqrt(m1 * (1.0 - vals["h_frac"]))
+                com_lo = 0.0
+            else:
+                h = vals["h"]
+                stab = 0.5 * (h + jnp.sqrt(h**2 + 4.0 * m12**2 / m1))
+                com_lo = com_lo_fixed_h()
+            lcands = [lo[i], r32[0] * vals["a2"], com_lo]
+            ucands = [hi[i], _times(r32[1], vals["a2"]), stab]
+            llab = [0, 2, 4]
+            ulab = [1, 2, 3]
+        elif n == "mass":
+            lcands, ucands, llab, ulab = [lo[i]], [hi[i]], [0], [1]
+        else:  # delta, k1, k2, k3
+            lcands, ucands, llab, ulab = [lo[i]], [hi[i]], [0], [1]
+        l, li = _pick(lcands, llab, "max")
+        u, ui = _pick(ucands, ulab, "min")
+        L[n], U[n] = l, u
+        Li[n] = jnp.asarray(llab)[li]
+        Ui[n] = jnp.asarray(ulab)[ui]
+        uu = jnp.maximum(u, l)  # an empty interval clamps to its lower end; _check flags it
+        sig = jax.nn.sigmoid(zi[n])
+        if n in ("a1", "a2", "a3", "mass"):
+            x = jnp.exp(jnp.log(l) + (jnp.log(uu) - jnp.log(l)) * sig)
+        else:
+            x = l + (uu - l) * sig
+        if n == "h":
+            vals["h_frac"] = x  # a fraction of a3, converted to metres once a3 is known
+        else:
+            vals[n] = x
+    if "h" in free:
+        vals["h"] = vals["h_frac"] * vals["a3"]
+    if density_mode:
+        vals["mass"] = cons["density"] * (4.0 / 3.0) * jnp.pi * vals["a1"] * vals["a2"] * vals["a3"]
+    x = jnp.stack([vals[n] for n in PARAMS])
+    return x, L, U, Li, Ui
+
+
+_BOUND_NAMES = ("box_lo", "box_hi", "ratio", "stability", "com_inside")
+
+
+def body_from_params(x, inertia: str = "solid") -> Rattleback:
+    r"""Build the `Rattleback` for a parameter vector in the order of `PARAMS`.
+
+    **Arguments:**
+
+    - `x`: shape (9,): `a1, a2, h, a3, delta, mass, k1, k2, k3` (m, m, m, m, rad, kg, -, -, -).
+    - `inertia`: `"solid"` (homogeneous solid ellipsoid; `k` ignored) or `"free"`
+        ($I_{11} = M(k_2a_2^2 + k_3a_3^2)$ and cyclically).
+
+    **Returns:**
+
+    A `Rattleback` (differentiable in `x`).
+    """
+    a = jnp.stack([x[0], x[1], x[3]])
+    if inertia == "solid":
+        return Rattleback.solid_ellipsoid(x[5], a, x[4], x[2])
+    m = x[5] * x[6:9] * a**2
+    moments = jnp.stack([m[1] + m[2], m[0] + m[2], m[0] + m[1]])
+    return Rattleback(x[5], a, moments, x[4], x[2])
+
+
+def params_from_body(body: Rattleback) -> np.ndarray:
+    """Inverse of `body_from_params` (second-moment fractions from the principal moments)."""
+    a = np.asarray(body.semi_axes, dtype=np.float64)
+    J = np.asarray(body.principal_inertia, dtype=np.float64)
+    M = float(body.mass)
+    m = 0.5 * np.array([J[1] + J[2] - J[0], J[0] + J[2] - J[1], J[0] + J[1] - J[2]])
+    k = m / (M * a**2)
+    return np.array([a[0], a[1], float(body.com_offset), a[2], float(body.delta), M, *k])
+
+
+# ----------------------------------------------------------------------------------------
+# Feasibility check, independent of the decoder
+# ----------------------------------------------------------------------------------------
+
+
+def check_design(x, constraints: DesignConstraints, free: Sequence[str] = PARAMS, rtol: float = 1e-6):
+    """Check every constraint on a parameter vector, independently of the reparametrisation.
+
+    **Arguments:**
+
+    - `x`: parameters in the order of `PARAMS` (see `body_from_params`).
+    - `constraints`: a `DesignConstraints`.
+    - `free`: names whose box bounds apply (fixed parameters are the user's choice, but
+        the physical constraints -- stability, delta range, centre of mass inside -- always apply).
+    - `rtol`: relative tolerance within which a bound counts as *active*.
+
+    **Returns:**
+
+    `(violated, active)`: two lists of human-readable strings.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    c = constraints
+    a1, a2, h, a3, delta, M = x[:6]
+    viol, act = [], []
+
+    def bound(name, val, lo, hi, unit=""):
+        span = max(abs(hi - lo), abs(val), 1e-300)
+        if val < lo * (1 - rtol) - rtol * span * 0 or val > hi + rtol * abs(hi):
+            if val < lo - rtol * abs(lo) or val > hi + rtol * abs(hi):
+                viol.append(f"{name} = {val:.6g} {unit} outside [{lo:.6g}, {hi:.6g}] {unit}".replace("  ", " "))
+                return
+        if abs(val - lo) <= rtol * span:
+            act.append(f"{name} at its lower bound {lo:.6g} {unit}".rstrip())
+        elif abs(val - hi) <= rtol * span:
+            act.append(f"{name} at its upper bound {hi:.6g} {unit}".rstrip())
+
+    for n, v in (("a1", a1), ("a2", a2), ("a3", a3)):
+        if n in free:
+            bound(n, v, *getattr(c, n), "m")
+    bound("delta", delta, 0.0 if "delta" not in free else c.delta[0], math.pi / 4 if "delta" not in free else c.delta[1], "rad")
+    if "h" in free:
+        bound("h/a3", h / a3, *c.h_frac)
+    elif not abs(h) < a3:
+        viol.append(f"com_offset h = {h:.6g} m is not inside the body (|h| < a3 = {a3:.6g} m)")
+    if "mass" in free and c.density is None:
+        bound("mass", M, *c.mass, "kg")
+    if c.inertia == "free":
+        for j in range(3):
+            if f"k{j+1}" in free:
+                bound(f"k{j+1}", x[6 + j], *c.k)
+    if c.a2_over_a1 is not None:
+        bound("a2/a1", a2 / a1, *c.a2_over_a1)
+    if c.a3_over_a2 is not None:
+        bound("a3/a2", a3 / a2, *c.a3_over_a2)
+    height = a3 - h
+    for n, ai in (("a1", a1), ("a2", a2)):
+        rho = ai**2 / a3
+        need = (1 + c.stability_margin) * height
+        if rho < need * (1 - rtol):
+            viol.append(
+                f"upright stability: radius of curvature {n}^2/a3 = {rho:.6g} m < (1+margin) x com height "
+                f"(a3 - h) = {need:.6g} m"
+            )
+        elif rho <= need * (1 + rtol):
+            act.append(f"stability bound ({n}^2/a3 = (1+margin)(a3 - h) = {need:.6g} m)")
+    return viol, act
+
+
+# ----------------------------------------------------------------------------------------
+# Linear stage
+# ----------------------------------------------------------------------------------------
+
+
+@dataclasses.dataclass
+class DesignResult:
+    """Result of `design_for_resonance`.
+
+    **Fields:**
+
+    - `body`: the designed `Rattleback` (best feasible start).
+    - `target_hz`: the target (Hz).
+    - `predicted_hz`: its `predicted_resonance_hz` (Hz).
+    - `history`: loss $(\\log f/f_T)^2$ per step of the best start, shape (steps,).
+    - `histories`: the same for every start, shape (n_starts, steps).
+    - `report`: dict with `achieved_hz`, `relative_error`, `active_constraints`,
+        `violated_constraints`, `n_starts`, `n_converged`, `spread` (min/max of every
+        free parameter over the converged starts), `params`.
+    - `starts_hz`: predicted resonance of every start at the end (Hz), shape (n_starts,).
+    - `starts_params`: parameters of every start (order of `PARAMS`), shape (n_starts, 9).
+    - `z`: the unconstrained vector of the best start (input of stage two).
+    - `free`, `constraints`, `base`: the problem, for `refine_simulated_peak`.
+    - `nonlinear`: a `PeakDesign` when stage two ran, else `None`.
+    """
+
+    body: Rattleback
+    target_hz: float
+    predicted_hz: float
+    history: np.ndarray
+    histories: np.ndarray
+    report: dict
+    starts_hz: np.ndarray
+    starts_params: np.ndarray
+    z: np.ndarray
+    free: tuple
+    constraints: DesignConstraints
+    base: np.ndarray
+    g: float = 9.81
+    nonlinear: "PeakDesign | None" = None
+
+
+def _normalise_names(names, what):
+    if names is None:
+        return ()
+    if isinstance(names, str):
+        names = [s for s in names.replace(" ", "").split(",") if s]
+    out = []
+    for n in names:
+        n = _ALIASES.get(n, n)
+        if n not in PARAMS:
+            raise ValueError(
+                f"{what} names unknown parameter {n!r}; valid: {', '.join(PARAMS)} (com_offset = h, density -> mass)"
+            )
+        if n in out:
+            raise ValueError(f"{what} lists {n!r} twice")
+        out.append(n)
+    return tuple(out)
+
+
+def _prepare(target_hz, init, free, fixed, constraints, g):
+    if not (isinstance(target_hz, (int, float, np.floating, np.integer)) or np.ndim(target_hz) == 0):
+        raise ValueError(f"target_hz must be a positive number in Hz, got {target_hz!r}")
+    target = float(target_hz)
+    if not (math.isfinite(target) and target > 0):
+        raise ValueError(f"target_hz must be a positive finite frequency in Hz, got {target_hz!r}")
+    cons = DesignConstraints() if constraints is None else constraints
+    if isinstance(cons, dict):
+        cons = DesignConstraints(**cons)
+    cons.validate()
+    free = _normalise_names(free, "free")
+    if not free:
+        raise ValueError("free must name at least one parameter, e.g. free=('a1', 'a2', 'delta')")
+    if cons.inertia == "solid" and any(n.startswith("k") for n in free):
+        raise ValueError("k1, k2, k3 can be free only with constraints.inertia='free'")
+    if cons.density is not None and "mass" in free:
+        raise ValueError("mass cannot be free when constraints.density is given (mass follows the geometry)")
+    if init is None:
+        from ._presets import PRESETS
+
+        init = PRESETS["paper-I"]
+    if not isinstance(init, Rattleback):
+        raise ValueError(f"init must be a Rattleback, got {type(init).__name__}")
+    if np.ndim(init.mass) != 0:
+        raise ValueError("init must be a single (unbatched) Rattleback")
+    check_body(init, warn_unstable=False)
+    base = params_from_body(init)
+    if cons.inertia == "solid":
+        base[6:9] = 0.2
+    if fixed is not None:
+        if isinstance(fixed, dict):
+            items = {_normalise_names([k], "fixed")[0]: float(v) for k, v in fixed.items()}
+        else:
+            items = {n: None for n in _normalise_names(fixed, "fixed")}
+        both = set(items) & set(free)
+        if both:
+            raise ValueError(f"parameters {sorted(both)} are listed both as free and as fixed")
+        for n, v in items.items():
+            if v is not None:
+                base[_IDX[n]] = v
+    if cons.density is not None:
+        base[5] = cons.density * 4.0 / 3.0 * math.pi * base[0] * base[1] * base[3]
+    fixed_names = tuple(n for n in PARAMS if n not in free)
+    # Fixed values must themselves be admissible.
+    for n in ("a1", "a2", "a3"):
+        if not base[_IDX[n]] > 0:
+            raise ValueError(f"fixed {n} must be > 0 m, got {base[_IDX[n]]!r}")
+    if "delta" not in free and not (0 < base[4] < math.pi / 4):
+        raise ValueError(f"fixed delta must lie in (0, pi/4) rad, got {base[4]!r}")
+    if not base[5] > 0:
+        raise ValueError(f"mass must be > 0 kg, got {base[5]!r}")
+    return target, cons, free, fixed_names, base
+
+
+def resonance_closed_form(body: Rattleback, coupled_is_slow, g: float = 9.81):
+    r"""$2 f$ of one labelled mode from the closed-form rest eigenvalues (Hz).
+
+    `rest_eigenvalues` orders the modes fast first; `coupled_is_slow` (bool) picks the
+    slow one. With the label that `mode_frequencies` assigns, this *equals*
+    `predicted_resonance_hz` and has the same gradient (the label is piecewise
+    constant), but it compiles in about a second instead of tens: the label needs
+    autodiff Jacobians of the vector field, the frequency does not. The optimiser uses
+    it with the label of each start, and every result is re-evaluated with
+    `predicted_resonance_hz` itself.
+    """
+    lam = rest_eigenvalues(body, g)
+    f_fast = jnp.abs(jnp.imag(lam[1])) / (2 * jnp.pi)
+    f_slow = jnp.abs(jnp.imag(lam[3])) / (2 * jnp.pi)
+    return 2.0 * jnp.where(coupled_is_slow, f_slow, f_fast)
+
+
+def _coupled_label(body: Rattleback, g):
+    """True where `mode_frequencies` calls the slow mode the coupled one."""
+    fc, fu = mode_frequencies(body, g)
+    return fc < fu
+
+
+_LINEAR_CACHE: dict = {}
+_N_POLISH = 20
+
+
+def _linear_runner(free, inertia, density_mode, g, steps, n_polish):
+    key = (free, inertia, density_mode, float(g), steps, n_polish)
+    if key in _LINEAR_CACHE:
+        return _LINEAR_CACHE[key]
+
+    def rfun(z, base, cons, label, log_target):
+        x, *_ = _decode(z, base, free, cons, density_mode)
+        return jnp.log(resonance_closed_form(body_from_params(x, inertia), label, g)) - log_target
+
+    def one_start(z0, base, cons, label, log_target, lr):
+        sched = optax.exponential_decay(lr, transition_steps=steps, decay_rate=1e-2)
+        opt = optax.adam(sched)
+        state = opt.init(z0)
+        vg = jax.value_and_grad(lambda z: rfun(z, base, cons, label, log_target) ** 2)
+
+        def step(carry, _):
+            z, st = carry
+            l, gz = vg(z)
+            gz = jnp.where(jnp.isfinite(gz), gz, 0.0)
+            upd, st = opt.update(gz, st, z)
+            return (optax.apply_updates(z, upd), st), l
+
+        (z, _), hist = jax.lax.scan(step, (z0, state), None, length=steps)
+
+        # Gauss-Newton polish on the scalar residual r = log f - log f_T (min-norm step,
+        # clipped): quadratic convergence to the 1e-4 tolerance once adam is close.
+        vgr = jax.value_and_grad(lambda z: rfun(z, base, cons, label, log_target))
+
+        def polish(z, _):
+            r, gr = vgr(z)
+            dz = -r * gr / (gr @ gr + 1e-30)
+            n = jnp.sqrt(dz @ dz)
+            dz = jnp.where(n > 0.5, dz * 0.5 / n, dz)
+            dz = jnp.where(jnp.all(jnp.isfinite(dz)), dz, 0.0)
+            return z + dz, r**2
+
+        z, hist2 = jax.lax.scan(polish, z, None, length=n_polish)
+        x, L, U, Li, Ui = _decode(z, base, free, cons, density_mode)
+        sig = jax.nn.sigmoid(z)
+        return z, x, jnp.concatenate([hist, hist2]), sig, jnp.stack([Li[n] for n in free]), jnp.stack([Ui[n] for n in free])
+
+    fn = jax.jit(jax.vmap(one_start, in_axes=(0, None, None, 0, None, 0)))
+    _LINEAR_CACHE[key] = fn
+    return fn
+
+
+@jax.jit
+def _true_resonance_batch(bodies, g):
+    """`predicted_resonance_hz` and the coupled-mode label for a batch of bodies."""
+    return jax.vmap(predicted_resonance_hz, in_axes=(0, None))(bodies, g), jax.vmap(_coupled_label, in_axes=(0, None))(bodies, g)
+
+
+def _decode_batch(z, base, free, cons, density_mode):
+    return jax.vmap(lambda zz: _decode(zz, base, free, cons, density_mode)[0])(z)
+
+
+def _z_from_x(x, base, free, cons_arrays, density_mode):
+    """Unconstrained z reproducing `x` as closely as the sequential intervals allow."""
+    z = np.zeros(len(free))
+    # decode sequentially: each interval depends only on earlier entries
+    for k, n in enumerate(free):
+        _, L, U, _, _ = _decode(jnp.asarray(z), jnp.asarray(x), free, cons_arrays, density_mode)
+        l, u = float(L[n]), float(max(U[n], L[n]))
+        v = float(x[_IDX[n]] / x[_IDX["a3"]]) if n == "h" else float(x[_IDX[n]])
+        if n in ("a1", "a2", "a3", "mass"):
+            l, u, v = math.log(l), math.log(u), math.log(max(v, 1e-300))
+        t = (v - l) / (u - l) if u > l else 0.5
+        t = min(max(t, 1e-3), 1 - 1e-3)
+        z[k] = math.log(t / (1 - t))
+    return z
+
+
+def design_for_resonance(
+    target_hz: float,
+    init: Rattleback | None = None,
+    free: Sequence[str] | str = ("a1", "a2", "delta"),
+    fixed: Sequence[str] | dict | None = None,
+    constraints: DesignConstraints | dict | None = None,
+    *,
+    n_starts: int = 16,
+    steps: int = 300,
+    learning_rate: float = 0.1,
+    tol: float = 1e-4,
+    seed: int = 0,
+    g: float = 9.81,
+    stage: str = "linear",
+    nonlinear_options: dict | None = None,
+) -> DesignResult:
+    r"""Choose the free parameters so that the predicted spin resonance is at `target_hz`.
+
+    Minimises $(\log f(\theta) - \log f_T)^2$, $f$ = `predicted_resonance_hz` ($2 f_{coupled}$,
+    Hz), with `optax.adam` (exponentially decaying rate) followed by a few clipped
+    Gauss-Newton steps, from `n_starts` initial guesses at once (`jax.vmap`): the
+    first is `init` itself, the others random in the unconstrained space. Constraints
+    hold for every iterate by reparametrisation (module docstring, `DesignConstraints`).
+
+    **Arguments:**
+
+    - `target_hz`: target base-excitation frequency in Hz.
+    - `init`: the starting `Rattleback`; also supplies the fixed parameters (default
+        the `paper-I` preset).
+    - `free`: parameter names among `a1, a2, a3, delta, h` (or `com_offset`), `mass`,
+        and `k1, k2, k3` for `inertia="free"`; a comma-separated string is accepted.
+    - `fixed`: names (redundant with `free`, checked for overlap) or a dict
+        `{name: value}` overriding `init`'s value (SI units). Everything not free is fixed.
+    - `constraints`: a `DesignConstraints` (or a dict of its fields).
+    - `n_starts`, `steps`, `learning_rate`, `seed`: multi-start optimiser settings.
+    - `tol`: required relative error $|f - f_T|/f_T$.
+    - `g`: gravitational acceleration in m/s^2.
+    - `stage`: `"linear"` or `"nonlinear"` (then `refine_simulated_peak` runs too, with
+        `nonlinear_options` as keyword arguments).
+
+    **Returns:**
+
+    A `DesignResult`.
+
+    **Raises:**
+
+    `ValueError` for invalid input (before compiling), and when no start reaches `tol`:
+    the message gives the closest predicted resonance and names the bounds that bind.
+    """
+    target, cons, free, _, base = _prepare(target_hz, init, free, fixed, constraints, g)
+    if not (isinstance(n_starts, int) and n_starts >= 1):
+        raise ValueError(f"n_starts must be an int >= 1, got {n_starts!r}")
+    if not (isinstance(steps, int) and steps >= 1):
+        raise ValueError(f"steps must be an int >= 1, got {steps!r}")
+    if stage not in ("linear", "nonlinear"):
+        raise ValueError(f"stage must be 'linear' or 'nonlinear', got {stage!r}")
+    density_mode = cons.density is not None
+    ca = cons.arrays()
+    fixed_viol = [v for v in check_design(base, cons, free=())[0]]
+    # A fixed-only violation cannot be repaired by the optimiser when it involves no free parameter.
+    run = _linear_runner(free, cons.inertia, density_mode, float(g), steps, _N_POLISH)
+    rng = np.random.default_rng(seed)
+    z0 = rng.normal(0.0, 1.5, size=(n_starts, len(free)))
+    z0[0] = _z_from_x(base, base, free, ca, density_mode)
+    z, xs, fs, labels, hists, sig, Li, Ui = _run_linear(run, z0, base, ca, target, learning_rate, free, cons, g)
+    rel = np.abs(fs - target) / target
+    checks = [check_design(x, cons, free=free) for x in xs]
+    feasible = np.array([not v for v, _ in checks]) & np.isfinite(fs)
+    ok = feasible & (rel < tol)
+    if not ok.any():
+        _raise_infeasible(target, free, cons, xs, fs, rel, feasible, sig, Li, Ui, fixed_viol, tol)
+    # All converged starts meet the tolerance; pick the one nearest to `init` (in the
+    # unconstrained space), so that a design is a small change of the body one starts from.
+    cand = np.where(ok)[0]
+    dist = np.linalg.norm(z[cand] - z0[0], axis=-1)
+    best = int(cand[np.argmin(dist)])
+    body = body_from_params(jnp.asarray(xs[best]), cons.inertia)
+    viol, act = checks[best]
+    act = act + _active_from_sigmoid(free, sig[best], Li[best], Ui[best])
+    spread = {n: (float(xs[ok, _IDX[n]].min()), float(xs[ok, _IDX[n]].max())) for n in free}
+    report = dict(
+        target_hz=target,
+        achieved_hz=float(fs[best]),
+        relative_error=float(rel[best]),
+        active_constraints=sorted(set(act)),
+        violated_constraints=viol,
+        n_starts=n_starts,
+        n_converged=int(ok.sum()),
+        spread=spread,
+        params={n: float(xs[best, _IDX[n]]) for n in PARAMS if cons.inertia == "free" or not n.startswith("k")},
+        free=list(free),
+        inertia=cons.inertia,
+    )
+    res = DesignResult(
+        body=body,
+        target_hz=target,
+        predicted_hz=float(fs[best]),
+        history=hists[best],
+        histories=hists,
+        report=report,
+        starts_hz=fs,
+        starts_params=xs,
+        z=z[best],
+        free=free,
+        constraints=cons,
+        base=xs[best].copy(),
+        g=float(g),
+    )
+    if stage == "nonlinear":
+        res.nonlinear = refine_simulated_peak(res, **(nonlinear_options or {}))
+    return res
+
+
+def _run_linear(run, z0, base, ca, target, lr, free, cons, g):
+    """Label the coupled mode of every start, optimise, and re-evaluate with `predicted_resonance_hz`."""
+    density_mode = cons.density is not None
+    jbase = jnp.asarray(base)
+    g = jnp.asarray(g, jnp.float64)
+    x0 = _decode_batch(jnp.asarray(z0), jbase, free, ca, density_mode)
+    _, labels = _true_resonance_batch(jax.vmap(lambda x: body_from_params(x, cons.inertia))(x0), g)
+    # Start 0 (the initial body) takes only Gauss-Newton steps, a minimum-norm path from
+    # `init`; the random starts run adam first.
+    lrs = jnp.full((z0.shape[0],), lr, dtype=jnp.float64).at[0].set(0.0)
+    z, xs, hists, sig, Li, Ui = run(jnp.asarray(z0), jbase, ca, labels, jnp.asarray(math.log(target)), lrs)
+    fs, labels_end = _true_resonance_batch(jax.vmap(lambda x: body_from_params(x, cons.inertia))(xs), g)
+    # A start whose coupled-mode label changed on the way is re-labelled once and rerun.
+    if bool(jnp.any(labels_end != labels)):
+        z, xs, hists, sig, Li, Ui = run(z, jbase, ca, labels_end, jnp.asarray(math.log(target)), lrs * 0.1)
+        fs, _ = _true_resonance_batch(jax.vmap(lambda x: body_from_params(x, cons.inertia))(xs), g)
+    return tuple(np.asarray(a) for a in (z, xs, fs, labels_end, hists, sig, Li, Ui))
+
+
+def _active_from_sigmoid(free, sig, Li, Ui, eps=1e-4):
+    out = []
+    for k, n in enumerate(free):
+        if sig[k] < eps:
+            out.append(f"{n} at its {_LABELS[_BOUND_NAMES[int(Li[k])]]}")
+        elif sig[k] > 1 - eps:
+            out.append(f"{n} at its {_LABELS[_BOUND_NAMES[int(Ui[k])]]}")
+    return out
+
+
+def _raise_infeasible(target, free, cons, xs, fs, rel, feasible, sig, Li, Ui, fixed_viol, tol):
+    if fixed_viol and not feasible.any():
+        raise ValueError("the fixed parameters violate a constraint no free parameter can repair: " + "; ".join(fixed_viol))
+    fin = np.where(np.isfinite(fs), rel, np.inf)
+    best = int(np.argmin(fin))
+    f = fs[best]
+    side = "above" if target > f else "below"
+    binding = _active_from_sigmoid(free, sig[best], Li[best], Ui[best], eps=1e-3)
+    if not binding:
+        binding = ["no bound is at its limit (the optimiser did not converge: try more steps or starts)"]
+    vals = ", ".join(f"{n} = {xs[best, _IDX[n]]:.4g} {_UNITS[n]}".rstrip() for n in free)
+    raise ValueError(
+        f"target_hz = {target:.6g} Hz is not reachable with free = {', '.join(free)} under these constraints: "
+        f"the closest design ({vals}) predicts {f:.6g} Hz (relative error {rel[best]:.3g} > tol {tol:g}); "
+        f"the target lies {side} every reachable predicted resonance. Binding: " + "; ".join(binding)
+        + ". Relax that bound or free another parameter."
+    )
+
+
+# ----------------------------------------------------------------------------------------
+# Simulated sweeps
+# ----------------------------------------------------------------------------------------
+
+
+def _lane_spin(body, freq_hz, accel, drag, t1, n_avg, rtol, adjoint):
+    """Mean spin rate (rad/s) over the last quarter of [0, t1] for one forcing frequency."""
+    model = Model(body, base=Sinusoid(accel, freq_hz), drag=drag)
+    y0 = jnp.array([0.0, 0.0, 0.0, 0.02, 0.02, -jnp.sqrt(1.0 - 8e-4)])
+    ts = jnp.linspace(0.75 * t1, t1, n_avg)
+    sol = diffrax.diffeqsolve(
+        diffrax.ODETerm(vector_field),
+        diffrax.Tsit5(),
+        0.0,
+        t1,
+        None,
+        y0,
+        args=model,
+        saveat=diffrax.SaveAt(ts=ts),
+        stepsize_controller=diffrax.PIDController(rtol=rtol, atol=rtol * 1e-2, dtmax=0.1 / freq_hz),
+        max_steps=50_000,
+        adjoint=adjoint,
+        throw=False,
+    )
+    spin = jax.vmap(spin_rate)(sol.ys)
+    return jnp.mean(spin), sol.result == diffrax.RESULTS.successful
+
+
+def peak_estimate(spins, freqs_hz, temperature: float = 0.03):
+    r"""Smooth peak location of a spin-vs-frequency curve: a softmax-weighted mean frequency.
+
+    $\hat f = \sum_i w_i f_i$ with $w = \mathrm{softmax}(s_i / (\tau \max_j s_j))$, the
+    maximum held constant under differentiation; as $\tau\to 0$ this is the arg-max.
+
+    **Arguments:**
+
+    - `spins`: spin rates (rad/s) on the grid, shape (n,).
+    - `freqs_hz`: grid (Hz), shape (n,).
+    - `temperature`: $\tau$, relative to the peak spin.
+
+    **Returns:**
+
+    `(f_hat, s_hat)`: the peak frequency estimate (Hz) and the softmax-weighted spin (rad/s).
+    """
+    smax = jax.lax.stop_gradient(jnp.max(spins))
+    w = jax.nn.softmax(spins / (temperature * smax))
+    return w @ freqs_hz, w @ spins
+
+
+@dataclasses.dataclass
+class PeakDesign:
+    """Result of `refine_simulated_peak`.
+
+    **Fields:**
+
+    - `body`: the design whose simulated spin peak is at the target.
+    - `target_hz`: target (Hz).
+    - `predicted_hz`: its linear `predicted_resonance_hz` (Hz).
+    - `peak_hz`: smooth peak estimate of the design sweep at the end (Hz).
+    - `history`: dicts per iteration: `peak_hz`, `loss`, `grad_norm`.
+    - `initial_peak_hz`: the simulated peak of the linear design (coarse wide sweep, Hz).
+    - `report`: settings and the final constraint check.
+    """
+
+    body: Rattleback
+    target_hz: float
+    predicted_hz: float
+    peak_hz: float
+    history: list
+    initial_peak_hz: float
+    report: dict
+
+
+def refine_simulated_peak(
+    linear: DesignResult,
+    *,
+    accel_amplitude: float = 3.0,
+    drag=None,
+    window: float = 0.06,
+    n_lanes: int = 13,
+    horizon_cycles: float = 60.0,
+    temperature: float = 0.03,
+    steps: int = 8,
+    max_step_norm: float = 0.3,
+    rtol: float = 1e-6,
+    objective: str = "peak",
+    spin_weight: float = 0.05,
+) -> PeakDesign:
+    r"""Stage two: place the *simulated* spin-resonance peak at the target.
+
+    1. A coarse wide sweep (0.7 to 1.1 of the target) of the linear design locates its
+       simulated peak $f_0$; the linear stage is rerun for the target $f_T^2/f_0$ (a
+       secant step: the peak-to-prediction ratio is nearly invariant).
+    2. Refinement: the smooth `peak_estimate` of an `n_lanes` sweep over
+       $f_T(1 \pm$ `window`$)$, each lane a Tsit5 solve over `horizon_cycles` forcing
+       periods, is differentiated with `jax.jacfwd` through `diffrax.ForwardMode()`
+       with respect to the unconstrained design vector. The update is the minimum-norm
+       Gauss-Newton step of the residual $(\hat f - f_T)/f_T$, passed through
+       `optax.chain(optax.clip_by_global_norm(max_step_norm), optax.sgd(1.0))`.
+       With `objective="spin"` (two or more free parameters) the step also climbs the
+       log peak spin in the null space of the frequency gradient (weight `spin_weight`),
+       keeping the frequency fixed to first order.
+
+    **Arguments:**
+
+    - `linear`: a `DesignResult` of `design_for_resonance`.
+    - `accel_amplitude`: platform acceleration amplitude in m/s^2 (paper: 3).
+    - `drag`: an `AbstractDissipation` or `None` (conservative, as the paper's sweeps).
+    - `window`, `n_lanes`: the refinement grid, relative half-width and number of lanes.
+    - `horizon_cycles`: simulated time in forcing periods of the target.
+    - `temperature`: softmax temperature of `peak_estimate`.
+    - `steps`: refinement iterations; `max_step_norm`: global-norm clip in z-space.
+    - `rtol`: solver tolerance of the design sweep.
+    - `objective`: `"peak"` or `"spin"`.
+
+    **Returns:**
+
+    A `PeakDesign`.
+
+    **Raises:**
+
+    `ValueError` for invalid settings, or when no simulated peak is found in the coarse
+    sweep (the body does not spin up at this amplitude).
+    """
+    if not (0 < accel_amplitude < linear.g):
+        raise ValueError(f"accel_amplitude must be in (0, g={linear.g}) m/s^2, got {accel_amplitude!r}")
+    if not (0 < window < 0.5):
+        raise ValueError(f"window must be in (0, 0.5), got {window!r}")
+    if not (isinstance(n_lanes, int) and n_lanes >= 3):
+        raise ValueError(f"n_lanes must be an int >= 3, got {n_lanes!r}")
+    if objective not in ("peak", "spin"):
+        raise ValueError(f"objective must be 'peak' or 'spin', got {objective!r}")
+    target = linear.target_hz
+    cons = linear.constraints
+    free = linear.free
+    density_mode = cons.density is not None
+    ca = cons.arrays()
+    t1 = horizon_cycles / target
+    base = jnp.asarray(linear.base)
+
+    # -- 1. coarse sweep of the linear design and secant retarget
+    coarse = np.linspace(0.7, 1.1, 33) * target
+    s0, okc = _design_sweep(linear.body, coarse, accel_amplitude, drag, t1, rtol)
+    if not np.all(okc):
+        raise ValueError(f"design sweep failed in {int((~okc).sum())} lanes (solver); try a looser rtol")
+    f0 = float(coarse[np.argmax(s0)])
+    if s0.max() < 1.5 * np.median(np.abs(s0)):
+        raise ValueError(
+            f"no spin resonance found between {coarse[0]:.4g} and {coarse[-1]:.4g} Hz for the linear design "
+            f"(max spin {s0.max():.3g} rad/s); raise accel_amplitude or horizon_cycles"
+        )
+    z = _retarget(linear, target**2 / f0)
+
+    # -- 2. forward-mode refinement
+    grid = jnp.linspace(1 - window, 1 + window, n_lanes) * target
+    est = _peak_fn(free, cons.inertia, density_mode, objective)
+    opt = optax.chain(optax.clip_by_global_norm(max_step_norm), optax.sgd(1.0))
+    state = opt.init(z)
+    history = []
+    args = (base, ca, grid, jnp.asarray(accel_amplitude), drag, jnp.asarray(t1), jnp.asarray(temperature), jnp.asarray(rtol))
+    for it in range(steps + 1):
+        val, jac, ok = est(z, *args)
+        val, jac = np.asarray(val), np.asarray(jac)
+        if not bool(np.all(ok)):
+            raise ValueError("design sweep failed in some lanes during refinement; try a looser rtol")
+        r = (val[0] - target) / target
+        gr = jac[0] / target
+        history.append(dict(peak_hz=float(val[0]), loss=float(r**2), grad_norm=float(np.linalg.norm(gr)), peak_spin=float(np.exp(val[1]))))
+        if it == steps:
+            break
+        d = r * gr / (gr @ gr + 1e-30)
+        if objective == "spin" and len(free) > 1:
+            gs = jac[1]
+            gs_perp = gs - (gs @ gr) / (gr @ gr + 1e-30) * gr
+            d = d - spin_weight * gs_perp / (np.linalg.norm(gs_perp) + 1e-30)
+        upd, state = opt.update(jnp.asarray(d), state, z)
+        z = optax.apply_updates(z, upd)
+    x, *_ = _decode(z, base, free, ca, density_mode)
+    body = body_from_params(x, cons.inertia)
+    viol, act = check_design(np.asarray(x), cons, free=free)
+    return PeakDesign(
+        body=body,
+        target_hz=target,
+        predicted_hz=float(predicted_resonance_hz(body, linear.g)),
+        peak_hz=history[-1]["peak_hz"],
+        history=history,
+        initial_peak_hz=f0,
+        report=dict(
+            accel_amplitude=accel_amplitude,
+            horizon_s=t1,
+            grid_hz=np.asarray(grid).tolist(),
+            retarget_hz=target**2 / f0,
+            violated_constraints=viol,
+            active_constraints=act,
+            objective=objective,
+            params={n: float(x[_IDX[n]]) for n in PARAMS if cons.inertia == "free" or not n.startswith("k")},
+        ),
+    )
+
+
+def _retarget(linear: DesignResult, new_target_hz: float):
+    """Move the linear design, from its own z, onto predicted resonance `new_target_hz`.
+
+    Reuses the compiled linear runner (same shapes: every start is the current z, with a
+    tiny adam rate), so the Gauss-Newton polish makes a minimum-norm move: the design
+    changes as little as possible.
+    """
+    cons = linear.constraints
+    steps = linear.histories.shape[1] - _N_POLISH
+    run = _linear_runner(linear.free, cons.inertia, cons.density is not None, linear.g, steps, _N_POLISH)
+    n = linear.histories.shape[0]
+    z0 = np.tile(linear.z, (n, 1))
+    z, xs, fs, *_ = _run_linear(run, z0, linear.base, cons.arrays(), new_target_hz, 1e-4, linear.free, cons, linear.g)
+    if not abs(float(fs[0]) - new_target_hz) <= 1e-6 * new_target_hz:
+        raise ValueError(
+            f"cannot move the design's predicted resonance to {new_target_hz:.6g} Hz (reached {float(fs[0]):.6g} Hz): "
+            "a bound binds; see design_for_resonance's message for this target"
+        )
+    return z[0]
+
+
+_PEAK_CACHE: dict = {}
+
+
+def _peak_fn(free, inertia, density_mode, objective):
+    key = (free, inertia, density_mode, objective)
+    if key in _PEAK_CACHE:
+        return _PEAK_CACHE[key]
+
+    def values(z, base, ca, grid, accel, drag, t1, temp, rtol):
+        x, *_ = _decode(z, base, free, ca, density_mode)
+        body = body_from_params(x, inertia)
+        spins, ok = jax.vmap(_lane_spin, in_axes=(None, 0, None, None, None, None, None, None))(
+            body, grid, accel, drag, t1, 8, rtol, diffrax.ForwardMode()
+        )
+        f_hat, s_hat = peak_estimate(spins, grid, temp)
+        return jnp.stack([f_hat, jnp.log(jnp.abs(s_hat))]), ok
+
+    @eqx.filter_jit
+    def fn(z, *args):
+        (val, ok) = values(z, *args)
+        jac = jax.jacfwd(lambda zz: values(zz, *args)[0])(z)
+        return val, jac, ok
+
+    _PEAK_CACHE[key] = fn
+    return fn
+
+
+@eqx.filter_jit
+def _design_sweep_jit(body, freqs, accel, drag, t1, rtol):
+    return jax.vmap(_lane_spin, in_axes=(None, 0, None, None, None, None, None, None))(
+        body, freqs, accel, drag, t1, 8, rtol, diffrax.RecursiveCheckpointAdjoint()
+    )
+
+
+def _design_sweep(body, freqs, accel, drag, t1, rtol):
+    s, ok = _design_sweep_jit(body, jnp.asarray(freqs), jnp.asarray(accel), drag, jnp.asarray(t1), jnp.asarray(rtol))
+    return np.asarray(s), np.asarray(ok)
+
+
+@dataclasses.dataclass
+class Verification:
+    """An independent verification sweep.
+
+    **Fields:**
+
+    - `freqs_hz`: grid (Hz); `spin`: spin rate at `t1` (rad/s), NaN in failed lanes;
+        `ok`: per-lane solver success; `peak_hz`: grid frequency of the largest spin;
+        `grid_step_hz`; `t1`: horizon (s); `method`: what computed it.
+    """
+
+    freqs_hz: np.ndarray
+    spin: np.ndarray
+    ok: np.ndarray
+    peak_hz: float
+    grid_step_hz: float
+    t1: float
+    method: str
+
+
+def verification_sweep(
+    body: Rattleback,
+    freqs_hz,
+    *,
+    accel_amplitude: float = 3.0,
+    t1: float | None = None,
+    drag=None,
+    rtol: float = 1e-9,
+) -> Verification:
+    """Spin at `t1` against forcing frequency, by an independent route (Dopri8 `simulate`).
+
+    Uses `rattlejax.sweep` (or, without it, `rattlejax.simulate` vmapped; both Dopri8,
+    adaptive, `rtol`): a different solver, tolerance and observable (spin at `t1`, not a window mean) from
+    the design sweep of `refine_simulated_peak`. Failed lanes are kept, with `ok=False`
+    and NaN spin.
+
+    **Arguments:**
+
+    - `body`: a `Rattleback`.
+    - `freqs_hz`: grid (Hz), equally spaced.
+    - `accel_amplitude`: m/s^2.
+    - `t1`: horizon in s (default 120 periods of the grid's middle frequency).
+    - `drag`: `AbstractDissipation` or `None`.
+    - `rtol`: solver tolerance.
+
+    **Returns:**
+
+    A `Verification`.
+
+    **Raises:**
+
+    `ValueError` for a bad grid or amplitude.
+    """
+    from ._validate import check_model
+
+    f = np.asarray(freqs_hz, dtype=np.float64)
+    if f.ndim != 1 or f.size < 2 or not np.all(f > 0) or not np.all(np.diff(f) > 0):
+        raise ValueError("freqs_hz must be an increasing 1-D grid of positive frequencies (Hz), 2 points or more")
+    if t1 is None:
+        t1 = 120.0 / float(np.median(f))
+    check_model(Model(body, base=Sinusoid(accel_amplitude, float(f.max())), drag=drag))
+    import rattlejax
+
+    if hasattr(rattlejax, "sweep"):  # the sweep layer (issue 4): Dopri8, chunked, lane status
+        ds = rattlejax.sweep(
+            body, f, accel_amplitude=accel_amplitude, t1=float(t1), drag=drag, rtol=rtol, atol=rtol * 1e-2,
+            chunk_size=int(f.size), progress=False,
+        )
+        s = np.asarray(ds["spin"].values, dtype=np.float64)
+        ok = ~np.asarray(ds["failed"].values, dtype=bool)
+        s = np.where(ok, s, np.nan)
+        peak = float(f[np.nanargmax(s)]) if np.any(ok) else float("nan")
+        return Verification(f, s, ok, peak, float(f[1] - f[0]), float(t1), f"rattlejax.sweep dopri8 rtol={rtol:g}")
+    y0 = upright_state()
+
+    def lane(fr):
+        m = Model(body, base=Sinusoid(accel_amplitude, fr), drag=drag)
+        sol = simulate(m, y0, t1, ts=jnp.array([t1]), rtol=rtol, atol=rtol * 1e-2, dtmax=0.1 / fr,
+                       max_steps=200_000, throw=False, validate=False)
+        return spin_rate(sol.ys[-1]), sol.result == diffrax.RESULTS.successful
+
+    s, ok = jax.jit(jax.vmap(lane))(jnp.asarray(f))
+    s, ok = np.asarray(s), np.asarray(ok)
+    s = np.where(ok, s, np.nan)
+    peak = float(f[np.nanargmax(s)]) if np.any(ok) else float("nan")
+    return Verification(f, s, ok, peak, float(f[1] - f[0]), float(t1), f"rattlejax.simulate Dopri8 rtol={rtol:g}")
