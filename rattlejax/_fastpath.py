@@ -128,3 +128,4 @@ def fixed_step_solve(method: str, model: Model, y0, t1, n_steps, window):
     wcnt = wcnt + inwin
     ok = jnp.all(jnp.isfinite(y1))
     return dict(y1=y1, stats=stats, win_mean=wsum / jnp.maximum(wcnt, 1), ok=ok)
+

@@ -85,6 +85,7 @@ class ChunkStore:
         self.key = key
         self.parts = path + ".parts"
         self.n_chunks = n_chunks
+        self._final = False
         if self.csv:
             return
         if not resume:
@@ -92,6 +93,7 @@ class ChunkStore:
             if os.path.exists(path):
                 os.remove(path)
         manifest = os.path.join(self.parts, "manifest.json")
+        self._final = False
         if os.path.exists(path) and not os.path.exists(self.parts):
             with xr.open_dataset(path) as old:
                 old_key = old.attrs.get("sweep_key")
@@ -100,6 +102,8 @@ class ChunkStore:
                     f"output {path!r} holds a sweep with other arguments (key {old_key}); "
                     "remove it, choose another path, or pass resume=False to overwrite"
                 )
+            self._final = True
+            return
         if os.path.exists(manifest):
             with open(manifest) as f:
                 m = json.load(f)
@@ -117,7 +121,7 @@ class ChunkStore:
 
     def final_ready(self) -> bool:
         """True when the final NetCDF of this sweep already exists (nothing to compute)."""
-        return (not self.csv) and os.path.exists(self.path) and not os.path.exists(self.parts)
+        return self._final
 
     def load_final(self) -> xr.Dataset:
         with xr.open_dataset(self.path) as ds:

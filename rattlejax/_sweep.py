@@ -38,6 +38,11 @@ STATUS_MEANINGS = {
     10: "non-finite state",
 }
 
+#: Default fixed-step density (steps per period of max(base frequency, fastest body mode)),
+#: chosen for a spin error at t = 10 s of about 1e-4 (rk4), 6e-5 (tsit5), 1e-7 (dopri8)
+#: rad/s on the paper-I sweep (BENCHMARKS.md).
+DEFAULT_STEPS_PER_PERIOD = {"rk4": 40.0, "tsit5": 16.0, "dopri5": 16.0, "dopri8": 10.0}
+
 _BODY_FIELDS = ("mass", "semi_axes", "principal_inertia", "delta", "com_offset")
 
 
@@ -190,12 +195,25 @@ def _as_body_batch(body):
     return (nd == 1), B, leaves
 
 
-def lane_step_estimate(freqs_hz, method: str, *, t1: float, steps_per_period: float, dt_max: float):
-    """Number of fixed steps a lane of frequency `freqs_hz` (Hz) takes: `ceil(t1 / dt)`,
-    `dt = min(dt_max, 1 / (steps_per_period f))`."""
-    f = np.asarray(freqs_hz, np.float64)
-    dt = np.minimum(dt_max, 1.0 / (steps_per_period * f))
-    return np.ceil(t1 / dt).astype(np.int64)
+def body_mode_hz(leaves: dict, g: float) -> np.ndarray:
+    """Fastest small-oscillation frequency (Hz) of each body at upright rest (`rest_eigenvalues`)."""
+    from ._linear import rest_eigenvalues
+
+    bodies = Rattleback(*(jnp.asarray(leaves[k]) for k in _BODY_FIELDS))
+    lam = np.asarray(jax.vmap(lambda b: rest_eigenvalues(b, g))(bodies))
+    f = np.max(np.abs(lam), axis=-1) / (2 * np.pi)
+    return np.where(np.isfinite(f), f, 0.0)
+
+
+def lane_step_estimate(freqs_hz, body_hz, *, t1: float, steps_per_period: float, dt_max: float | None):
+    """Number of fixed steps of a lane: `ceil(t1 / dt)` with
+    `dt = 1 / (steps_per_period * max(f, f_body))` (and `<= dt_max` when given), where `f`
+    is the base frequency and `f_body` the body's fastest rest mode, both in Hz."""
+    f = np.maximum(np.asarray(freqs_hz, np.float64), np.asarray(body_hz, np.float64))
+    dt = 1.0 / (steps_per_period * f)
+    if dt_max is not None:
+        dt = np.minimum(dt, dt_max)
+    return np.ceil(t1 / dt - 1e-9).astype(np.int64)
 
 
 def sweep(
@@ -214,8 +232,8 @@ def sweep(
     atol: float = 1e-10,
     dtmax_periods: float = 0.1,
     max_steps: int | None = None,
-    steps_per_period: float = 40.0,
-    dt_max: float = 2.5e-3,
+    steps_per_period: float | None = None,
+    dt_max: float | None = None,
     stats_per_period: float = 8.0,
     friction_limit: float | None = None,
     chunk_size: int = 256,
@@ -251,11 +269,13 @@ def sweep(
         of at `t1` (then `spin_t1` holds the value at `t1`).
     - `method`: `"dopri8"` (default), `"tsit5"`, `"dopri5"`: adaptive diffrax solves;
         `"rk4"`, `"fixed-tsit5"`, `"fixed-dopri5"`, `"fixed-dopri8"`: the fixed-step fast path
-        (`rattlejax._fastpath`), `dt = min(dt_max, 1/(steps_per_period f))`.
+        (`rattlejax._fastpath`), cross-checked against diffrax with constant steps.
     - `rtol`, `atol`: adaptive tolerances.
     - `dtmax_periods`: adaptive largest step as a fraction of the forcing period.
     - `max_steps`: adaptive step limit (default from the horizon and frequencies).
-    - `steps_per_period`, `dt_max`: fixed-step size rule (steps per forcing period, s).
+    - `steps_per_period`, `dt_max`: fixed-step size rule: `dt = 1/(steps_per_period *
+        max(f, f_body))`, with `f_body` the body's fastest rest mode (Hz), and `dt <=
+        dt_max` (s) when given. Default steps per period: `DEFAULT_STEPS_PER_PERIOD`.
     - `stats_per_period`: adaptive path: the peak rates and contact force are sampled
         this many times per period of the highest frequency (the fixed path takes them
         at every step).
@@ -317,13 +337,16 @@ def sweep(
         )
     if method in ADAPTIVE_METHODS:
         adaptive, core = True, method
+        steps_per_period = DEFAULT_STEPS_PER_PERIOD["rk4"] if steps_per_period is None else steps_per_period
     elif method == "rk4" or (method.startswith("fixed-") and method[6:] in FIXED_METHODS):
         adaptive, core = False, method.removeprefix("fixed-")
+        if steps_per_period is None:
+            steps_per_period = DEFAULT_STEPS_PER_PERIOD[core]
     else:
         valid = list(ADAPTIVE_METHODS) + ["rk4"] + [f"fixed-{m}" for m in FIXED_METHODS if m != "rk4"]
         raise ValueError(f"method must be one of {valid}, got {method!r}")
     for name, val in (("rtol", rtol), ("atol", atol), ("dtmax_periods", dtmax_periods),
-                      ("steps_per_period", steps_per_period), ("dt_max", dt_max),
+                      ("steps_per_period", steps_per_period), ("dt_max", 1.0 if dt_max is None else dt_max),
                       ("stats_per_period", stats_per_period)):
         if not (np.ndim(val) == 0 and np.isfinite(val) and val > 0):
             raise ValueError(f"{name} must be a finite scalar > 0, got {val!r}")
@@ -374,7 +397,8 @@ def sweep(
             max_steps = int(max(16 * t1 * fmax / dtmax_periods, 20000))
         n_stats = int(np.ceil(stats_per_period * t1 * fmax)) + 1
     else:
-        n_steps_lane = lane_step_estimate(lane_freq, core, t1=t1, steps_per_period=steps_per_period, dt_max=dt_max)
+        fb = body_mode_hz(leaves, g)[bi]
+        n_steps_lane = lane_step_estimate(lane_freq, fb, t1=t1, steps_per_period=steps_per_period, dt_max=dt_max)
         cost = n_steps_lane.astype(np.float64)
         max_steps = 0
         n_stats = 0
@@ -402,7 +426,7 @@ def sweep(
         method=method, rtol=float(rtol), atol=float(atol), t1=t1, g=g,
         window=list(map(float, window_arr)) if window is not None else "none",
         friction_limit=float(friction_limit) if friction_limit is not None else "none",
-        dtmax_periods=float(dtmax_periods), steps_per_period=float(steps_per_period), dt_max=float(dt_max),
+        dtmax_periods=float(dtmax_periods), steps_per_period=float(steps_per_period), dt_max="none" if dt_max is None else float(dt_max),
         stats_per_period=float(stats_per_period), max_steps=int(max_steps), chunk_size=C,
         sort_lanes=int(bool(sort_lanes)), n_stats=n_stats, n_window=n_window,
     )

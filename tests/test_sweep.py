@@ -1,0 +1,224 @@
+"""Tests of rattlejax.sweep: lanes vs simulate, fast path vs diffrax, padding, compile count,
+multi-device, resume, failure/lift-off flags, the paper-I resonance."""
+
+import os
+import subprocess
+import sys
+import textwrap
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import rattlejax as rj
+from rattlejax import _sweep
+
+
+def _bodies(*bodies):
+    return jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *bodies)
+
+
+def test_lane_equals_simulate(paper1):
+    """Every lane of a (body x freq) sweep equals a single simulate() with the same parameters."""
+    other = rj.Rattleback.solid_ellipsoid(0.02, (0.06, 0.018, 0.012), 0.3, 0.001)
+    bodies = _bodies(paper1, other)
+    freqs = np.array([8.0, 19.0, 27.0])
+    tol = dict(rtol=1e-10, atol=1e-12)
+    ds = rj.sweep(bodies, freqs, t1=2.0, method="tsit5", chunk_size=2, progress=False, **tol)
+    assert ds.spin.dims == ("body", "freq")
+    assert not ds.failed.any()
+    for i, body in enumerate((paper1, other)):
+        for j, f in enumerate(freqs):
+            m = rj.Model(body, rj.Sinusoid(3.0, f))
+            sol = rj.simulate(m, rj.upright_state(), 2.0, n_save=2, solver=diffrax.Tsit5(), **tol)
+            assert abs(float(ds.spin[i, j]) - float(sol.spin[-1])) < 1e-7
+    np.testing.assert_allclose(ds.delta.values, [paper1.delta, other.delta])
+
+
+@pytest.mark.parametrize("method,solver", [("fixed-tsit5", diffrax.Tsit5)])
+def test_fast_path_equals_diffrax_constant_steps(paper1, method, solver):
+    """The scan fast path is the same tableau as diffrax: equal to round-off at equal steps."""
+    f, t1 = 19.0, 1.0
+    ds = rj.sweep(paper1, [f], t1=t1, method=method, steps_per_period=6, progress=False, chunk_size=2)
+    n = int(ds.num_steps[0])
+    m = rj.Model(paper1, rj.Sinusoid(3.0, f))
+    sol = diffrax.diffeqsolve(
+        diffrax.ODETerm(rj.vector_field), solver(), 0.0, t1, t1 / n, rj.upright_state(), args=m,
+        stepsize_controller=diffrax.ConstantStepSize(), max_steps=n + 1,
+    )
+    assert int(sol.stats["num_steps"]) == n
+    assert abs(float(ds.spin[0]) - float(rj.spin_rate(sol.ys[-1]))) < 1e-11
+
+
+def test_rk4_is_fourth_order(paper1):
+    ref = rj.sweep(paper1, [19.0], t1=1.0, method="fixed-tsit5", steps_per_period=80, progress=False, chunk_size=2)
+    e = []
+    for spp in (20, 40):
+        ds = rj.sweep(paper1, [19.0], t1=1.0, method="rk4", steps_per_period=spp, progress=False, chunk_size=2)
+        e.append(abs(float(ds.spin[0] - ref.spin[0])))
+    assert 10 < e[0] / e[1] < 24  # 2^4 = 16
+
+
+def test_diagnostics_agree_between_paths(paper1):
+    """Peak rates and contact extremes: diffrax SaveAt(fn=contact_force) sampling vs the
+    fast path's fused stage-1 contact force at every step (two implementations)."""
+    kw = dict(t1=2.0, progress=False, chunk_size=2)
+    a = rj.sweep(paper1, [12.0, 19.0], method="tsit5", stats_per_period=40, **kw)
+    b = rj.sweep(paper1, [12.0, 19.0], method="fixed-tsit5", steps_per_period=60, **kw)
+    for k in ("peak_w1", "peak_w2", "min_normal_force", "max_friction_demand"):
+        # both are maxima over samples (40 per period vs every step): equal to sampling error
+        np.testing.assert_allclose(a[k].values, b[k].values, rtol=3e-3, err_msg=k)
+    # the static value: normal force ~ M (g - A) at the bottom of the platform stroke
+    assert np.all(b.min_normal_force.values < float(paper1.mass) * (9.81 - 3.0) * 1.05)
+
+
+def test_padding_does_not_leak_and_compiles_once(paper1, monkeypatch):
+    freqs = np.array([6.0, 11.0, 17.0, 23.0, 31.0])
+    kw = dict(t1=0.5, method="rk4", progress=False)
+    orig = _sweep._lane_solve
+    runs = []
+    # 3 chunks, the last padded by 1; 2 chunks, the last padded by 3; unsorted reversed lanes
+    for chunk, fr, srt in ((2, freqs, True), (4, freqs, True), (2, freqs[::-1], False)):
+        _sweep._runner.cache_clear()
+        monkeypatch.setattr(_sweep, "_lane_solve", eqx.debug.assert_max_traces(orig, max_traces=1))
+        runs.append(rj.sweep(paper1, fr, chunk_size=chunk, sort_lanes=srt, **kw))
+    a, b, c = runs
+    _sweep._runner.cache_clear()
+    for k in ("spin", "num_steps", "min_normal_force", "peak_w1"):
+        # equal up to the last bit a SIMD lane position can change (1 ulp)
+        np.testing.assert_allclose(a[k].values, b[k].values, rtol=1e-14, atol=0)
+        np.testing.assert_allclose(a[k].values, c[k].values[::-1], rtol=1e-14, atol=0)
+
+
+def test_recompiles_are_detected(paper1, monkeypatch):
+    """The trace guard can fail: a new chunk shape is a new trace."""
+    _sweep._runner.cache_clear()
+    monkeypatch.setattr(_sweep, "_lane_solve", eqx.debug.assert_max_traces(_sweep._lane_solve, max_traces=1))
+    rj.sweep(paper1, [5.0, 7.0], t1=0.1, method="rk4", chunk_size=2, progress=False)
+    with pytest.raises(RuntimeError):
+        rj.sweep(paper1, [5.0, 7.0], t1=0.1, method="rk4", chunk_size=1, progress=False)
+    _sweep._runner.cache_clear()
+
+
+def test_failed_lane_is_flagged_not_dropped(paper1):
+    ds = rj.sweep(paper1, [5.0, 30.0], t1=1.0, method="tsit5", max_steps=750, chunk_size=2, progress=False)
+    # tsit5 at rtol 1e-8 takes 680 steps at 5 Hz and 829 at 30 Hz
+    assert list(ds.status.values) == [0, 1]
+    assert list(ds.failed.values) == [False, True]
+    assert np.isfinite(ds.spin.values[0]) and np.isnan(ds.spin.values[1])
+    assert ds.num_steps.values[1] == 750
+
+
+def test_lift_off_and_friction_limit_flagged(paper1):
+    y_throw = np.asarray(rj.upright_state(omega=(150.0, 0.0, 0.0)))
+    ds = rj.sweep(paper1, [10.0, 19.0], t1=0.2, y0=y_throw, friction_limit=0.05, method="rk4",
+                  chunk_size=2, progress=False)
+    assert ds.lift_off.all() and ds.invalid.all() and (ds.min_normal_force < 0).all()
+    calm = rj.sweep(paper1, [10.0, 19.0], t1=2.0, friction_limit=0.2, method="rk4", chunk_size=2, progress=False)
+    assert not calm.lift_off.any()
+    np.testing.assert_array_equal(calm.invalid.values, calm.max_friction_demand.values > 0.2)
+    assert calm.invalid.values.tolist() == [False, True]
+
+
+def test_resume_after_interruption(paper1, tmp_path, monkeypatch):
+    freqs = np.linspace(5.0, 30.0, 7)
+    kw = dict(t1=0.5, method="rk4", chunk_size=2, progress=False)
+    full = rj.sweep(paper1, freqs, **kw)
+    out = tmp_path / "s.nc"
+    real = _sweep._run_chunk
+    calls = []
+
+    def interrupting(*a):
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+        calls.append(1)
+        return real(*a)
+
+    monkeypatch.setattr(_sweep, "_run_chunk", interrupting)
+    with pytest.raises(KeyboardInterrupt):
+        rj.sweep(paper1, freqs, output=out, **kw)
+    assert not out.exists() and len(os.listdir(str(out) + ".parts")) == 3  # manifest + 2 chunks
+    calls.clear()
+    monkeypatch.setattr(_sweep, "_run_chunk", lambda *a: (calls.append(1), real(*a))[1])
+    resumed = rj.sweep(paper1, freqs, output=out, **kw)
+    assert len(calls) == 2  # 4 chunks in all, 2 were done
+    assert out.exists() and not os.path.exists(str(out) + ".parts")
+    for k in ("spin", "num_steps", "min_normal_force", "status"):
+        np.testing.assert_array_equal(resumed[k].values, full[k].values)
+    calls.clear()
+    again = rj.sweep(paper1, freqs, output=out, **kw)
+    assert calls == [] and np.array_equal(again.spin.values, full.spin.values)
+    with pytest.raises(ValueError, match="other arguments"):
+        rj.sweep(paper1, freqs, output=out, **{**kw, "t1": 0.4})
+
+
+def test_csv_output(paper1, tmp_path):
+    p = tmp_path / "s.csv"
+    rj.sweep(paper1, [10.0, 20.0], t1=0.2, method="rk4", chunk_size=2, progress=False, output=p)
+    text = p.read_text().splitlines()
+    assert text[0].startswith("freq,") and "spin" in text[0] and len(text) == 3
+
+
+def test_multi_device_equals_single_device(tmp_path):
+    code = textwrap.dedent(
+        """
+        import numpy as np, jax, rattlejax as rj
+        assert len(jax.devices()) == 4
+        b = rj.PRESETS["paper-I"]
+        f = np.linspace(4.0, 30.0, 10)
+        kw = dict(t1=0.5, method="tsit5", chunk_size=8, progress=False)
+        one = rj.sweep(b, f, devices=1, **kw)
+        four = rj.sweep(b, f, devices=4, **kw)
+        for k in ("spin", "num_steps", "min_normal_force", "peak_w2"):
+            assert np.array_equal(one[k].values, four[k].values), k
+        print("OK", four.attrs["chunk_size"])
+        """
+    )
+    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=4", JAX_PLATFORMS="cpu")
+    r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert "OK 8" in r.stdout
+
+
+def test_paper1_resonance_peak(paper1):
+    """Paper Fig. spinresonance1 (coarse): peak in 16-21 Hz, >= 3x the spin at 10 and 30 Hz."""
+    freqs = np.array([10.0, 13.0, 16.0, 17.5, 19.0, 20.5, 23.0, 26.0, 30.0])
+    ds = rj.sweep(paper1, freqs, method="rk4", chunk_size=2, progress=False)
+    spin = ds.spin.values
+    peak = freqs[np.argmax(spin)]
+    assert 16.0 <= peak <= 21.0
+    assert spin.max() >= 3 * spin[0] and spin.max() >= 3 * spin[-1]
+    np.testing.assert_allclose(spin[[0, 4, 8]], [2.28, 9.80, 1.27], atol=0.01)  # simulate() values
+
+
+@pytest.mark.parametrize(
+    "kw,match",
+    [
+        (dict(freqs_hz=[-1.0]), "freqs_hz"),
+        (dict(freqs_hz=[[1.0]]), "freqs_hz"),
+        (dict(accel_amplitude=10.0), "below g"),
+        (dict(displacement_amplitude=1e-2), "below g"),
+        (dict(method="euler"), "method"),
+        (dict(window=(5.0, 20.0)), "window"),
+        (dict(chunk_size=0), "chunk_size"),
+        (dict(friction_limit=-1.0), "friction_limit"),
+        (dict(rtol=0.0), "rtol"),
+        (dict(y0=np.zeros(6)), "unit"),
+    ],
+)
+def test_bad_input_raises_before_compiling(paper1, kw, match):
+    kw = {"freqs_hz": [10.0, 20.0], **kw}
+    with pytest.raises(ValueError, match=match):
+        rj.sweep(paper1, progress=False, **kw)
+
+
+def test_window_average(paper1):
+    ds = rj.sweep(paper1, [19.0], t1=2.0, window=(1.0, 2.0), method="rk4", chunk_size=2, progress=False)
+    m = rj.Model(paper1, rj.Sinusoid(3.0, 19.0))
+    sol = rj.simulate(m, rj.upright_state(), 2.0, ts=np.linspace(1.0, 2.0, 2001))
+    mean = float(np.mean(sol.spin))
+    assert abs(float(ds.spin[0]) - mean) < 2e-3
+    assert float(ds.spin[0]) != float(ds.spin_t1[0])
