@@ -143,6 +143,7 @@ class _Scene:
         ax.set_zlim(0, zt)
         ax.set_box_aspect((1, 1, zt / L), zoom=1.45)
         ax.view_init(elev=elev, azim=azim)
+        ax.set_proj_type("ortho")  # no perspective distortion of the long, flat body
         ax.set_axis_off()
         # draw in a fixed order (platform, path, hull, deck) instead of mplot3d's
         # per-collection depth sort, which puts the large platform in front of the body

@@ -104,3 +104,29 @@ def test_cli_animate(tmp_path, capsys):
 def test_cli_animate_errors(argv, msg, capsys):
     assert main(["animate", *argv]) == 2
     assert msg in capsys.readouterr().err
+
+
+def test_drawn_body_touches_platform_at_contact_point(short_run, paper1):
+    """The rendered hull's lowest point is on the platform (height 0) at the contact point
+    of the ground track: the drawing places the body where the physics does. Checked on a
+    run of paper-I and on tilted states of a body with a centre-of-mass offset."""
+    import diffrax
+    from conftest import random_body
+
+    from rattlejax._animate import _Scene
+
+    body = random_body(np.random.default_rng(11))
+    assert abs(float(body.com_offset)) > 1e-4
+    zs = jnp.stack(
+        [rj.attitude_state(rj.upright_state(tilt=t), body, heading=1.3, contact=(0.002, -0.001))
+         for t in ((0.0, 0.0), (0.15, -0.1), (-0.2, 0.25))]
+    )
+    tilted = rj.AttitudeSolution(jnp.arange(3.0), zs, {}, diffrax.RESULTS.successful)
+    for sol, b, frames in ((short_run, paper1, range(0, 101, 10)), (tilted, body, range(3))):
+        sc = _Scene(sol, b, n_phi=720, n_eta=181)
+        contact = 1e3 * (np.asarray(sol.contact_xy(b)) - sc.centre)
+        for i in frames:
+            X, Y, Z = sc._to_plot(i, sc.hull)  # mm, relative to the initial contact point
+            k = np.unravel_index(np.argmin(Z), Z.shape)
+            assert -1e-9 < Z[k] < 1e-3  # on the platform, up to the mesh's sag (mm)
+            assert np.hypot(X[k] - contact[i, 0], Y[k] + contact[i, 1]) < 0.5  # mm; plot y is -Y
