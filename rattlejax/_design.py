@@ -219,17 +219,23 @@ def _decode(z, base, free: tuple, cons: dict, density_mode: bool):
             a3 = a3_min_later()
             stab = jnp.sqrt(m1 * a3 * c_of(a3))
             a2_known = "a2" not in free
-            lcands = [lo[i], jnp.where(a2_known, vals["a2"] / r21[1], 0.0), stab]
-            ucands = [hi[i], jnp.where(a2_known & (r21[0] > 0), vals["a2"] / jnp.maximum(r21[0], _TINY), inf)]
+            # a2 known: a2/r21_hi <= a1 <= a2/r21_lo; a2 later: its box and stability
+            # bounds must stay reachable through the ratio.
+            a2_ref_lo = jnp.where(a2_known, vals["a2"], jnp.maximum(lo[_IDX["a2"]], stab))
+            a2_ref_hi = jnp.where(a2_known, vals["a2"], hi[_IDX["a2"]])
+            lcands = [lo[i], a2_ref_lo / r21[1], stab]
+            ucands = [hi[i], jnp.where(r21[0] > 0, a2_ref_hi / jnp.maximum(r21[0], _TINY), inf)]
             llab = [0, 2, 3]
             ulab = [1, 2]
         elif n == "a2":
             a3 = a3_min_later()
             stab = jnp.sqrt(m1 * a3 * c_of(a3))
             a3_known = "a3" not in free
-            lcands = [lo[i], r21[0] * vals["a1"], stab, jnp.where(a3_known, vals["a3"] / r32[1], 0.0)]
+            a3_ref_lo = jnp.where(a3_known, vals["a3"], lo[_IDX["a3"]])
+            a3_ref_hi = jnp.where(a3_known, vals["a3"], hi[_IDX["a3"]])
+            lcands = [lo[i], r21[0] * vals["a1"], stab, a3_ref_lo / r32[1]]
             ucands = [hi[i], _times(r21[1], vals["a1"]),
-                      jnp.where(a3_known & (r32[0] > 0), vals["a3"] / jnp.maximum(r32[0], _TINY), inf)]
+                      jnp.where(r32[0] > 0, a3_ref_hi / jnp.maximum(r32[0], _TINY), inf)]
             llab = [0, 2, 3, 2]
             ulab = [1, 2, 2]
         elif n == "h":
@@ -561,7 +567,9 @@ def _linear_runner(free, inertia, density_mode, g, steps, n_polish):
 
         z, hist2 = jax.lax.scan(polish, z, None, length=n_polish)
         x, L, U, Li, Ui = _decode(z, base, free, cons, density_mode)
-        sig = jax.nn.sigmoid(z)
+        # sigma(z) per parameter, signed by the direction that lowers the loss (+1: up)
+        r, gr = vgr(z)
+        sig = jnp.stack([jax.nn.sigmoid(z), -jnp.sign(r * gr)])
         return z, x, jnp.concatenate([hist, hist2]), sig, jnp.stack([Li[n] for n in free]), jnp.stack([Ui[n] for n in free])
 
     fn = jax.jit(jax.vmap(one_start, in_axes=(0, None, None, 0, None, 0)))
@@ -572,7 +580,8 @@ def _linear_runner(free, inertia, density_mode, g, steps, n_polish):
 @jax.jit
 def _true_resonance_batch(bodies, g):
     """`predicted_resonance_hz` and the coupled-mode label for a batch of bodies."""
-    return jax.vmap(predicted_resonance_hz, in_axes=(0, None))(bodies, g), jax.vmap(_coupled_label, in_axes=(0, None))(bodies, g)
+    fc, fu = jax.vmap(mode_frequencies, in_axes=(0, None))(bodies, g)
+    return 2.0 * fc, fc < fu  # predicted_resonance_hz is 2 f_coupled
 
 
 def _decode_batch(z, base, free, cons, density_mode):
@@ -727,12 +736,19 @@ def _run_linear(run, z0, base, ca, target, lr, free, cons, g):
     return tuple(np.asarray(a) for a in (z, xs, fs, labels_end, hists, sig, Li, Ui))
 
 
-def _active_from_sigmoid(free, sig, Li, Ui, eps=1e-4):
+def _active_from_sigmoid(free, sig, Li, Ui, eps=1e-4, pushing=False):
+    """Bounds a parameter sits at (within `eps` of its interval in sigma), with labels.
+
+    With `pushing`, also a parameter in the outer 10% of its interval whose loss
+    gradient points at that end (the bound the optimiser is pressing against)."""
     out = []
     for k, n in enumerate(free):
-        if sig[k] < eps:
+        s, d = sig[0][k], sig[1][k]
+        lo_hit = s < eps or (pushing and s < 0.1 and d < 0)
+        hi_hit = s > 1 - eps or (pushing and s > 0.9 and d > 0)
+        if lo_hit:
             out.append(f"{n} at its {_LABELS[_BOUND_NAMES[int(Li[k])]]}")
-        elif sig[k] > 1 - eps:
+        elif hi_hit:
             out.append(f"{n} at its {_LABELS[_BOUND_NAMES[int(Ui[k])]]}")
     return out
 
@@ -744,7 +760,7 @@ def _raise_infeasible(target, free, cons, xs, fs, rel, feasible, sig, Li, Ui, fi
     best = int(np.argmin(fin))
     f = fs[best]
     side = "above" if target > f else "below"
-    binding = _active_from_sigmoid(free, sig[best], Li[best], Ui[best], eps=1e-3)
+    binding = _active_from_sigmoid(free, sig[best], Li[best], Ui[best], eps=1e-3, pushing=True)
     if not binding:
         binding = ["no bound is at its limit (the optimiser did not converge: try more steps or starts)"]
     vals = ", ".join(f"{n} = {xs[best, _IDX[n]]:.4g} {_UNITS[n]}".rstrip() for n in free)
