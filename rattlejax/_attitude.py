@@ -327,8 +327,9 @@ def simulate_attitude(
 
     **Arguments:**
 
-    - `model`: a `Model` (a single body and excitation; `jax.vmap` this for batches is
-        not supported, use `simulate` for sweeps).
+    - `model`: a `Model` with a single body. This function validates its inputs eagerly
+        and is not meant to be traced; for batches use `simulate` (sweeps) or
+        `jax.vmap` over `attitude_vector_field` in your own diffrax solve.
     - `y0`: initial state $(\omega, \hat u)$, shape (6,), e.g. from `upright_state`.
     - `t1`: final time (s).
     - `heading0`: initial heading (rad), see `attitude_state`.
