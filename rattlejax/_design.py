@@ -918,10 +918,12 @@ def refine_simulated_peak(
     if not np.all(okc):
         raise ValueError(f"design sweep failed in {int((~okc).sum())} lanes (solver); try a looser rtol")
     f0 = float(coarse[np.argmax(s0)])
-    if s0.max() < 1.5 * np.median(np.abs(s0)):
+    k0 = int(np.argmax(s0))
+    if k0 in (0, coarse.size - 1) or s0[k0] < 1.2 * min(s0[0], s0[-1]):
         raise ValueError(
             f"no spin resonance found between {coarse[0]:.4g} and {coarse[-1]:.4g} Hz for the linear design "
-            f"(max spin {s0.max():.3g} rad/s); raise accel_amplitude or horizon_cycles"
+            f"(max spin {s0.max():.3g} rad/s at {coarse[k0]:.4g} Hz, not an interior peak); raise accel_amplitude "
+            "or horizon_cycles"
         )
     z = _retarget(linear, target**2 / f0)
 

@@ -1,0 +1,108 @@
+"""`rattlejax design`: a rattleback whose spin resonance sits at a target frequency (Hz)."""
+
+from __future__ import annotations
+
+import json
+import os
+
+import numpy as np
+
+
+def register(sub) -> None:
+    from ._cli_common import add_body_options
+
+    p = sub.add_parser(
+        "design",
+        help="inverse design: a buildable rattleback whose spin resonance is at --target-hz",
+        description=(
+            "Choose the free body parameters so that the predicted spin resonance 2 f_coupled "
+            "(and, with --stage nonlinear, the simulated spin peak) is at the target frequency. "
+            "The starting body is --preset/--body/explicit geometry. SI units, Hz."
+        ),
+    )
+    p.add_argument("--target-hz", type=float, required=True, help="target base frequency in Hz")
+    p.add_argument("--free", default="a1,a2,delta",
+                   help="comma-separated free parameters among a1,a2,a3,delta,h,mass (default a1,a2,delta)")
+    p.add_argument("--stage", choices=("linear", "nonlinear"), default="linear",
+                   help="linear: predicted resonance only; nonlinear: also place the simulated peak")
+    p.add_argument("--amin", type=float, default=1e-3, help="lower bound of every free semi-axis in m (default 1e-3)")
+    p.add_argument("--amax", type=float, default=0.5, help="upper bound of every free semi-axis in m (default 0.5)")
+    p.add_argument("--margin", type=float, default=0.02,
+                   help="stability margin: radii of curvature >= (1+margin) x centre-of-mass height (default 0.02)")
+    p.add_argument("--density", type=float, help="solid of this density in kg/m^3 (mass follows the geometry)")
+    p.add_argument("--starts", type=int, default=16, help="number of initial guesses, vmapped (default 16)")
+    p.add_argument("--accel", type=float, default=3.0, help="base acceleration amplitude in m/s^2 (default 3)")
+    p.add_argument("--verify-t1", type=float, help="horizon of the verification sweep in s (default 120 periods)")
+    p.add_argument("--no-verify", action="store_true", help="skip the verification sweep")
+    p.add_argument("--out", default="design.json", help="output JSON (readable by --body; default design.json)")
+    add_body_options(p)
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from ._cli_common import body_from_args, body_to_dict
+    from ._design import DesignConstraints, design_for_resonance, verification_sweep
+    from ._linear import predicted_resonance_hz
+
+    if not (args.target_hz > 0 and np.isfinite(args.target_hz)):
+        raise ValueError(f"--target-hz must be a positive frequency in Hz, got {args.target_hz!r}")
+    if not (0 < args.accel < 9.81):
+        raise ValueError(f"--accel must be in (0, 9.81) m/s^2, got {args.accel!r}")
+    init = body_from_args(args)
+    cons = DesignConstraints(
+        a1=(args.amin, args.amax), a2=(args.amin, args.amax), a3=(args.amin, args.amax),
+        stability_margin=args.margin, density=args.density,
+    )
+    res = design_for_resonance(
+        args.target_hz, init, free=args.free, constraints=cons, n_starts=args.starts, stage=args.stage,
+        nonlinear_options=dict(accel_amplitude=args.accel),
+    )
+    designs = [("linear", res.body, res.predicted_hz)]
+    if res.nonlinear is not None:
+        designs.append(("nonlinear", res.nonlinear.body, res.nonlinear.predicted_hz))
+    out = {"target_hz": args.target_hz, "free": list(res.free), "stage": args.stage,
+           "accel_amplitude": args.accel, "linear": {}, "units": {"frequency": "Hz", "spin": "rad/s"}}
+    print(f"target {args.target_hz:.6g} Hz, free: {', '.join(res.free)}, {res.report['n_converged']}"
+          f"/{res.report['n_starts']} starts converged")
+    grid = np.linspace(0.9, 1.1, 41) * args.target_hz
+    for name, body, pred in designs:
+        a = np.asarray(body.semi_axes)
+        print(f"[{name}] a = ({a[0]*1e3:.4f}, {a[1]*1e3:.4f}, {a[2]*1e3:.4f}) mm, delta = {float(body.delta):.5f} rad, "
+              f"h = {float(body.com_offset)*1e3:.4f} mm, M = {float(body.mass)*1e3:.4g} g")
+        print(f"[{name}] predicted resonance 2 f_coupled = {float(predicted_resonance_hz(body)):.6g} Hz")
+        entry = {"body": body_to_dict(body), "predicted_hz": float(pred)}
+        if not args.no_verify:
+            v = verification_sweep(body, grid, accel_amplitude=args.accel, t1=args.verify_t1)
+            print(f"[{name}] simulated spin peak (verification sweep, {v.method}, t1 = {v.t1:.3g} s, "
+                  f"step {v.grid_step_hz:.3g} Hz): {v.peak_hz:.6g} Hz, spin {np.nanmax(v.spin):.4g} rad/s"
+                  + ("" if v.ok.all() else f"; {int((~v.ok).sum())} lanes FAILED"))
+            entry["verification"] = {"freqs_hz": v.freqs_hz.tolist(), "spin": [None if not np.isfinite(s) else float(s) for s in v.spin],
+                                     "ok": v.ok.tolist(), "peak_hz": v.peak_hz, "t1": v.t1, "method": v.method}
+        out[name] = entry
+    out["report"] = _jsonable(res.report)
+    out["history"] = np.asarray(res.history).tolist()
+    if res.nonlinear is not None:
+        out["nonlinear"]["history"] = res.nonlinear.history
+        out["nonlinear"]["report"] = _jsonable(res.nonlinear.report)
+    # The designed body at top level, so that `--body design.json` reads it.
+    final = designs[-1][1]
+    out["body"] = body_to_dict(final)
+    d = os.path.dirname(args.out)
+    if d:
+        os.makedirs(d, exist_ok=True)
+    with open(args.out, "w") as f:
+        json.dump(out, f, indent=1)
+    print(f"wrote {args.out} (read it back with --body {args.out})")
+    return 0
+
+
+def _jsonable(x):
+    if isinstance(x, dict):
+        return {str(k): _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, (np.floating, np.integer)):
+        return x.item()
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    return x
