@@ -89,13 +89,41 @@ def make_rhs(body, accel_amplitude, freq_hz, g=9.81, drag=None):
     return rhs
 
 
+def make_rhs_numpy(body, accel_amplitude, freq_hz, g=9.81):
+    """The same RHS as a user would first write it: numpy vectors, `np.cross`, `np.linalg.solve`."""
+    M = float(body.mass)
+    A2 = np.asarray(body.semi_axes, dtype=float) ** 2
+    I = np.asarray(body.inertia_matrix, dtype=float)
+    e3h = np.array([0.0, 0.0, float(body.com_offset)])
+    A = float(accel_amplitude)
+    om = 2 * np.pi * float(freq_hz)
+
+    def rhs(t, y):
+        w, u = y[:3], y[3:]
+        Au = A2 * u
+        k = 1.0 / np.sqrt(u @ Au)
+        r = -k * Au - e3h
+        ud = np.cross(u, w)
+        kd = -(k**3) * (Au @ ud)
+        rd = -(k * A2 * ud + kd * Au)
+        gapp = g + A * np.cos(om * t)
+        b = M * np.cross(r, np.cross(rd, w) + np.cross(np.cross(w, r), w) + gapp * u) + np.cross(I @ w, w)
+        S = I + M * ((r @ r) * np.eye(3) - np.outer(r, r))
+        return np.concatenate([np.linalg.solve(S, b), ud])
+
+    return rhs
+
+
 def scipy_lane(body, freq_hz, *, method="DOP853", rtol=1e-8, atol=1e-10, t1=10.0, y0=None,
-               accel_amplitude=3.0, dtmax_periods=0.1, drag=None):
+               accel_amplitude=3.0, dtmax_periods=0.1, drag=None, rhs_style="python"):
     """Spin at t1 and the number of RHS evaluations for one lane."""
     if y0 is None:
         y0 = [0.0, 0.0, 0.0, 0.02, 0.02, -math.sqrt(1 - 2 * 0.02**2)]
-    rhs = make_rhs(body, accel_amplitude, freq_hz, drag=drag)
-    sol = solve_ivp(rhs, (0.0, t1), list(y0), method=method, rtol=rtol, atol=atol,
+    if rhs_style == "numpy":
+        rhs = make_rhs_numpy(body, accel_amplitude, freq_hz)
+    else:
+        rhs = make_rhs(body, accel_amplitude, freq_hz, drag=drag)
+    sol = solve_ivp(rhs, (0.0, t1), np.asarray(y0, dtype=float), method=method, rtol=rtol, atol=atol,
                     max_step=dtmax_periods / freq_hz)
     y = sol.y[:, -1]
     return -(y[0] * y[3] + y[1] * y[4] + y[2] * y[5]), sol.nfev, sol.status

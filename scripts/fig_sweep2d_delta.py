@@ -1,0 +1,39 @@
+"""2-D sweep: spin at t = 10 s over base frequency x delta for paper-I geometry (thousands of
+lanes), heat map, resumable NetCDF. Rerunning after an interruption resumes.
+
+Usage: python scripts/fig_sweep2d_delta.py [--out out/figures] [--nfreq 96] [--ndelta 32] [--quick]
+"""
+
+import argparse
+import os
+
+import numpy as np
+
+import rattlejax as rj
+from rattlejax._cli_plot import plot_dataset
+from rattlejax._cli_sweep import param_batch
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", default="out/figures")
+    ap.add_argument("--nfreq", type=int, default=96)
+    ap.add_argument("--ndelta", type=int, default=32)
+    ap.add_argument("--quick", action="store_true")
+    a = ap.parse_args()
+    os.makedirs(a.out, exist_ok=True)
+    nf, nd = (24, 8) if a.quick else (a.nfreq, a.ndelta)
+    deltas = np.linspace(0.02, 0.6, nd)
+    bodies = param_batch(rj.PRESETS["paper-I"], "delta", deltas)
+    freqs = np.linspace(2.0, 38.0, nf)
+    ds = rj.sweep(bodies, freqs, method="fixed-dopri8", steps_per_period=8, chunk_size=512,
+                  body_dim="delta_index", output=os.path.join(a.out, "sweep2d_delta.nc"))
+    plot_dataset(ds, os.path.join(a.out, "sweep2d_delta.png"))
+    spin = ds.spin.values
+    i, j = np.unravel_index(np.nanargmax(spin), spin.shape)
+    print(f"{spin.size} lanes, max spin {spin[i, j]:.2f} rad/s at delta {deltas[i]:.3f} rad, {freqs[j]:.2f} Hz; "
+          f"{int(ds.failed.sum())} failed, {int(ds.invalid.sum())} invalid")
+
+
+if __name__ == "__main__":
+    main()
