@@ -1075,7 +1075,9 @@ def verification_sweep(
     - `body`: a `Rattleback`.
     - `freqs_hz`: grid (Hz), equally spaced.
     - `accel_amplitude`: m/s^2.
-    - `t1`: horizon in s (default 120 periods of the grid's middle frequency).
+    - `t1`: horizon in s (default 100 periods of the grid's highest frequency; keeping
+        `t1 * max(freqs_hz)` and the grid size the same lets `rattlejax.sweep` reuse
+        its compiled program across targets).
     - `drag`: `AbstractDissipation` or `None`.
     - `rtol`: solver tolerance.
 
@@ -1093,7 +1095,7 @@ def verification_sweep(
     if f.ndim != 1 or f.size < 2 or not np.all(f > 0) or not np.all(np.diff(f) > 0):
         raise ValueError("freqs_hz must be an increasing 1-D grid of positive frequencies (Hz), 2 points or more")
     if t1 is None:
-        t1 = 120.0 / float(np.median(f))
+        t1 = 100.0 / float(f.max())
     check_model(Model(body, base=Sinusoid(accel_amplitude, float(f.max())), drag=drag))
     import rattlejax
 
