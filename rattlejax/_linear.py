@@ -16,9 +16,10 @@ factor $I_3$, so the correct $J$ has no $I_3$ at all).
 
 from __future__ import annotations
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
-from jaxtyping import Array, Float
+from jaxtyping import Array, ArrayLike, Bool, Complex, Float
 
 from ._body import Rattleback
 from ._dynamics import Model, vector_field
@@ -104,6 +105,7 @@ def rest_eigenvalues(body: Rattleback, g: float = 9.81) -> Float[Array, "6"]:
     return jnp.stack([z, la, -la, lb, -lb, z], -1)
 
 
+@jax.jit
 def _spin_sensitivity(body: Rattleback, g, lam2):
     r"""$\partial\,\mathrm{Re}\,\lambda/\partial\omega_3$ at rest, for the mode with $\lambda^2$ = `lam2`.
 
@@ -142,7 +144,9 @@ def _adjugate4(B):
     return cof.T
 
 
-def mode_frequencies(body: Rattleback, g: float = 9.81) -> tuple[Float[Array, ""], Float[Array, ""]]:
+def mode_frequencies(
+    body: Rattleback, g: float = 9.81, *, method: str = "closed_form"
+) -> tuple[Float[Array, ""], Float[Array, ""]]:
     r"""Frequencies (Hz) of the coupled and uncoupled modes at upright rest.
 
     The frequencies come from the closed form (paper eq. eigenequation, corrected).
@@ -158,12 +162,24 @@ def mode_frequencies(body: Rattleback, g: float = 9.81) -> tuple[Float[Array, ""
 
     - `body`: a `Rattleback` (single, unbatched).
     - `g`: gravitational acceleration in m/s^2.
+    - `method`: `"closed_form"` (default, paper eq. eigenequation) or `"autodiff"`
+        (eigenvalues of the `jax.jacfwd` Jacobian, via `modes`; CPU only, as
+        `jnp.linalg.eig`).
 
     **Returns:**
 
     `(f_coupled, f_uncoupled)` in Hz; NaN for a mode that is not oscillatory (unstable
     upright rest).
+
+    **Raises:**
+
+    `ValueError` for an unknown `method`.
     """
+    if method == "autodiff":
+        m = modes(body, 0.0, g=g)
+        return m.freq_coupled_hz, m.freq_uncoupled_hz
+    if method != "closed_form":
+        raise ValueError(f"method must be 'closed_form' or 'autodiff', got {method!r}")
     g = jnp.asarray(g, jnp.float64)
     l2a, l2b, _ = _lambda_squared(body, g)
     fa = jnp.sqrt(-jnp.real(l2a)) / (2 * jnp.pi)
@@ -177,3 +193,181 @@ def mode_frequencies(body: Rattleback, g: float = 9.81) -> tuple[Float[Array, ""
 def predicted_resonance_hz(body: Rattleback, g: float = 9.81) -> Float[Array, ""]:
     """Predicted spin-resonance base frequency $2 f_{coupled}$ in Hz (paper eq. resonant)."""
     return 2.0 * mode_frequencies(body, g)[0]
+
+
+class Modes(eqx.Module):
+    r"""Eigen-analysis of the linearised rattleback about one state (result of `modes`).
+
+    The two oscillatory modes are the eigenvalue pairs with the largest positive
+    imaginary parts. Following the paper (section 4.3), the **coupled** mode is the one
+    whose growth rate is strongly tied to spin: the one with the larger
+    $|\partial\,\mathrm{Re}\,\lambda/\partial n|$, the first-order sensitivity of its real
+    part to the spin rate $n$ at the linearisation state (left/right eigenvector
+    perturbation, $\partial\lambda = l^T J_n r / l^T r$ with $J_n = \partial J/\partial n$).
+    On a tie (for instance $\delta = 0$ or $I_{12} = 0$, where both sensitivities vanish)
+    the faster mode is called coupled, as the paper does for its Rattleback-I.
+
+    **Fields:**
+
+    - `eigenvalues`: the six eigenvalues (1/s, complex), ordered
+        $(\lambda_c, \bar\lambda_c, \lambda_u, \bar\lambda_u, \mu_1, \mu_2)$: coupled
+        pair, uncoupled pair, then the two remaining ones (zero about upright rest and
+        steady spin).
+    - `eigenvectors`: right eigenvectors as columns, in the same order, shape (6, 6).
+    - `freq_coupled_hz`, `freq_uncoupled_hz`: $\mathrm{Im}\,\lambda/2\pi$ in Hz (NaN for a
+        mode that is not oscillatory, e.g. an unstable upright body).
+    - `growth_coupled`, `growth_uncoupled`: $\mathrm{Re}\,\lambda$ in 1/s (positive grows).
+    - `sensitivity_coupled`, `sensitivity_uncoupled`: $\partial\,\mathrm{Re}\,\lambda/\partial n$
+        in (1/s) per (rad/s), dimensionless.
+    - `coupled_is_fast`: boolean, whether the coupled mode is the faster one.
+    - `spin`: spin rate $n = -\omega\cdot\hat u$ of the linearisation state (rad/s).
+    - `jacobian`: the 6x6 Jacobian it came from.
+    """
+
+    eigenvalues: Complex[Array, "6"]
+    eigenvectors: Complex[Array, "6 6"]
+    freq_coupled_hz: Float[Array, ""]
+    freq_uncoupled_hz: Float[Array, ""]
+    growth_coupled: Float[Array, ""]
+    growth_uncoupled: Float[Array, ""]
+    sensitivity_coupled: Float[Array, ""]
+    sensitivity_uncoupled: Float[Array, ""]
+    coupled_is_fast: Bool[Array, ""]
+    spin: Float[Array, ""]
+    jacobian: Float[Array, "6 6"]
+
+    @property
+    def predicted_resonance_hz(self) -> Float[Array, ""]:
+        """$2 f_{coupled}$ in Hz (paper eq. resonant)."""
+        return 2.0 * self.freq_coupled_hz
+
+
+def upright_spin_state(spin: Float[ArrayLike, ""] = 0.0) -> Float[Array, "6"]:
+    """The upright state spinning steadily at `spin` rad/s: $(0, 0, n, 0, 0, -1)$.
+
+    Upright steady spin is an equilibrium of the conservative model for any `spin`.
+    """
+    n = jnp.asarray(spin, jnp.float64)
+    return jnp.stack([0.0 * n, 0.0 * n, n, 0.0 * n, 0.0 * n, -1.0 + 0.0 * n])
+
+
+def modes(
+    model_or_body: Model | Rattleback,
+    spin: Float[ArrayLike, ""] = 0.0,
+    *,
+    state: Float[ArrayLike, "6"] | None = None,
+    g: float = 9.81,
+    t: float = 0.0,
+) -> Modes:
+    r"""Eigenvalues, eigenvectors and the coupled/uncoupled modes about a state.
+
+    By default the state is upright steady spin $(0, 0, n, 0, 0, -1)$ (paper section
+    4.3 linearises about $n = \pm 0.5$ rad/s); pass `state` for any other state (then
+    `spin` is ignored and the spin rate is $-\omega\cdot\hat u$ of the state). The Jacobian
+    is the `jax.jacfwd` one of `vector_field`, so drag and a base excitation (at time
+    `t`) are included when `model_or_body` is a `Model`.
+
+    Single sample: `jax.vmap(modes)(bodies)` for a batch (vmap over `spin` works too).
+    Uses `jnp.linalg.eig`, which JAX implements on CPU only. Eigenvalues, frequencies
+    and growth rates are differentiable (for simple eigenvalues); eigenvectors and
+    sensitivities are not (they carry `stop_gradient`).
+
+    **Arguments:**
+
+    - `model_or_body`: a `Model`, or a `Rattleback` (then a conservative model on a
+        fixed platform with gravity `g`).
+    - `spin`: spin rate $n$ in rad/s of the upright linearisation state.
+    - `state`: optional state $(\omega, \hat u)$, shape (6,).
+    - `g`: gravity in m/s^2, used only when a `Rattleback` is given.
+    - `t`: time in s at which the excitation is evaluated.
+
+    **Returns:**
+
+    A `Modes`.
+    """
+    if isinstance(model_or_body, Rattleback):
+        model = Model(model_or_body, g=g)
+    elif isinstance(model_or_body, Model):
+        model = model_or_body
+    else:
+        raise TypeError(f"model_or_body must be a Model or a Rattleback, got {type(model_or_body).__name__}")
+    y = upright_spin_state(spin) if state is None else jnp.asarray(state, jnp.float64)
+    return _modes_impl(model, y, jnp.asarray(t, jnp.float64))
+
+
+@eqx.filter_jit
+def _modes_impl(model, y, t):
+    u = y[3:]
+    n_dir = jnp.concatenate([-u / jnp.linalg.norm(u), jnp.zeros(3)])  # d omega for d n = 1
+
+    def J_of(s):
+        return jacobian(model, y + s * n_dir, t)
+
+    J = J_of(0.0)
+    Jn = jax.jacfwd(J_of)(jnp.float64(0.0))
+    # Eigenvalues are differentiable; eigenvectors (and the sensitivities built from them)
+    # are computed on stop_gradient(J): JAX has no eigenvector derivative for non-symmetric
+    # matrices, and the repeated zero eigenvalues make it ill-defined anyway.
+    lam = jnp.linalg.eigvals(J)
+    _, V = jnp.linalg.eig(jax.lax.stop_gradient(J))
+    mu, W = jnp.linalg.eig(jax.lax.stop_gradient(J).T)
+    Jn = jax.lax.stop_gradient(Jn)
+    # left eigenvector of each lam: the column of W whose eigenvalue is nearest.
+    match = jnp.argmin(jnp.abs(lam[:, None] - mu[None, :]), axis=1)
+    L = W[:, match]
+    Jn_c = Jn.astype(lam.dtype)
+    dlam = jnp.einsum("ik,ij,jk->k", L, Jn_c, V) / jnp.einsum("ik,ik->k", L, V)
+    order = jnp.argsort(-jnp.imag(lam))  # decreasing imaginary part
+    i_fast, i_slow = order[0], order[1]
+    s_fast, s_slow = jnp.real(dlam[i_fast]), jnp.real(dlam[i_slow])
+    coupled_is_fast = jnp.abs(s_fast) >= jnp.abs(s_slow)
+    i_c = jnp.where(coupled_is_fast, i_fast, i_slow)
+    i_u = jnp.where(coupled_is_fast, i_slow, i_fast)
+    # conjugate partners: the eigenvalue nearest conj(lam_i), other than lam_i itself.
+    def partner(i):
+        d = jnp.abs(lam - jnp.conj(lam[i]))
+        d = jnp.where(jnp.arange(6) == i, jnp.inf, d)
+        return jnp.argmin(d)
+
+    i_cb, i_ub = partner(i_c), partner(i_u)
+    first = jnp.stack([i_c, i_cb, i_u, i_ub])
+    used = jnp.zeros(6, bool).at[first].set(True)
+    rest = jnp.argsort(jnp.where(used, 1, 0), stable=True)[:2]
+    perm = jnp.concatenate([first, rest])
+    return Modes(
+        eigenvalues=lam[perm],
+        eigenvectors=V[:, perm],
+        freq_coupled_hz=_osc_freq(lam, i_c),
+        freq_uncoupled_hz=_osc_freq(lam, i_u),
+        growth_coupled=jnp.real(lam[i_c]),
+        growth_uncoupled=jnp.real(lam[i_u]),
+        sensitivity_coupled=jnp.real(dlam[i_c]),
+        sensitivity_uncoupled=jnp.real(dlam[i_u]),
+        coupled_is_fast=coupled_is_fast,
+        spin=-jnp.dot(y[:3], y[3:]),
+        jacobian=J,
+    )
+
+
+def _osc_freq(lam, i):
+    """Im(lam_i)/2pi in Hz, NaN when the mode is not oscillatory (as `mode_frequencies`)."""
+    im = jnp.imag(lam[i])
+    return jnp.where(im > 1e-9 * jnp.max(jnp.abs(lam)), im, jnp.nan) / (2 * jnp.pi)
+
+
+def characteristic_eigenvalues(J: Float[Array, "6 6"]) -> Complex[Array, "4"]:
+    r"""The four roots of the biquadratic (paper eq. characteristic) built from any Jacobian
+    of the structure of eq. jacobian: $\lambda^4 - (J_{u_1}^{(2)} - J_{u_2}^{(1)})\lambda^2
+    + (J_{u_1}^{(1)} J_{u_2}^{(2)} - J_{u_2}^{(1)} J_{u_1}^{(2)}) = 0$, with the entries read
+    from `J[0:2, 3:5]`.
+
+    **Returns:**
+
+    $(+\lambda_a, -\lambda_a, +\lambda_b, -\lambda_b)$, complex, shape (4,).
+    """
+    j11, j12, j21, j22 = J[0, 3], J[0, 4], J[1, 3], J[1, 4]
+    tr = j21 - j12
+    disc = jnp.sqrt(tr**2 - 4 * (j11 * j22 - j12 * j21) + 0j)
+    la = jnp.sqrt(0.5 * (tr - disc))
+    lb = jnp.sqrt(0.5 * (tr + disc))
+    return jnp.stack([la, -la, lb, -lb])

@@ -17,10 +17,12 @@ PRESETS: dict[str, Rattleback] = {
     # The table's values literally. With a2 = a3 the roll radius of curvature a2^2/a3
     # equals the centre-of-mass height a3: no roll stiffness, marginally stable upright.
     "paper-I-table": Rattleback.solid_ellipsoid(7e-4, (4.7e-2, 1.0e-2, 1.0e-2), PAPER_DELTA),
-    # Rattleback-II table (M, a1, a2, a3); inertia and delta are assumptions
-    # (solid ellipsoid, same delta as paper-I). Does not reproduce the paper's
-    # +-j10.62, +-j1.203 (docs/presets.md).
-    "paper-II": Rattleback.solid_ellipsoid(4.5, (0.845, 0.268, 0.259), PAPER_DELTA),
+    # Rattleback-II: the table's M, a1, a2, a3 exactly, solid-ellipsoid inertia, with
+    # delta and the centre-of-mass offset h identified from the paper's eigenvalues
+    # +-j10.62, +-j1.203 (rattlejax.identify, docs/presets.md). No h = 0 solid ellipsoid
+    # within the table's rounding reproduces both; with the table rounding taken into
+    # account h lies in [-5.5, -1.6] mm (centre of mass above the geometric centre).
+    "paper-II": Rattleback.solid_ellipsoid(4.5, (0.845, 0.268, 0.259), 0.16859, -3.5108e-3),
 }
 
 

@@ -1,0 +1,443 @@
+r"""Parameter identification from reported eigenvalues (paper section 4.3).
+
+The paper prints neither the inertias nor $\delta$ of its rattlebacks, only a table
+(mass, semi-axes) and eigenvalues. `identify` finds the body parameters that reproduce
+reported numbers by least squares on residuals scaled by each number's printed
+precision,
+
+$$r_i(p) = \frac{q_i(p) - v_i}{\epsilon_i},\qquad \epsilon_i = \tfrac12\,\text{unit of the
+last printed digit of } v_i,$$
+
+so $|r_i| \le 1$ means "rounds to the printed value". The uncertainty of each parameter
+is how far it can move while every fitted number stays within its rounding: the
+interval $[\min p_k, \max p_k]$ subject to $|r_i(p)| \le 1$ for all $i$, computed on the
+linearisation of $r$ at the optimum (a linear programme), and checked by evaluating
+the nonlinear residuals at the interval ends.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from decimal import Decimal, InvalidOperation
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optimistix as optx
+
+from ._body import Rattleback
+from ._dynamics import Model
+from ._linear import _lambda_squared, _spin_sensitivity, jacobian, upright_spin_state
+
+PARAMETER_NAMES = ("mass", "a1", "a2", "a3", "delta", "com_offset", "I11", "I22", "I33")
+INERTIA_MODELS = ("solid_ellipsoid", "semi_ellipsoid", "principal")
+_MODES = ("coupled", "uncoupled", "fast", "slow")
+_PARTS = ("imag", "real", "freq_hz")
+_POSITIVE = ("mass", "a1", "a2", "a3", "I11", "I22", "I33")
+
+
+def printed(text: str | float) -> tuple[float, float]:
+    """Value and rounding half-width of a number as printed, e.g. `"63.225"` -> (63.225, 5e-4).
+
+    `"4.7e-2"` gives (0.047, 5e-4); `".006"` gives (0.006, 5e-4). A float is converted
+    with `repr`, so pass strings to keep trailing zeros (`"1.0e-2"`).
+
+    **Raises:**
+
+    `ValueError` if `text` is not a finite number.
+    """
+    s = text if isinstance(text, str) else repr(float(text))
+    try:
+        d = Decimal(s.strip())
+    except InvalidOperation:
+        raise ValueError(f"not a printed number: {text!r}") from None
+    if not d.is_finite():
+        raise ValueError(f"printed number must be finite, got {text!r}")
+    exp = d.as_tuple().exponent
+    return float(d), 0.5 * 10.0**exp
+
+
+@dataclasses.dataclass(frozen=True)
+class Observation:
+    """A reported number and its precision.
+
+    **Fields:**
+
+    - `value`: the number.
+    - `half_width`: half a unit of its last printed digit (or any stated tolerance).
+    - `kind`: `"eigenvalue"`, or a parameter name (`"a2"`, `"mass"`, ...) for a table entry.
+    - `mode`: for eigenvalues, `"coupled"`, `"uncoupled"` (paper's labelling, see
+        `modes`), `"fast"` or `"slow"`.
+    - `part`: `"imag"` (rad/s), `"real"` (1/s) or `"freq_hz"` (Hz).
+    - `spin`: spin rate $n$ (rad/s) of the upright linearisation state.
+    - `label`: free text for reports (e.g. `"paper eq. ratt1_.5"`).
+    """
+
+    value: float
+    half_width: float
+    kind: str = "eigenvalue"
+    mode: str = "coupled"
+    part: str = "imag"
+    spin: float = 0.0
+    label: str = ""
+
+    def __post_init__(self):
+        if not (math.isfinite(self.value) and math.isfinite(self.half_width) and self.half_width > 0):
+            raise ValueError(f"Observation needs a finite value and half_width > 0, got {self.value!r}, {self.half_width!r}")
+        if self.kind != "eigenvalue" and self.kind not in PARAMETER_NAMES:
+            raise ValueError(f"kind must be 'eigenvalue' or one of {PARAMETER_NAMES}, got {self.kind!r}")
+        if self.mode not in _MODES:
+            raise ValueError(f"mode must be one of {_MODES}, got {self.mode!r}")
+        if self.part not in _PARTS:
+            raise ValueError(f"part must be one of {_PARTS}, got {self.part!r}")
+        if not math.isfinite(self.spin):
+            raise ValueError(f"spin must be finite, got {self.spin!r}")
+
+    def describe(self) -> str:
+        if self.label:
+            return self.label
+        if self.kind != "eigenvalue":
+            return f"table {self.kind}"
+        return f"{self.part} {self.mode} at n={self.spin:g} rad/s"
+
+
+def eigenvalue(text: str | float, mode: str, part: str = "imag", spin: float = 0.0, label: str = "") -> Observation:
+    """An eigenvalue observation from its printed value, e.g. `eigenvalue("-.4558", "coupled", "real", 0.5)`."""
+    v, hw = printed(text)
+    return Observation(v, hw, "eigenvalue", mode, part, float(spin), label)
+
+
+def table(name: str, text: str | float, label: str = "") -> Observation:
+    """A table entry (parameter `name` in SI units) from its printed value, e.g. `table("a2", "0.268")`."""
+    v, hw = printed(text)
+    return Observation(v, hw, name, label=label)
+
+
+def body_from_parameters(p: dict, inertia: str = "solid_ellipsoid") -> Rattleback:
+    r"""Build a `Rattleback` from named parameters.
+
+    **Arguments:**
+
+    - `p`: dict with `mass` (kg), `a1`, `a2`, `a3` (m), `delta` (rad), optional
+        `com_offset` (m, default 0); for `inertia="principal"` also `I11`, `I22`,
+        `I33` (kg m^2).
+    - `inertia`: `"solid_ellipsoid"` (homogeneous ellipsoid, $h$ and $\delta$ as ballast,
+        the paper's model), `"semi_ellipsoid"` (homogeneous half ellipsoid, flat face up:
+        centre of mass $3a_3/8$ below the centre, so $h = 3a_3/8$ and the moments about
+        it are the ellipsoid's less $M h^2$ about the horizontal axes; `com_offset` is
+        ignored), or `"principal"` (moments given).
+
+    **Returns:**
+
+    A `Rattleback`.
+    """
+    a = jnp.stack([jnp.asarray(p[k], jnp.float64) for k in ("a1", "a2", "a3")])
+    M = jnp.asarray(p["mass"], jnp.float64)
+    h = jnp.asarray(p.get("com_offset", 0.0), jnp.float64)
+    if inertia == "solid_ellipsoid":
+        return Rattleback.solid_ellipsoid(M, a, p["delta"], h)
+    if inertia == "semi_ellipsoid":
+        h = 3.0 * a[2] / 8.0
+        a2 = a**2
+        I = M / 5.0 * jnp.stack([a2[1] + a2[2], a2[0] + a2[2], a2[0] + a2[1]]) - M * h**2 * jnp.array([1.0, 1.0, 0.0])
+        return Rattleback(M, a, I, p["delta"], h)
+    if inertia == "principal":
+        return Rattleback(M, a, jnp.stack([jnp.asarray(p[k], jnp.float64) for k in ("I11", "I22", "I33")]), p["delta"], h)
+    raise ValueError(f"inertia must be one of {INERTIA_MODELS}, got {inertia!r}")
+
+
+def _spin_block_eigs(body, g, spin):
+    """Oscillatory eigenvalues (Im > 0) at upright spin: (fast, slow), from the 4x4 block."""
+    y = upright_spin_state(spin)
+    idx = jnp.array([0, 1, 3, 4])
+    J = jacobian(Model(body, g=g), y)[idx][:, idx]
+    lam = jnp.linalg.eigvals(J)
+    order = jnp.argsort(-jnp.imag(lam))
+    return lam[order[0]], lam[order[1]]
+
+
+@jax.jit
+def _coupled_is_fast_jit(body, g):
+    l2a, l2b, _ = _lambda_squared(body, g)  # l2b is the faster (more negative) root
+    return jnp.abs(_spin_sensitivity(body, g, l2b)) >= jnp.abs(_spin_sensitivity(body, g, l2a))
+
+
+def _coupled_is_fast(body, g) -> bool:
+    """The paper's labelling at rest (as `mode_frequencies`): is the coupled mode the faster one?"""
+    return bool(_coupled_is_fast_jit(body, jnp.asarray(g, jnp.float64)))
+
+
+def _evaluate(obs_list, p: dict, inertia: str, g, coupled_fast):
+    r"""Model values and scaled residuals of `obs_list`.
+
+    Rest frequencies are compared through their squares, $r = (\omega^2 - v^2)/(2 v\epsilon)$,
+    which equals $(\omega - v)/\epsilon$ to first order but stays smooth where a start
+    guess has $\omega = 0$ (the paper-I table, $a_2 = a_3$).
+    """
+    body = None
+    rest = None
+    spin_eigs = {}
+    values, res = [], []
+    for o in obs_list:
+        if o.kind != "eigenvalue":
+            v = 3.0 * jnp.asarray(p["a3"]) / 8.0 if (o.kind == "com_offset" and inertia == "semi_ellipsoid") else p[o.kind]
+            v = jnp.asarray(v, jnp.float64)
+            values.append(v)
+            res.append((v - o.value) / o.half_width)
+            continue
+        if body is None:
+            body = body_from_parameters(p, inertia)
+        fast = {"fast": True, "slow": False, "coupled": coupled_fast, "uncoupled": ~coupled_fast}[o.mode]
+        if o.spin == 0.0:
+            if o.part == "real":
+                v = jnp.zeros(())  # conservative upright body at rest: Re lambda = 0
+                values.append(v)
+                res.append((v - o.value) / o.half_width)
+                continue
+            if rest is None:
+                l2a, l2b, _ = _lambda_squared(body, g)
+                rest = (-jnp.real(l2b), -jnp.real(l2a))  # omega^2 of (fast, slow)
+            w2 = jnp.where(fast, rest[0], rest[1])
+            if o.part == "freq_hz":
+                w2 = w2 / (2 * jnp.pi) ** 2
+            values.append(jnp.sqrt(jnp.abs(w2)) * jnp.sign(w2))
+            res.append((w2 - o.value**2) / (2 * o.value * o.half_width))
+            continue
+        if o.spin not in spin_eigs:
+            spin_eigs[o.spin] = _spin_block_eigs(body, g, jnp.asarray(o.spin, jnp.float64))
+        lam = jnp.where(fast, spin_eigs[o.spin][0], spin_eigs[o.spin][1])
+        v = jnp.real(lam) if o.part == "real" else jnp.imag(lam) / (2 * jnp.pi) if o.part == "freq_hz" else jnp.imag(lam)
+        values.append(v)
+        res.append((v - o.value) / o.half_width)
+    return jnp.stack(values), jnp.stack(res)
+
+
+@dataclasses.dataclass(frozen=True)
+class Identification:
+    """Result of `identify`.
+
+    **Fields:**
+
+    - `parameters`: dict of all body parameters (free ones fitted), SI units.
+    - `free`: names of the fitted parameters.
+    - `interval`: dict name -> (low, high): the range of each free parameter over which
+        every fitted observation still rounds to its printed value (linearised);
+        `(nan, nan)` if no such parameters exist, `(-inf, inf)` if unbounded.
+    - `interval_check`: largest $|r_i|$ of the fitted observations, evaluated with the
+        full nonlinear model at the interval ends (about 1 when the linearisation holds).
+    - `consistent`: whether the optimum reproduces every fitted observation within its
+        rounding ($\\max |r_i| \\le 1$).
+    - `fitted`, `predicted`: tuples of `(observation, model value, r)`; `r` in
+        half-widths ($|r| \\le 1$: rounds to the printed value).
+    - `body`: the identified `Rattleback`.
+    - `inertia`: the inertia model used.
+    - `converged`: whether the least-squares solver reported success.
+    - `label_consistent`: whether the paper's coupled/uncoupled labelling of the
+        identified body agrees with the one the fit assumed.
+    - `coupled_is_fast`: the labelling used (coupled mode = faster mode).
+    - `n_fitted`, `n_free`: counts; `n_fitted - n_free` is the number of
+        over-determining (checking) observations inside the fit.
+    """
+
+    parameters: dict
+    free: tuple
+    interval: dict
+    interval_check: float
+    consistent: bool
+    fitted: tuple
+    predicted: tuple
+    body: Rattleback
+    inertia: str
+    converged: bool
+    label_consistent: bool = True
+    coupled_is_fast: bool = True
+
+    @property
+    def n_fitted(self) -> int:
+        return len(self.fitted)
+
+    @property
+    def n_free(self) -> int:
+        return len(self.free)
+
+    def summary(self) -> str:
+        """A plain-text report."""
+        lines = [f"inertia model {self.inertia}; free {', '.join(self.free)}; "
+                 f"{self.n_fitted} fitted numbers, {len(self.predicted)} predictions; "
+                 f"consistent={self.consistent}, converged={self.converged}"]
+        for k in self.free:
+            lo, hi = self.interval[k]
+            lines.append(f"  {k:>10s} = {self.parameters[k]:.8g}  in [{lo:.8g}, {hi:.8g}]")
+        for title, rows in (("fitted", self.fitted), ("predicted", self.predicted)):
+            for o, v, r in rows:
+                lines.append(f"  {title:9s} {o.describe():40s} printed {o.value:<10g} model {v:.6g}  r={r:+.3f}")
+        return "\n".join(lines)
+
+
+def identify(
+    observations,
+    free,
+    initial: dict,
+    *,
+    predict=(),
+    inertia: str = "solid_ellipsoid",
+    g: float = 9.81,
+    rtol: float = 1e-9,
+    atol: float = 1e-9,
+    max_steps: int = 256,
+) -> Identification:
+    r"""Fit body parameters to reported numbers by least squares (optimistix Levenberg-Marquardt).
+
+    **Arguments:**
+
+    - `observations`: `Observation`s to fit (see `eigenvalue`, `table`).
+    - `free`: names of the parameters to fit (subset of `PARAMETER_NAMES`).
+    - `initial`: dict with a value for every parameter the inertia model needs
+        (`body_from_parameters`): the starting guesses of the free ones and the fixed
+        values of the others (SI units).
+    - `predict`: further `Observation`s, not fitted, reported as predictions.
+    - `inertia`: `"solid_ellipsoid"`, `"semi_ellipsoid"` or `"principal"`.
+    - `g`: gravity in m/s^2.
+    - `rtol`, `atol`, `max_steps`: Levenberg-Marquardt settings (on parameters scaled by
+        their starting values).
+
+    **Returns:**
+
+    An `Identification`.
+
+    **Raises:**
+
+    `ValueError` for unknown or missing parameter names, no observations, or a
+    non-finite starting residual.
+    """
+    observations = tuple(observations)
+    predict = tuple(predict)
+    free = tuple(free)
+    if not observations:
+        raise ValueError("observations must not be empty")
+    if not free:
+        raise ValueError("free must name at least one parameter")
+    for k in free:
+        if k not in PARAMETER_NAMES:
+            raise ValueError(f"unknown free parameter {k!r}; valid: {PARAMETER_NAMES}")
+    if inertia not in INERTIA_MODELS:
+        raise ValueError(f"inertia must be one of {INERTIA_MODELS}, got {inertia!r}")
+    need = {"mass", "a1", "a2", "a3", "delta"} | ({"I11", "I22", "I33"} if inertia == "principal" else set())
+    missing = sorted(need - set(initial))
+    if missing:
+        raise ValueError(f"initial lacks values for {missing} (inertia model {inertia!r})")
+    for k in free:
+        if k not in initial and k != "com_offset":
+            raise ValueError(f"initial has no starting guess for free parameter {k!r}")
+    base = {k: float(v) for k, v in initial.items()}
+    base.setdefault("com_offset", 0.0)
+    for k in free:
+        if k in _POSITIVE and not base[k] > 0:
+            raise ValueError(f"starting guess of {k} must be > 0, got {base[k]!r}")
+    g = jnp.asarray(g, jnp.float64)
+    # Unknowns: log(p / p0) for positive parameters, (p - p0) / a3 for delta and h, so
+    # that a step cannot flip a sign and all unknowns are of order one.
+    pos = np.array([k in _POSITIVE for k in free])
+    lin_scale = np.array([1.0 if k == "delta" else base["a3"] for k in free])
+
+    def params_of(y):
+        p = {k: jnp.asarray(v, jnp.float64) for k, v in base.items()}
+        for i, k in enumerate(free):
+            p[k] = base[k] * jnp.exp(y[i]) if pos[i] else base[k] + lin_scale[i] * y[i]
+        return p
+
+    y0 = jnp.zeros(len(free))
+    all_obs = observations + predict
+    n_fit = len(observations)
+    evaluate = eqx.filter_jit(lambda yy, cf: _evaluate(all_obs, params_of(yy), inertia, g, cf))
+
+    def fn(yy, cf):
+        return _evaluate(observations, params_of(yy), inertia, g, cf)[1]
+
+    fn = eqx.filter_jit(fn)
+    label = lambda yy: jnp.asarray(_coupled_is_fast(body_from_parameters(params_of(yy), inertia), g))
+    coupled_fast = label(y0)
+    tried = []
+    for _ in range(2):  # the labelling at a degenerate start may be wrong: then try the other one
+        r0 = fn(y0, coupled_fast)
+        if not bool(jnp.all(jnp.isfinite(r0))):
+            raise ValueError(f"the starting guess gives non-finite residuals {np.asarray(r0)}; choose another start")
+        sol = optx.least_squares(
+            fn, optx.LevenbergMarquardt(rtol=rtol, atol=atol), y0, args=coupled_fast, max_steps=max_steps, throw=False
+        )
+        y = sol.value
+        converged = bool(sol.result == optx.RESULTS.successful)
+        rr = np.asarray(fn(y, coupled_fast))
+        same = bool(label(y) == coupled_fast)
+        tried.append((float(np.sum(rr**2)), same, y, converged, coupled_fast))
+        if same and np.all(np.isfinite(rr)) and np.max(np.abs(rr)) <= 1.0:
+            break
+        coupled_fast = ~coupled_fast
+    # keep the best self-consistent fit (or the best fit if none is)
+    cands = [t for t in tried if t[1]] or tried
+    _, label_consistent, y, converged, coupled_fast = min(cands, key=lambda t: t[0])
+    fn = lambda yy, args, cf=coupled_fast: evaluate(yy, cf)[1][:n_fit]
+    r = np.asarray(fn(y, None))
+    p = {k: float(v) for k, v in params_of(y).items()}
+    if "delta" in free:  # the inertia matrix has period pi in delta
+        p["delta"] = float((p["delta"] + np.pi / 2) % np.pi - np.pi / 2)
+
+    # Linearised feasibility intervals: min/max y_k subject to -1 <= r + G dy <= 1.
+    G = np.asarray(jax.jacfwd(lambda yy: fn(yy, None))(y))
+    shift = {k: p[k] - float(params_of(y)[k]) for k in free}
+    to_param = lambda k, yk: float(params_of(jnp.asarray(y).at[free.index(k)].set(yk))[k]) + shift[k]
+    interval, check = _intervals(G, r, np.asarray(y), to_param, free, lambda yy: np.asarray(fn(jnp.asarray(yy), None)))
+
+    vals, _ = evaluate(y, coupled_fast)
+    vals = np.asarray(vals)
+
+    def rows(obs_list, offset):
+        return tuple(
+            (o, float(v), (float(v) - o.value) / o.half_width) for o, v in zip(obs_list, vals[offset : offset + len(obs_list)])
+        )
+
+    return Identification(
+        parameters=p,
+        free=free,
+        interval=interval,
+        interval_check=check,
+        consistent=bool(np.max(np.abs(r)) <= 1.0),
+        fitted=rows(observations, 0),
+        predicted=rows(predict, n_fit),
+        body=body_from_parameters(p, inertia),
+        inertia=inertia,
+        converged=converged,
+        label_consistent=bool(label_consistent),
+        coupled_is_fast=bool(coupled_fast),
+    )
+
+
+def _intervals(G, r, y, to_param, free, resid):
+    from scipy.optimize import linprog
+
+    n = len(free)
+    # column scaling: the LP works in z = dy * |G_k| (well conditioned), dy = z / |G_k|
+    cn = np.linalg.norm(G, axis=0)
+    cn = np.where(cn > 0, cn, 1.0)
+    G = G / cn
+    A = np.vstack([G, -G])
+    b = np.concatenate([1.0 - r, 1.0 + r])
+    out, worst = {}, 0.0
+    for k in range(n):
+        ends = []
+        for sign in (1.0, -1.0):
+            c = np.zeros(n)
+            c[k] = sign
+            res = linprog(c, A_ub=A, b_ub=b, bounds=[(None, None)] * n, method="highs")
+            if res.status == 3:
+                ends.append(-sign * np.inf)
+            elif res.status != 0:
+                ends.append(np.nan)
+            else:
+                yy = y + res.x / cn
+                ends.append(to_param(free[k], yy[k]))
+                worst = max(worst, float(np.max(np.abs(resid(yy)))))
+        out[free[k]] = (float(min(ends)), float(max(ends))) if not np.any(np.isnan(ends)) else (np.nan, np.nan)
+    return out, worst
