@@ -49,6 +49,28 @@ from ._linear import (
 )
 
 # --- linear analysis exports (issue 3) ---
+from ._linear import (
+    Modes as Modes,
+    characteristic_eigenvalues as characteristic_eigenvalues,
+    modes as modes,
+    upright_spin_state as upright_spin_state,
+)
+from ._spectrum import (
+    Peaks as Peaks,
+    Spectrum as Spectrum,
+    amplitude_spectrum as amplitude_spectrum,
+    find_peaks as find_peaks,
+    rate_spectra as rate_spectra,
+)
+from ._identify import (
+    Identification as Identification,
+    Observation as Observation,
+    body_from_parameters as body_from_parameters,
+    eigenvalue as eigenvalue_observation,
+    identify as identify,
+    printed as printed,
+    table as table_observation,
+)
 # --- sweep exports (issue 4) ---
 from ._sweep import STATUS_MEANINGS as STATUS_MEANINGS, sweep as sweep
 # --- design exports (issue 5) ---
