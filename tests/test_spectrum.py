@@ -1,0 +1,47 @@
+"""Spectra of simulated free rocks and the predicted mode frequencies."""
+
+import numpy as np
+import pytest
+
+import rattlejax as rj
+
+
+@pytest.fixture(scope="module")
+def free_rock(paper1):
+    # small amplitude: the linear prediction must hold; 20 s gives 0.05 Hz bins
+    sol = rj.simulate(rj.Model(paper1), rj.upright_state((0.002, 0.002)), 20.0, n_save=4001, rtol=1e-9, atol=1e-12)
+    return sol
+
+
+def test_sinusoid_amplitude_and_frequency():
+    ts = np.arange(2000) * 0.01  # 20 s at 100 Hz, bins 0.05 Hz
+    x = 0.3 * np.sin(2 * np.pi * 3.0 * ts) + 0.1 * np.cos(2 * np.pi * 7.2 * ts) + 5.0
+    s = rj.amplitude_spectrum(ts, x)
+    assert abs(float(s.bin_hz) - 0.05) < 1e-12
+    p = rj.find_peaks(s, 2)
+    np.testing.assert_allclose(p.freqs_hz, [3.0, 7.2], atol=1e-3)
+    np.testing.assert_allclose(p.amplitude, [0.3, 0.1], rtol=1e-3)  # on-bin: exact scaling
+
+
+def test_spectrum_bad_input():
+    with pytest.raises(ValueError, match="uniformly"):
+        rj.amplitude_spectrum(np.array([0, 1, 2, 4, 5, 6, 7, 8.0]), np.zeros(8))
+    with pytest.raises(ValueError, match="window"):
+        rj.amplitude_spectrum(np.arange(16.0), np.zeros(16), window="kaiser")
+    with pytest.raises(ValueError, match="samples"):
+        rj.amplitude_spectrum(np.arange(16.0), np.zeros(15))
+
+
+def test_free_rock_peaks_at_predicted_frequencies(free_rock, paper1):
+    f_c, f_u = (float(f) for f in rj.mode_frequencies(paper1))
+    s = rj.rate_spectra(free_rock)
+    bin_hz = float(s.bin_hz)
+    roll = rj.find_peaks(rj.Spectrum(s.freqs_hz, s.amplitude[0], s.bin_hz), 2)
+    pitch = rj.find_peaks(rj.Spectrum(s.freqs_hz, s.amplitude[1], s.bin_hz), 1)
+    # dominant peak of the pitch rate: the coupled mode; the roll rate shows both
+    assert abs(pitch.freqs_hz[0] - f_c) < bin_hz
+    assert abs(np.asarray(s.freqs_hz)[pitch.bins[0]] - f_c) <= bin_hz  # the raw bin too
+    got = sorted(roll.freqs_hz)
+    assert abs(got[0] - f_u) < bin_hz and abs(got[1] - f_c) < bin_hz
+    # the uncoupled mode is not a harmonic artefact: it is far from f_c/k for small k
+    assert all(abs(f_u - f_c / k) > 3 * bin_hz for k in range(2, 6))
