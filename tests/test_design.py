@@ -170,3 +170,12 @@ def test_nonlinear_stage_places_the_simulated_peak(paper1):
     # The linear design's own peak is more than a grid step below the target.
     v0 = rj.verification_sweep(lin.body, grid, t1=4.0)
     assert v0.peak_hz < target - v0.grid_step_hz
+
+
+def test_cli_rejects_bad_input_before_compiling(capsys):
+    from rattlejax._cli import main
+
+    assert main(["design", "--target-hz", "-5"]) == 2
+    assert "--target-hz" in capsys.readouterr().err
+    assert main(["design", "--target-hz", "30", "--free", "a1,wings"]) == 2
+    assert "unknown parameter 'wings'" in capsys.readouterr().err
