@@ -157,3 +157,15 @@ def test_vmap_and_grad(rng):
 def test_modes_bad_input():
     with pytest.raises(TypeError, match="model_or_body"):
         rj.modes("paper-I")
+
+
+def test_cli_modes_json(capsys):
+    import json
+
+    from rattlejax._cli import main
+
+    assert main(["modes", "--preset", "paper-I", "--spin", "-0.5", "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["coupled"]["growth_rate_per_s"] > 0.4  # unstable spin direction: coupled mode grows
+    assert abs(d["predicted_resonance_hz"] - 20.1258) < 1e-3
+    assert main(["modes", "--spin", "inf"]) == 2
