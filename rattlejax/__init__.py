@@ -112,6 +112,7 @@ from ._sensor import (
     read_sensor_array as read_sensor_array,
     scaled_body as scaled_body,
     sensor_array_from_bodies as sensor_array_from_bodies,
+    sensor_baseline_spins as sensor_baseline_spins,
 )
 # --- attitude/animation exports (issue 7) ---
 from ._attitude import (

@@ -29,6 +29,8 @@ def register(subparsers) -> None:
     p.add_argument("--accel", default="3", help="base acceleration amplitude in m/s^2 (comma list for a map), default 3")
     p.add_argument("--load", help="load coefficient c_e in N m s (comma list for a map); default: search the optimum")
     p.add_argument("--bounds", default="1e-9,1e-4", help="load search bracket lo,hi in N m s (default 1e-9,1e-4)")
+    p.add_argument("--n-grid", type=int, default=13, help="load search: loads per round (default 13)")
+    p.add_argument("--n-refine", type=int, default=2, help="load search: refinement rounds (default 2)")
     p.add_argument("--load-fraction", type=float, default=1.0, help="R_L/(R_L+R_coil), share of c_e n^2 reaching the load")
     p.add_argument("--t1", type=float, default=60.0, help="run length in s (default 60)")
     p.add_argument("--t-avg", type=float, default=40.0, help="averaging window [t1 - t_avg, t1] in s (default 40)")
@@ -80,9 +82,13 @@ def run(args) -> int:
     if args.load is None:
         if freqs.size != 1 or amps.size != 1:
             raise ValueError("the optimal-load search takes one --freq and one --accel; give --load for a map")
-        lo, hi = _floats(args.bounds, "--bounds")[:2]
+        b = _floats(args.bounds, "--bounds")
+        if b.size != 2:
+            raise ValueError(f"--bounds must be lo,hi in N m s, got {args.bounds!r}")
+        lo, hi = b
         opt = optimal_load(body, float(freqs[0]), accel_amplitude=float(amps[0]), t1=args.t1, t_avg=args.t_avg,
-                           bounds=(lo, hi), load_fraction=args.load_fraction, drag=drag)
+                           bounds=(lo, hi), load_fraction=args.load_fraction, drag=drag,
+                           n_grid=args.n_grid, n_refine=args.n_refine)
         print(f"base {freqs[0]:g} Hz, {amps[0]:g} m/s^2, window [{args.t1 - args.t_avg:g}, {args.t1:g}] s")
         print(f"optimal load c_e = {opt.load:.3g} N m s -> mean power {opt.power * 1e6:.3g} uW")
         loads = opt.loads

@@ -32,7 +32,11 @@ def register(subparsers) -> None:
     p.add_argument("--time-column", default="time")
     p.add_argument("--accel-column", default="accel")
     p.add_argument("--t-read", type=float, default=5.0, help="read-out time in s (default 5)")
-    p.add_argument("--threshold", type=float, default=1.0, help="detection threshold on |spin| in rad/s (default 1)")
+    p.add_argument("--threshold", type=float, default=1.0,
+                   help="detection threshold on |spin - spin with the platform at rest| in rad/s (default 1)")
+    p.add_argument("--tilt", default="0.02,0.02", help="initial tilt u1,u2 (default the paper's 0.02,0.02)")
+    p.add_argument("--method", choices=("scaled", "design"), default="scaled",
+                   help="bank design: similar copies of the body (scaled) or design_for_resonance (design)")
     p.add_argument("--bias", type=float, default=1.0, help="ratio fastest-spin-up / predicted resonance (calibrate_bias)")
     p.set_defaults(func=run)
 
@@ -55,10 +59,20 @@ def _base(args):
 
 def run(args) -> int:
     from ._cli_common import body_to_dict
-    from ._sensor import design_array, estimate_frequency, from_bodies, read_array
+    from ._sensor import baseline_spins, design_array, estimate_frequency, from_bodies, read_array
 
     if args.K < 1:
         raise ValueError(f"--K (number of rattlebacks) must be >= 1, got {args.K}")
+    if not args.t_read > 0:
+        raise ValueError(f"--t-read must be > 0 s, got {args.t_read}")
+    if not args.threshold > 0:
+        raise ValueError(f"--threshold must be > 0 rad/s, got {args.threshold}")
+    try:
+        tilt = tuple(float(x) for x in args.tilt.split(","))
+    except ValueError:
+        tilt = ()
+    if len(tilt) != 2:
+        raise ValueError(f"--tilt must be u1,u2 (about rad), got {args.tilt!r}")
     if args.bank:
         with open(args.bank) as f:
             data = json.load(f)
@@ -68,24 +82,25 @@ def run(args) -> int:
             lo, hi = (float(x) for x in args.band.split(","))
         except ValueError:
             raise ValueError(f"--band must be f_lo,f_hi in Hz, got {args.band!r}") from None
-        arr = design_array(lo, hi, args.K, reference=body_from_args(args))
+        arr = design_array(lo, hi, args.K, reference=body_from_args(args), method=args.method)
+    base = _base(args)
     if args.save_bank:
         with open(args.save_bank, "w") as f:
             json.dump([body_to_dict(arr.body(k)) for k in range(arr.size)], f, indent=1)
-    base = _base(args)
-    spins, ok = read_array(arr, base, t_read=args.t_read)
-    est = estimate_frequency(arr, spins[:, 0], threshold=args.threshold, bias=args.bias)
-    print(f"bank of {arr.size}; base: {type(base).__name__}; read-out at {args.t_read:g} s")
-    print(f"{'k':>3} {'resonance (Hz)':>15} {'mass (g)':>9} {'a1 (mm)':>8} {'spin (rad/s)':>13} ok")
+    spins, ok = read_array(arr, base, t_read=args.t_read, tilt=tilt)
+    n0 = baseline_spins(arr, t_read=args.t_read, tilt=tilt)[:, 0]
+    est = estimate_frequency(arr, spins[:, 0], threshold=args.threshold, bias=args.bias, baseline=n0)
+    print(f"bank of {arr.size}; base: {type(base).__name__}; read-out at {args.t_read:g} s; initial tilt {tilt}")
+    print(f"{'k':>3} {'resonance (Hz)':>15} {'mass (g)':>9} {'a1 (mm)':>8} {'spin (rad/s)':>13} {'at rest':>9} ok")
     for k in range(arr.size):
         b = arr.body(k)
         mark = " <" if k == est.index else ""
         print(f"{k:3d} {float(arr.resonances_hz[k]):15.3f} {float(b.mass) * 1e3:9.3g} {float(b.semi_axes[0]) * 1e3:8.3g} "
-              f"{spins[k, 0]:13.4g} {bool(ok[k])}{mark}")
+              f"{spins[k, 0]:13.4g} {n0[k]:9.4g} {bool(ok[k])}{mark}")
     if not ok.all():
         print(f"warning: {int((~ok).sum())} failed lane(s), spin NaN")
     if est.detected:
         print(f"estimated base frequency: {est.freq_hz:.3f} Hz")
     else:
-        print(f"no rattleback spun faster than {args.threshold:g} rad/s: not detected")
+        print(f"no rattleback's spin changed by more than {args.threshold:g} rad/s from its spin at rest: not detected")
     return 0

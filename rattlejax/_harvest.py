@@ -496,7 +496,8 @@ def harvest_dataset(
     - `accel_amplitude`: base amplitudes (m/s^2), 1-D.
     - `load`: load coefficients $c_e$ (N m s), 1-D.
     - `t1`, `t_avg`, `load_fraction`, `drag`, `rtol`, `atol`: as in `harvest`.
-    - `chunk`: lanes per compiled solve (the last chunk is padded, so one compile).
+    - `chunk`: lanes per compiled solve (the last chunk is padded, so one compile; a
+        grid smaller than `chunk` runs as one chunk of its own size).
     - `progress`: show a tqdm bar.
 
     **Returns:**
@@ -528,6 +529,7 @@ def harvest_dataset(
     F, AA, C = np.meshgrid(f, A, c, indexing="ij")
     ff, aa, cc = F.ravel(), AA.ravel(), C.ravel()
     order = np.argsort(ff, kind="stable")
+    chunk = min(chunk, ff.size)  # a small grid is one unpadded chunk
     fields = [k for k in HarvestResult.__dataclass_fields__]
     out = {k: np.full(ff.size, np.nan) for k in fields}
     out["ok"] = np.zeros(ff.size, bool)

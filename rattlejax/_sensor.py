@@ -67,20 +67,39 @@ def scaled_body(body: Rattleback, scale: float) -> Rattleback:
 
 
 def design_array(
-    f_lo: float, f_hi: float, K: int, *, reference: Rattleback | None = None, g: float = 9.81
+    f_lo: float,
+    f_hi: float,
+    K: int,
+    *,
+    reference: Rattleback | None = None,
+    g: float = 9.81,
+    method: str = "scaled",
+    design_options: dict | None = None,
 ) -> SensorArray:
-    r"""A bank of K scaled copies of `reference` with resonances log-spaced over [f_lo, f_hi] Hz.
+    r"""A bank of K rattlebacks with resonances log-spaced over [f_lo, f_hi] Hz.
 
-    The resonances are $f_k = f_{lo}(f_{hi}/f_{lo})^{k/(K-1)}$ (for K = 1, the
-    geometric mean of the band), realised by scaling `reference` by
-    $s_k = (f_{ref}/f_k)^2$; the resonances stored are recomputed from the scaled bodies.
+    The target resonances are $f_k = f_{lo}(f_{hi}/f_{lo})^{k/(K-1)}$ (for K = 1, the
+    geometric mean of the band). Two ways to realise them:
+
+    - `method="scaled"` (default): geometrically similar copies of `reference`, scaled
+        by $s_k = (f_{ref}/f_k)^2$ (exact similarity law, no solve). Masses go as
+        $s_k^3$, so a wide band means very different sizes (12-30 Hz from paper-I:
+        0.2 g to 18 g).
+    - `method="design"`: `design_for_resonance(f_k, reference, **design_options)` for
+        each target (linear stage only; default free parameters `a1, a2, delta`, mass
+        and `a3` kept), so all bodies keep the reference's mass and height. One
+        compile (about 10-30 s on 2 cores) then about 0.1 s per body. The bodies are
+        not similar, so the estimator's normalisation $|n|/f$ is approximate.
 
     **Arguments:**
 
     - `f_lo`, `f_hi`: band edges (Hz), 0 < f_lo <= f_hi (f_lo < f_hi when K > 1).
     - `K`: number of rattlebacks (>= 1).
-    - `reference`: body to scale (default the `paper-I` preset, resonance 20.13 Hz).
+    - `reference`: body to scale or to start the design from (default the `paper-I`
+        preset, resonance 20.13 Hz).
     - `g`: gravity (m/s^2).
+    - `method`: `"scaled"` or `"design"`.
+    - `design_options`: keyword arguments for `design_for_resonance` (`method="design"`).
 
     **Returns:**
 
@@ -88,16 +107,29 @@ def design_array(
 
     **Raises:**
 
-    `ValueError` for K < 1 or a bad band.
+    `ValueError` for K < 1, a bad band or method, or (from `design_for_resonance`) a
+    target the design constraints cannot reach.
     """
     _check_k(K)
     lo, hi = float(f_lo), float(f_hi)
     if not (np.isfinite(lo) and np.isfinite(hi) and 0 < lo <= hi) or (K > 1 and lo == hi):
         raise ValueError(f"band must satisfy 0 < f_lo < f_hi (Hz), got f_lo={f_lo!r}, f_hi={f_hi!r}")
+    if method not in ("scaled", "design"):
+        raise ValueError(f"method must be 'scaled' or 'design', got {method!r}")
+    if design_options is not None and method != "design":
+        raise ValueError("design_options is only used with method='design'")
     ref = PRESETS["paper-I"] if reference is None else reference
     check_body(ref)
-    f_ref = float(predicted_resonance_hz(ref, g))
     targets = np.array([np.sqrt(lo * hi)]) if K == 1 else np.geomspace(lo, hi, K)
+    if method == "design":
+        from ._design import design_for_resonance
+
+        opts = dict(design_options or {})
+        opts.setdefault("g", g)
+        res = [design_for_resonance(float(t), ref, **opts) for t in targets]
+        stacked = jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *[r.body for r in res])
+        return SensorArray(stacked, jnp.asarray([r.predicted_hz for r in res]))
+    f_ref = float(predicted_resonance_hz(ref, g))
     scales = (f_ref / targets) ** 2
     bodies = [scaled_body(ref, s) for s in scales]
     stacked = jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *bodies)
@@ -158,14 +190,16 @@ def array_response(
     accel_amplitude: float,
     t_read: ArrayLike,
     drag: AbstractDissipation | None = None,
+    tilt=(0.02, 0.02),
     rtol: float = 1e-8,
     atol: float = 1e-10,
     max_steps: int = 200_000,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Spin of every rattleback of the bank under sinusoidal bases, at the read-out times.
 
-    One vmapped solve over all (frequency, body) lanes, from the paper's initial
-    condition, each body on its own platform moving as $A\\cos(2\\pi f t)$.
+    One vmapped solve over all (frequency, body) lanes, from rest at the initial
+    `tilt` (default the paper's), each body on its own platform moving as
+    $A\\cos(2\\pi f t)$.
 
     **Arguments:**
 
@@ -174,6 +208,8 @@ def array_response(
     - `accel_amplitude`: base acceleration amplitude (m/s^2, below g).
     - `t_read`: read-out time(s) (s), increasing.
     - `drag`: dissipation (default none, the conservative model).
+    - `tilt`: initial tilt $(u_1, u_2)$ of `upright_state` (default the paper's
+        (0.02, 0.02); `DETECTION_TILT` for detection studies).
     - `rtol`, `atol`, `max_steps`: solver settings.
 
     **Returns:**
@@ -198,7 +234,7 @@ def array_response(
     ff = np.repeat(f, K)
     bases = Sinusoid(jnp.full(nf * K, A), jnp.asarray(ff), jnp.zeros(nf * K))
     n, ok = _solve_lanes(
-        bodies, bases, drag, upright_state(), jnp.asarray(ts), jnp.asarray(rtol), jnp.asarray(atol),
+        bodies, bases, drag, upright_state(tilt), jnp.asarray(ts), jnp.asarray(rtol), jnp.asarray(atol),
         jnp.asarray(0.1 / ff), max_steps,
     )
     return np.asarray(n).reshape(nf, K, ts.size), np.asarray(ok).reshape(nf, K)
@@ -211,6 +247,7 @@ def read_array(
     t_read: ArrayLike,
     drag: AbstractDissipation | None = None,
     dtmax: float | None = None,
+    tilt=(0.02, 0.02),
     rtol: float = 1e-8,
     atol: float = 1e-10,
     max_steps: int = 200_000,
@@ -222,6 +259,7 @@ def read_array(
     - `array`: a `SensorArray`; `base`: any `AbstractExcitation` (peak below g).
     - `t_read`: read-out time(s) (s).
     - `dtmax`: largest step (s), default a tenth of the base's shortest period.
+    - `tilt`: initial tilt (default the paper's (0.02, 0.02)).
     - others as in `array_response`.
 
     **Returns:**
@@ -239,7 +277,7 @@ def read_array(
     K = array.size
     bases = jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, (K,) + jnp.shape(x)), base)
     n, ok = _solve_lanes(
-        array.bodies, bases, drag, upright_state(), jnp.asarray(ts), jnp.asarray(rtol), jnp.asarray(atol),
+        array.bodies, bases, drag, upright_state(tilt), jnp.asarray(ts), jnp.asarray(rtol), jnp.asarray(atol),
         jnp.full(K, dtmax), max_steps,
     )
     return np.asarray(n), np.asarray(ok)
@@ -251,9 +289,9 @@ class FrequencyEstimate(eqx.Module):
     **Fields:**
 
     - `freq_hz`: estimated base frequency (Hz); NaN when nothing was detected.
-    - `detected`: whether any rattleback spun faster than the threshold.
-    - `index`: index of the rattleback with the largest normalised spin.
-    - `score`: normalised spins $|n_k|/f_k$ (rad/s per Hz), shape (K,).
+    - `detected`: whether any rattleback's response exceeded the threshold.
+    - `index`: index of the rattleback with the largest normalised response.
+    - `score`: normalised responses $|n_k - n^0_k|/f_k$ (rad/s per Hz), shape (K,).
     """
 
     freq_hz: float
@@ -263,24 +301,36 @@ class FrequencyEstimate(eqx.Module):
 
 
 def estimate_frequency(
-    array: SensorArray, spins: ArrayLike, *, threshold: float = 1.0, bias: float = 1.0
+    array: SensorArray,
+    spins: ArrayLike,
+    *,
+    threshold: float = 1.0,
+    bias: float = 1.0,
+    baseline: ArrayLike | None = None,
 ) -> FrequencyEstimate:
     r"""Estimate the base frequency from the bank's spin rates at one read-out time.
 
-    The score of body k is $|n_k|/f_k$ (spin scales like frequency for similar
-    bodies). The estimate is the resonance of the best-scoring body, refined by a
-    parabola through $\log$ score against $\log f_k$ at it and its two neighbours
-    (kept inside the neighbours' resonances). A body "detects" when $|n_k|$ exceeds
-    `threshold` rad/s; with no detection the estimate is NaN.
+    The response of body k is $r_k = n_k - n^0_k$, its spin minus its spin at the
+    same time with the platform at rest (`baseline`, from the same initial state;
+    zero when not given). A body *detects* when $|r_k|$ exceeds `threshold` rad/s; with
+    no detection the estimate is NaN. The baseline matters: from the paper's initial
+    tilt a conservative rattleback spins at about 2 rad/s with no base motion at all
+    (the rattleback effect), so an absolute threshold of 1 rad/s "detects" any
+    amplitude. The score of body k is $|r_k|/f_k$ (spin scales like frequency for
+    similar bodies). The estimate is the resonance of the best-scoring body, refined by
+    a parabola through $\log$ score against $\log f_k$ at it and its two neighbours
+    (kept inside the neighbours' resonances).
 
     **Arguments:**
 
     - `array`: the `SensorArray`.
     - `spins`: spin rates (rad/s) of its K bodies, shape (K,).
-    - `threshold`: detection threshold on $|n|$ (rad/s, > 0).
+    - `threshold`: detection threshold on $|n - n^0|$ (rad/s, > 0).
     - `bias`: ratio (frequency of fastest spin-up)/(predicted resonance) of the bank's
         bodies, multiplied into the estimate; 1 trusts `predicted_resonance_hz`, and
-        `calibrate_bias` measures it (about 0.94 for paper-I at 3 m/s^2).
+        `calibrate_bias` measures it (about 0.90 for paper-I at 3 m/s^2, 5 s).
+    - `baseline`: spins (rad/s) of the same bodies at the same time without base
+        motion, shape (K,) (`baseline_spins`), or `None` for zero.
 
     **Returns:**
 
@@ -294,6 +344,11 @@ def estimate_frequency(
     f = np.asarray(array.resonances_hz)
     if n.shape != f.shape:
         raise ValueError(f"spins must have shape ({f.size},), one per rattleback, got {n.shape}")
+    if baseline is not None:
+        n0 = np.asarray(baseline, dtype=np.float64)
+        if n0.shape != f.shape:
+            raise ValueError(f"baseline must have shape ({f.size},), one per rattleback, got {n0.shape}")
+        n = n - n0
     if not (np.isfinite(threshold) and threshold > 0):
         raise ValueError(f"threshold must be > 0 rad/s, got {threshold!r}")
     score = np.abs(n) / f
@@ -309,6 +364,34 @@ def estimate_frequency(
         if c2 < 0:
             est = float(np.exp(np.clip(-c1 / (2 * c2), x[0], x[2])))
     return FrequencyEstimate(float(est) * float(bias), True, k, score)
+
+
+def baseline_spins(
+    array: SensorArray,
+    *,
+    t_read: ArrayLike,
+    tilt=(0.02, 0.02),
+    drag: AbstractDissipation | None = None,
+    rtol: float = 1e-8,
+    atol: float = 1e-10,
+    max_steps: int = 200_000,
+) -> np.ndarray:
+    """Spin of every rattleback of the bank with the platform at rest (the detection baseline).
+
+    The same solve as `read_array` (one compile shared with it for a `Sinusoid` base)
+    with zero amplitude; the largest step is a tenth of the period of the bank's
+    highest resonance.
+
+    **Arguments:** as in `array_response` (`tilt` the initial tilt).
+
+    **Returns:**
+
+    Spin rates (rad/s), shape (K, n_times), NaN on a failed lane.
+    """
+    fmax = float(np.max(np.asarray(array.resonances_hz)))
+    n, _ = read_array(array, Sinusoid(0.0, fmax), t_read=t_read, drag=drag, tilt=tilt, rtol=rtol, atol=atol,
+                      max_steps=max_steps)
+    return n
 
 
 def calibrate_bias(
@@ -345,6 +428,18 @@ def calibrate_bias(
     return float(np.clip(fpk, fs[j - 1], fs[j + 1]) / f0)
 
 
+def _min_detected(amps, det):
+    """Smallest scanned amplitude from which every larger scanned amplitude detects (NaN if none)."""
+    order = np.argsort(amps)
+    a, d = amps[order], det[order]
+    out = np.nan
+    for i in range(a.size - 1, -1, -1):
+        if not d[i]:
+            break
+        out = a[i]
+    return out
+
+
 def characterise(
     f_lo: float,
     f_hi: float,
@@ -356,43 +451,80 @@ def characterise(
     threshold: float = 1.0,
     reference: Rattleback | None = None,
     drag: AbstractDissipation | None = None,
+    tilt=(0.02, 0.02),
     rtol: float = 1e-8,
     bias: float = 1.0,
+    method: str = "scaled",
+    design_options: dict | None = None,
 ):
-    """Estimation error of designed banks over their band, vs K, amplitude and read-out time.
+    r"""Estimation error and smallest detected amplitude of designed banks, vs K, amplitude and read-out time.
 
-    For each K a bank is designed over [f_lo, f_hi] (`design_array`), shaken at
-    `n_test` frequencies spread over the band (offset from the resonances), and
-    read at every `t_read`. `bias` is passed to `estimate_frequency`.
+    For each K a bank is designed over [f_lo, f_hi] (`design_array`, `method`), shaken at
+    `n_test` frequencies spread over the band (log-uniform, offset by half a cell from
+    the band edges, so they fall between resonances), and read at every `t_read`.
+    Detection is relative to the zero-amplitude baseline from the same initial state
+    (`baseline_spins`, see `estimate_frequency`); `bias` is passed to `estimate_frequency`.
+
+    **Arguments:**
+
+    - `f_lo`, `f_hi`: band (Hz); `K_values`: bank sizes (ints >= 1).
+    - `accel_amplitudes`: base amplitudes (m/s^2, in (0, g)); scan them densely to
+        resolve the smallest detected amplitude.
+    - `t_read`: read-out times (s); `n_test`: test frequencies.
+    - `threshold`: detection threshold on $|n - n^0|$ (rad/s).
+    - `reference`, `method`, `design_options`: as in `design_array`.
+    - `drag`, `tilt`, `rtol`: as in `array_response`; `bias`: as in `estimate_frequency`.
 
     **Returns:**
 
     An `xarray.Dataset` on dims `(K, accel_amplitude, t_read, test_freq_hz)` with
-    `estimate_hz`, `error_hz`, `rel_error` (|error|/f), `detected`, and per-(K)
-    `spacing` (relative resonance spacing $(f_{hi}/f_{lo})^{1/(K-1)} - 1$).
+    `estimate_hz`, `error_hz`, `rel_error` (|error|/f), `detected`; on `(K, t_read,
+    test_freq_hz)` `min_detected_accel` (m/s^2: the smallest scanned amplitude from
+    which every larger scanned amplitude is detected at that frequency, NaN if the
+    largest is not); on `(K, t_read)` `band_min_detected_accel` (m/s^2: the same for
+    all test frequencies at once, the amplitude the bank detects anywhere in its band)
+    and `baseline_max_spin` (largest $|n^0_k|$, rad/s); per K `spacing` (relative
+    resonance spacing $(f_{hi}/f_{lo})^{1/(K-1)} - 1$).
+
+    **Raises:**
+
+    `ValueError` for K < 1, bad amplitudes, times or band (before any solve).
     """
     import xarray as xr
 
-    Ks = [int(k) for k in np.atleast_1d(K_values)]
+    Ks = [k for k in np.atleast_1d(K_values).tolist()]
     for k in Ks:
         _check_k(k)
     amps = np.atleast_1d(np.asarray(accel_amplitudes, dtype=np.float64))
+    if amps.ndim != 1 or not np.all(np.isfinite(amps) & (amps > 0) & (amps < 9.81)):
+        raise ValueError(f"accel_amplitudes must be in (0, 9.81) m/s^2, got {accel_amplitudes!r}")
     ts = _check_times(t_read)
-    # test frequencies: log-uniform, offset by half a cell so they fall between resonances
+    if not (isinstance(n_test, int) and n_test >= 1):
+        raise ValueError(f"n_test must be an int >= 1, got {n_test!r}")
     u = (np.arange(n_test) + 0.5) / n_test
     ftest = f_lo * (f_hi / f_lo) ** u
     shape = (len(Ks), amps.size, ts.size, n_test)
     est = np.full(shape, np.nan)
     det = np.zeros(shape, bool)
+    base_max = np.full((len(Ks), ts.size), np.nan)
     for i, K in enumerate(Ks):
-        arr = design_array(f_lo, f_hi, K, reference=reference)
+        arr = design_array(f_lo, f_hi, K, reference=reference, method=method, design_options=design_options)
+        n0 = baseline_spins(arr, t_read=ts, drag=drag, tilt=tilt, rtol=rtol)
+        base_max[i] = np.nanmax(np.abs(n0), axis=0)
         for j, A in enumerate(amps):
-            n, _ = array_response(arr, ftest, accel_amplitude=A, t_read=ts, drag=drag, rtol=rtol)
+            n, _ = array_response(arr, ftest, accel_amplitude=A, t_read=ts, drag=drag, tilt=tilt, rtol=rtol)
             for it in range(ts.size):
                 for q in range(n_test):
-                    e = estimate_frequency(arr, n[q, :, it], threshold=threshold, bias=bias)
+                    e = estimate_frequency(arr, n[q, :, it], threshold=threshold, bias=bias, baseline=n0[:, it])
                     est[i, j, it, q] = e.freq_hz
                     det[i, j, it, q] = e.detected
+    mind = np.full((len(Ks), ts.size, n_test), np.nan)
+    band = np.full((len(Ks), ts.size), np.nan)
+    for i in range(len(Ks)):
+        for it in range(ts.size):
+            for q in range(n_test):
+                mind[i, it, q] = _min_detected(amps, det[i, :, it, q])
+            band[i, it] = _min_detected(amps, det[i, :, it, :].all(axis=-1))
     err = est - ftest
     spacing = np.array([(f_hi / f_lo) ** (1 / (K - 1)) - 1 if K > 1 else np.inf for K in Ks])
     dims = ("K", "accel_amplitude", "t_read", "test_freq_hz")
@@ -402,10 +534,15 @@ def characterise(
             "error_hz": (dims, err),
             "rel_error": (dims, np.abs(err) / ftest),
             "detected": (dims, det),
+            "min_detected_accel": (("K", "t_read", "test_freq_hz"), mind, {"units": "m/s^2"}),
+            "band_min_detected_accel": (("K", "t_read"), band, {"units": "m/s^2"}),
+            "baseline_max_spin": (("K", "t_read"), base_max, {"units": "rad/s"}),
             "spacing": (("K",), spacing),
         },
         coords={"K": Ks, "accel_amplitude": amps, "t_read": ts, "test_freq_hz": ftest},
-        attrs={"f_lo_hz": float(f_lo), "f_hi_hz": float(f_hi), "threshold_rad_s": float(threshold)},
+        attrs={"f_lo_hz": float(f_lo), "f_hi_hz": float(f_hi), "threshold_rad_s": float(threshold),
+               "tilt": list(map(float, tilt)), "method": method,
+               "detection": "|n - n0| > threshold, n0 the zero-amplitude spin from the same initial state"},
     )
 
 
@@ -414,3 +551,4 @@ design_sensor_array = design_array
 sensor_array_from_bodies = from_bodies
 read_sensor_array = read_array
 characterise_sensor = characterise
+sensor_baseline_spins = baseline_spins

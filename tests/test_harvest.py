@@ -51,16 +51,27 @@ def test_power_zero_at_zero_and_infinite_load(run):
     assert float(run.mean_spin[3]) < 0.02 * float(run.mean_spin[2])
 
 
-def test_harvested_power_batches_and_vmaps(paper1):
-    kw = dict(accel_amplitude=3.0, load=1e-7, t1=1.5, t_avg=1.0)
-    freqs = np.array([15.0, 19.0, 21.0, 25.0])
-    p = np.asarray(rj.harvested_power(paper1, freqs, **kw))
+# Every sinusoidal call below runs 4 lanes (t1 = 1.5 s, window 1 s, no drag), so one
+# compile of the batched solve serves harvested_power, optimal_load, harvest_dataset and the CLI.
+KW = dict(accel_amplitude=3.0, t1=1.5, t_avg=1.0)
+FREQS = np.array([15.0, 19.0, 21.0, 25.0])
+
+
+@pytest.fixture(scope="module")
+def batch_power(paper1):
+    return np.asarray(rj.harvested_power(paper1, FREQS, load=1e-7, **KW))
+
+
+def test_harvested_power_batches_and_vmaps(paper1, batch_power):
+    p = batch_power
     assert p.shape == (4,) and np.all(np.isfinite(p)) and np.all(p > 0)
+    # resonance shows: 19 Hz (near the spin-up peak) beats 15 and 25 Hz by far
+    assert p[1] > 3 * max(p[0], p[3])
     # same numbers through jax.vmap of the scalar call (traced frequencies)
-    pv = np.asarray(jax.vmap(lambda f: rj.harvested_power(paper1, f, **kw))(freqs))
+    pv = np.asarray(jax.vmap(lambda f: rj.harvested_power(paper1, f, load=1e-7, **KW))(FREQS))
     np.testing.assert_allclose(pv, p, rtol=1e-10)
     # load fraction scales the delivered power linearly; broadcasting frequency x fraction
-    pf = np.asarray(rj.harvested_power(paper1, 19.0, load_fraction=np.array([0.25, 0.5, 0.75, 1.0]), **kw))
+    pf = np.asarray(rj.harvested_power(paper1, 19.0, load=1e-7, load_fraction=np.array([0.25, 0.5, 0.75, 1.0]), **KW))
     np.testing.assert_allclose(pf, np.array([0.25, 0.5, 0.75, 1.0]) * p[1], rtol=1e-12)
 
 
@@ -72,21 +83,73 @@ def test_coil_load():
         rj.coil_load(0.0, 1.0, 1.0)
 
 
-def test_optimal_load_and_dataset(paper1):
-    opt = rj.optimal_load(paper1, 19.0, accel_amplitude=3.0, t1=1.5, t_avg=1.0, bounds=(1e-8, 1e-4), n_grid=4, n_refine=1)
+def test_optimal_load_and_dataset(paper1, batch_power):
+    opt = rj.optimal_load(paper1, 19.0, bounds=(1e-8, 1e-4), n_grid=4, n_refine=1, **KW)
     assert opt.loads.size == 8 and np.all(np.diff(opt.loads) > 0)
     assert opt.power == np.nanmax(opt.powers) and opt.power > 0
     assert 1e-8 < opt.load < 1e-4
     # the refined grid lies between the neighbours of the first round's best
     first = np.geomspace(1e-8, 1e-4, 4)
-    assert np.all((opt.loads >= first[0]) & (opt.loads <= first[-1]))
-    ds = rj.harvest_dataset(paper1, [17.0, 21.0], [3.0], [1e-7, 1e-6], t1=1.5, t_avg=1.0, chunk=4)
+    in_first = np.isclose(opt.loads[:, None], first[None, :], rtol=1e-12).any(axis=1)
+    assert in_first.sum() == 4
+    kbest = int(np.argmax(opt.powers[in_first]))
+    refined = opt.loads[~in_first]
+    assert np.all((refined > first[max(kbest - 1, 0)]) & (refined < first[min(kbest + 1, 3)]))
+    # the best load beats the 1e-7 N m s of batch_power at 19 Hz
+    assert opt.power >= batch_power[1] * (1 - 1e-9)
+    ds = rj.harvest_dataset(paper1, [15.0, 21.0], [3.0], [1e-7, 1e-6], t1=1.5, t_avg=1.0, chunk=64)
     assert ds["power"].dims == ("freq_hz", "accel_amplitude", "load")
     assert bool(ds["ok"].all())
-    # dataset lanes agree with direct calls
-    direct = float(rj.harvested_power(paper1, 21.0, accel_amplitude=3.0, load=1e-6, t1=1.5, t_avg=1.0))
-    assert float(ds["power"].sel(freq_hz=21.0, load=1e-6).item()) == pytest.approx(direct, rel=1e-9)
+    # dataset lanes agree with the direct batched call
+    np.testing.assert_allclose(ds["power"].sel(load=1e-7).squeeze().values, batch_power[[0, 2]], rtol=1e-9)
     assert ds["power"].attrs["units"] == "W"
+
+
+def test_cli_harvest_map_and_optimum(tmp_path, capsys):
+    from rattlejax._cli import main
+
+    nc, png = tmp_path / "map.nc", tmp_path / "map.png"
+    rc = main(["harvest", "--freq", "15,21", "--accel", "3", "--load", "1e-7,1e-6", "--t1", "1.5", "--t-avg", "1",
+               "--out", str(nc), "--plot", str(png)])
+    out = capsys.readouterr().out
+    assert rc == 0
+    assert nc.stat().st_size > 0 and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    import xarray as xr
+
+    with xr.open_dataset(nc) as ds:
+        p = ds["power"].values.squeeze()
+    assert p.shape == (2, 2) and np.all(p > 0)
+    # the printed table carries the same powers (uW)
+    rows = [ln.split() for ln in out.splitlines() if ln.strip().startswith(("15", "21"))]
+    assert len(rows) == 4
+    np.testing.assert_allclose([float(r[3]) for r in rows], p.ravel() * 1e6, rtol=1e-3)
+    # without --load: the optimum search prints the best load and its power
+    rc = main(["harvest", "--freq", "19", "--accel", "3", "--t1", "1.5", "--t-avg", "1", "--bounds", "1e-8,1e-4",
+               "--n-grid", "4", "--n-refine", "0"])
+    out = capsys.readouterr().out
+    assert rc == 0
+    line = next(ln for ln in out.splitlines() if ln.startswith("optimal load"))
+    load, uw = float(line.split()[4]), float(line.split()[-2])
+    opt = rj.optimal_load(rj.PRESETS["paper-I"], 19.0, bounds=(1e-8, 1e-4), n_grid=4, n_refine=0, **KW)
+    assert load == pytest.approx(opt.load, rel=1e-2) and uw == pytest.approx(opt.power * 1e6, rel=1e-2)
+
+
+@pytest.mark.parametrize(
+    "argv, name",
+    [
+        (["--load=-1e-7"], "load"),
+        (["--freq", "abc", "--load", "1e-7"], "--freq"),
+        (["--t1", "2", "--t-avg", "3", "--load", "1e-7"], "t_avg"),
+        (["--bounds", "1e-6"], "--bounds"),
+        (["--freq", "17,19"], "--load"),
+        (["--accel", "12", "--load", "1e-7"], "accel_amplitude"),
+    ],
+)
+def test_cli_harvest_bad_input(argv, name, capsys):
+    from rattlejax._cli import main
+
+    assert main(["harvest", "--t1", "1.5", "--t-avg", "1", *argv]) == 2
+    assert name in capsys.readouterr().err
 
 
 def test_bad_input(paper1):

@@ -6,6 +6,8 @@ import pytest
 import rattlejax as rj
 from rattlejax._sensor import (
     array_response,
+    baseline_spins,
+    characterise,
     design_array,
     estimate_frequency,
     from_bodies,
@@ -35,37 +37,158 @@ def test_similarity_of_spin_dynamics(paper1):
     np.testing.assert_allclose(np.asarray(b.spin) * np.sqrt(s), np.asarray(a.spin), rtol=1e-6, atol=1e-8)
 
 
+# One bank (5 bodies, 14-28 Hz) read once at 3 s: the solves below share two compiles,
+# 15 lanes (3 frequencies x 5 bodies) and 5 lanes (one base, or the platform at rest).
+BAND, K, T_READ = (14.0, 28.0), 5, [3.0]
+SPACING = (28.0 / 14.0) ** (1 / 4) - 1  # relative resonance spacing, 19 %
+
+
 @pytest.fixture(scope="module")
-def bank_run():
-    arr = design_array(14.0, 28.0, 5)
+def bank():
+    return design_array(*BAND, K)
+
+
+@pytest.fixture(scope="module")
+def bank_run(bank):
     ftest = np.array([15.0, 19.5, 26.0])
-    n, ok = array_response(arr, ftest, accel_amplitude=3.0, t_read=[3.0])
-    return arr, ftest, n, ok
+    n, ok = array_response(bank, ftest, accel_amplitude=3.0, t_read=T_READ)
+    return bank, ftest, n, ok
 
 
-def test_bank_recovers_frequency_within_spacing(bank_run):
+@pytest.fixture(scope="module")
+def rest_spins(bank):
+    return baseline_spins(bank, t_read=T_READ)
+
+
+def test_bank_recovers_frequency_within_spacing(bank_run, rest_spins):
     arr, ftest, n, ok = bank_run
     assert ok.all()
-    spacing = (28.0 / 14.0) ** (1 / 4) - 1  # relative resonance spacing, 19 %
     for q, f in enumerate(ftest):
-        e = estimate_frequency(arr, n[q, :, 0])
+        e = estimate_frequency(arr, n[q, :, 0], baseline=rest_spins[:, 0])
         assert e.detected
-        assert abs(e.freq_hz - f) < spacing * f, (f, e.freq_hz)
+        assert abs(e.freq_hz - f) < SPACING * f, (f, e.freq_hz)
         # the fastest spinner is a neighbour of the true frequency
-        assert abs(np.log(arr.resonances_hz[e.index] / f)) < np.log(1 + spacing)
+        assert abs(np.log(arr.resonances_hz[e.index] / f)) < np.log(1 + SPACING)
 
 
-def test_read_array_matches_response(bank_run):
+def test_estimator_parabola_bias_and_baseline(bank):
+    """Synthetic spins whose log-score is an exact parabola in log f: the refinement finds its vertex."""
+    f = np.asarray(bank.resonances_hz)
+    for fstar in (17.3, 21.0, 19.9):
+        n = 30.0 * f * np.exp(-4.0 * np.log(f / fstar) ** 2)  # score |n|/f = 30 exp(-4 log^2(f/f*))
+        e = estimate_frequency(bank, n)
+        assert e.detected and e.freq_hz == pytest.approx(fstar, rel=1e-10)
+        assert e.index == int(np.argmin(np.abs(np.log(f / fstar))))
+        np.testing.assert_allclose(e.score, np.abs(n) / f, rtol=1e-14)
+        assert estimate_frequency(bank, n, bias=0.9).freq_hz == pytest.approx(0.9 * fstar, rel=1e-10)
+    # best body at the band edge: no neighbour on one side, the edge resonance itself
+    n = f * np.exp(-0.5 * np.log(f / 60.0) ** 2)
+    e = estimate_frequency(bank, n)
+    assert e.index == 4 and e.freq_hz == pytest.approx(f[4], rel=1e-12)
+    # baseline: the same spins as at rest detect nothing; an absolute threshold would
+    spins = np.full(K, 2.0)
+    assert estimate_frequency(bank, spins).detected
+    e = estimate_frequency(bank, spins + np.array([0, 0, 0.5, 0, 0]), baseline=spins)
+    assert not e.detected and np.isnan(e.freq_hz)
+    e = estimate_frequency(bank, spins + np.array([0, 0, 1.5, 0, 0]), baseline=spins)
+    assert e.detected and e.index == 2
+
+
+def test_read_array_matches_response(bank_run, rest_spins):
     arr, ftest, n, _ = bank_run
-    spins, ok = read_array(arr, rj.MultiTone(3.0, ftest[1]), t_read=3.0)
+    spins, ok = read_array(arr, rj.Sinusoid(3.0, ftest[1]), t_read=T_READ)
     assert ok.all()
     np.testing.assert_allclose(spins[:, 0], n[1, :, 0], rtol=1e-9, atol=1e-9)
+    # the baseline (read_array, platform at rest) equals array_response at zero amplitude
+    n0, ok0 = array_response(arr, ftest, accel_amplitude=0.0, t_read=T_READ)
+    assert ok0.all()
+    for q in range(ftest.size):
+        np.testing.assert_allclose(n0[q, :, 0], rest_spins[:, 0], rtol=1e-6, atol=1e-7)
 
 
 def test_no_detection_below_threshold(bank_run):
     arr = bank_run[0]
     e = estimate_frequency(arr, np.full(arr.size, 0.1), threshold=1.0)
     assert not e.detected and np.isnan(e.freq_hz)
+
+
+@pytest.fixture(scope="module")
+def detection(bank):
+    # n_test = 3 puts the middle test frequency, 14 sqrt(2) = 19.80 Hz, on body 2's resonance
+    return characterise(*BAND, [K], accel_amplitudes=[0.3, 1.0, 3.0], t_read=T_READ, n_test=3)
+
+
+def test_smallest_detected_amplitude(detection, bank, rest_spins):
+    ds = detection
+    f = ds.test_freq_hz.values
+    assert f[1] == pytest.approx(float(bank.resonances_hz[2]), rel=1e-12)
+    # why a baseline: from the paper's tilt the bodies spin at ~2 rad/s with the platform at rest
+    assert float(ds.baseline_max_spin.max()) > 1.5
+    assert float(ds.baseline_max_spin.max()) == pytest.approx(np.abs(rest_spins).max(), rel=1e-12)
+    det = ds.detected.isel(K=0, t_read=0).values  # (amplitude, test frequency)
+    assert not det[0].any(), "0.3 m/s^2 changes no spin by 1 rad/s in 3 s"
+    # 1 m/s^2 is detected only on a resonance, 3 m/s^2 everywhere between resonances too
+    np.testing.assert_array_equal(det[1], [False, True, False])
+    assert det[2].all()
+    np.testing.assert_array_equal(ds.min_detected_accel.isel(K=0, t_read=0).values, [3.0, 1.0, 3.0])
+    assert float(ds.band_min_detected_accel.item()) == 3.0
+    assert np.all(ds.rel_error.sel(accel_amplitude=3.0).values < SPACING)
+    assert float(ds.rel_error.sel(accel_amplitude=1.0).isel(test_freq_hz=1).item()) < SPACING
+    assert np.all(np.isnan(ds.estimate_hz.sel(accel_amplitude=0.3).values))
+
+
+def test_min_detected_definition():
+    from rattlejax._sensor import _min_detected
+
+    amps = np.array([0.5, 1.0, 2.0, 3.0])
+    assert _min_detected(amps, np.array([False, False, True, True])) == 2.0
+    # non-monotone detection: the smallest amplitude *from which on* every larger one detects
+    assert _min_detected(amps, np.array([True, False, True, True])) == 2.0
+    assert _min_detected(amps[::-1], np.array([True, True, False, False])) == 2.0  # order-free
+    assert np.isnan(_min_detected(amps, np.array([True, True, True, False])))
+
+
+def test_cli_sensor_estimates_and_saves_bank(tmp_path, capsys):
+    from rattlejax._cli import main
+
+    bank_json = tmp_path / "bank.json"
+    argv = ["sensor", "-K", str(K), "--band", "14,28", "--freq", "19.5", "--t-read", "3"]
+    assert main(argv + ["--save-bank", str(bank_json)]) == 0
+    out = capsys.readouterr().out
+    line = next(ln for ln in out.splitlines() if ln.startswith("estimated base frequency"))
+    f1 = float(line.split()[-2])
+    assert abs(f1 - 19.5) < SPACING * 19.5
+    import json
+
+    assert len(json.loads(bank_json.read_text())) == K
+    # the saved bank, loaded back, gives the same estimate
+    assert main(["sensor", "--bank", str(bank_json), "--freq", "19.5", "--t-read", "3"]) == 0
+    out = capsys.readouterr().out
+    line = next(ln for ln in out.splitlines() if ln.startswith("estimated base frequency"))
+    assert float(line.split()[-2]) == pytest.approx(f1, abs=2e-3)
+    # a weak base: not detected (relative to the spin at rest)
+    assert main(argv + ["--accel", "0.3"]) == 0
+    assert "not detected" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    "argv, name",
+    [
+        (["-K", "0"], "--K"),
+        (["--band", "30,10"], "band"),
+        (["--band", "12"], "--band"),
+        (["--t-read", "-1"], "--t-read"),
+        (["--threshold", "0"], "--threshold"),
+        (["--tilt", "0.1"], "--tilt"),
+        (["--accel", "12"], "below g"),
+        (["--waveform", "csv"], "--csv"),
+    ],
+)
+def test_cli_sensor_bad_input(argv, name, capsys):
+    from rattlejax._cli import main
+
+    assert main(["sensor", "-K", "3", *argv]) == 2
+    assert name in capsys.readouterr().err
 
 
 def test_bad_input(paper1):
@@ -84,3 +207,11 @@ def test_bad_input(paper1):
         array_response(arr, [20.0], accel_amplitude=3.0, t_read=-1.0)
     with pytest.raises(ValueError, match="scale"):
         scaled_body(paper1, 0.0)
+    with pytest.raises(ValueError, match="method"):
+        design_array(10.0, 30.0, 3, method="magic")
+    with pytest.raises(ValueError, match="baseline"):
+        estimate_frequency(arr, np.ones(3), baseline=np.ones(2))
+    with pytest.raises(ValueError, match="accel_amplitudes"):
+        characterise(10.0, 30.0, [3], accel_amplitudes=[0.0], t_read=[1.0])
+    with pytest.raises(ValueError, match="K"):
+        characterise(10.0, 30.0, [0], accel_amplitudes=[1.0], t_read=[1.0])
