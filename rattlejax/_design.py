@@ -831,7 +831,9 @@ class PeakDesign:
     - `target_hz`: target (Hz).
     - `predicted_hz`: its linear `predicted_resonance_hz` (Hz).
     - `peak_hz`: smooth peak estimate of the design sweep at the end (Hz).
-    - `history`: dicts per iteration: `peak_hz`, `loss`, `grad_norm`.
+    - `history`: dicts per evaluated iterate: `peak_hz`, `loss`, `grad_norm`,
+        `peak_spin` (softmax-weighted, rad/s), `accepted` (a rejected spin-climb step is
+        recorded with `False`).
     - `initial_peak_hz`: the simulated peak of the linear design (coarse wide sweep, Hz).
     - `report`: settings and the final constraint check.
     """
@@ -873,7 +875,9 @@ def refine_simulated_peak(
        `optax.chain(optax.clip_by_global_norm(max_step_norm), optax.sgd(1.0))`.
        With `objective="spin"` (two or more free parameters) the step also climbs the
        log peak spin in the null space of the frequency gradient (weight `spin_weight`),
-       keeping the frequency fixed to first order.
+       keeping the frequency fixed to first order; a step that loses more than 10 % of
+       the spin or moves the peak away is rejected and the weight halved; two
+       frequency-only steps end the climb.
 
     **Arguments:**
 
@@ -934,23 +938,42 @@ def refine_simulated_peak(
     state = opt.init(z)
     history = []
     args = (base, ca, grid, jnp.asarray(accel_amplitude), drag, jnp.asarray(t1), jnp.asarray(temperature), jnp.asarray(rtol))
-    for it in range(steps + 1):
-        val, jac, ok = est(z, *args)
-        val, jac = np.asarray(val), np.asarray(jac)
-        if not bool(np.all(ok)):
+    def evaluate(zz):
+        val, jac, ok = est(zz, *args)
+        if not bool(np.all(np.asarray(ok))):
             raise ValueError("design sweep failed in some lanes during refinement; try a looser rtol")
+        return np.asarray(val), np.asarray(jac)
+
+    def record(val, jac, accepted=True):
+        r = (val[0] - target) / target
+        history.append(dict(peak_hz=float(val[0]), loss=float(r**2), grad_norm=float(np.linalg.norm(jac[0] / target)),
+                            peak_spin=float(np.exp(val[1])), accepted=accepted))
+
+    climb = objective == "spin" and len(free) > 1
+    w = spin_weight
+    val, jac = evaluate(z)
+    record(val, jac)
+    n_polish = 2 if climb else 0  # frequency-only steps after the spin climb
+    for it in range(steps + n_polish):
         r = (val[0] - target) / target
         gr = jac[0] / target
-        history.append(dict(peak_hz=float(val[0]), loss=float(r**2), grad_norm=float(np.linalg.norm(gr)), peak_spin=float(np.exp(val[1]))))
-        if it == steps:
-            break
         d = r * gr / (gr @ gr + 1e-30)
-        if objective == "spin" and len(free) > 1:
+        if climb and it < steps:
             gs = jac[1]
             gs_perp = gs - (gs @ gr) / (gr @ gr + 1e-30) * gr
-            d = d - spin_weight * gs_perp / (np.linalg.norm(gs_perp) + 1e-30)
-        upd, state = opt.update(jnp.asarray(d), state, z)
-        z = optax.apply_updates(z, upd)
+            d = d - w * gs_perp / (np.linalg.norm(gs_perp) + 1e-30)
+        upd, state_try = opt.update(jnp.asarray(d), state, z)
+        z_try = optax.apply_updates(z, upd)
+        val_try, jac_try = evaluate(z_try)
+        r_try = (val_try[0] - target) / target
+        if climb and it < steps and (val_try[1] < val[1] + math.log(0.9) or abs(r_try) > max(2 * abs(r), 5e-3)):
+            # The climb left the resonance (spin fell or the peak moved away): reject, halve the weight.
+            record(val_try, jac_try, accepted=False)
+            w *= 0.5
+            continue
+        z, state, val, jac = z_try, state_try, val_try, jac_try
+        record(val, jac)
+    history_acc = [h for h in history if h["accepted"]]
     x, *_ = _decode(z, base, free, ca, density_mode)
     body = body_from_params(x, cons.inertia)
     viol, act = check_design(np.asarray(x), cons, free=free)
@@ -958,7 +981,7 @@ def refine_simulated_peak(
         body=body,
         target_hz=target,
         predicted_hz=float(predicted_resonance_hz(body, linear.g)),
-        peak_hz=history[-1]["peak_hz"],
+        peak_hz=history_acc[-1]["peak_hz"],
         history=history,
         initial_peak_hz=f0,
         report=dict(
@@ -999,7 +1022,7 @@ _PEAK_CACHE: dict = {}
 
 
 def _peak_fn(free, inertia, density_mode, objective):
-    key = (free, inertia, density_mode, objective)
+    key = (free, inertia, density_mode)
     if key in _PEAK_CACHE:
         return _PEAK_CACHE[key]
 

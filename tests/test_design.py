@@ -179,3 +179,21 @@ def test_cli_rejects_bad_input_before_compiling(capsys):
     assert "--target-hz" in capsys.readouterr().err
     assert main(["design", "--target-hz", "30", "--free", "a1,wings"]) == 2
     assert "unknown parameter 'wings'" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_spin_objective_raises_resonant_spin_at_fixed_peak(paper1):
+    """objective="spin": more spin at the target, the peak still on it (independent sweep)."""
+    target = 25.0
+    lin = rj.design_for_resonance(target, paper1, free=FREE)
+    kw = dict(n_lanes=9, horizon_cycles=50.0)
+    base = rj.refine_simulated_peak(lin, steps=3, **kw)
+    up = rj.refine_simulated_peak(lin, steps=6, objective="spin", spin_weight=0.2, **kw)
+    assert up.report["violated_constraints"] == []
+    _independent_constraint_check(up.body, lin.constraints, lin.free)
+    assert abs(up.peak_hz - target) / target < 1e-3
+    grid = np.linspace(0.96, 1.04, 9) * target
+    v_up = rj.verification_sweep(up.body, grid, t1=4.0)
+    v_base = rj.verification_sweep(base.body, grid, t1=4.0)
+    assert abs(v_up.peak_hz - target) <= v_up.grid_step_hz + 1e-9
+    assert np.nanmax(v_up.spin) > 1.5 * np.nanmax(v_base.spin), (np.nanmax(v_up.spin), np.nanmax(v_base.spin))
