@@ -31,6 +31,8 @@ def random_body(rng, with_offset=True):
     a2 = rng.uniform(0.3, 0.6) * a1
     a3 = rng.uniform(0.6, 0.95) * a2
     h = rng.uniform(-0.3, 0.3) * a3 if with_offset else 0.0
+    # Keep upright rest stable: centre-of-mass height a3 - h below 0.9 x the smaller radius of curvature.
+    h = max(h, a3 - 0.9 * a2**2 / a3) if with_offset else h
     delta = rng.uniform(0.05, 0.5)
     mass = rng.uniform(1e-4, 1e-1)
     return rj.Rattleback.solid_ellipsoid(mass, np.array([a1, a2, a3]), delta, h)
