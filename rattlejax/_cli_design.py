@@ -64,7 +64,7 @@ def run(args) -> int:
            "accel_amplitude": args.accel, "linear": {}, "units": {"frequency": "Hz", "spin": "rad/s"}}
     print(f"target {args.target_hz:.6g} Hz, free: {', '.join(res.free)}, {res.report['n_converged']}"
           f"/{res.report['n_starts']} starts converged")
-    grid = np.linspace(0.9, 1.1, 41) * args.target_hz
+    grid = np.linspace(0.7, 1.1, 41) * args.target_hz  # the simulated peak sits below the prediction
     for name, body, pred in designs:
         a = np.asarray(body.semi_axes)
         print(f"[{name}] a = ({a[0]*1e3:.4f}, {a[1]*1e3:.4f}, {a[2]*1e3:.4f}) mm, delta = {float(body.delta):.5f} rad, "
@@ -75,6 +75,8 @@ def run(args) -> int:
             v = verification_sweep(body, grid, accel_amplitude=args.accel, t1=args.verify_t1)
             print(f"[{name}] simulated spin peak (verification sweep, {v.method}, t1 = {v.t1:.3g} s, "
                   f"step {v.grid_step_hz:.3g} Hz): {v.peak_hz:.6g} Hz, spin {np.nanmax(v.spin):.4g} rad/s"
+                  + (" (at the edge of the grid: the peak may lie outside it)"
+                     if v.peak_hz in (v.freqs_hz[0], v.freqs_hz[-1]) else "")
                   + ("" if v.ok.all() else f"; {int((~v.ok).sum())} lanes FAILED"))
             entry["verification"] = {"freqs_hz": v.freqs_hz.tolist(), "spin": [None if not np.isfinite(s) else float(s) for s in v.spin],
                                      "ok": v.ok.tolist(), "peak_hz": v.peak_hz, "t1": v.t1, "method": v.method}
