@@ -56,17 +56,19 @@ def main():
     # --- scipy loop (subset, extrapolated) ------------------------------------------------
     sc_idx = REF_IDX[::2] if not QUICK else REF_IDX[::4]
 
-    def scipy_run(method):
+    def scipy_run(method, style="python", idx=None):
+        idx = sc_idx if idx is None else idx
         errs, nfev, t0 = [], [], time.perf_counter()
-        for i in sc_idx:
-            s, nf, st = scipy_lane(BODY, FREQS[i], method=method, **TOL)
+        for i in idx:
+            s, nf, st = scipy_lane(BODY, FREQS[i], method=method, rhs_style=style, **TOL)
             errs.append(abs(s - ref[list(REF_IDX).index(i)]))
             nfev.append(nf)
         el = time.perf_counter() - t0
-        return dict(s_per_lane=el / len(sc_idx), lanes_per_s=len(sc_idx) / el, max_err=float(max(errs)),
-                    nfev_per_lane=float(np.mean(nfev)), lanes_timed=len(sc_idx))
+        return dict(s_per_lane=el / len(idx), lanes_per_s=len(idx) / el, max_err=float(max(errs)),
+                    nfev_per_lane=float(np.mean(nfev)), lanes_timed=len(idx), rhs=style)
 
-    sc = {"DOP853": [scipy_run("DOP853")], "RK45": [scipy_run("RK45")]}
+    sc = {"DOP853": [scipy_run("DOP853")], "RK45": [scipy_run("RK45")],
+          "DOP853 numpy-RHS": [scipy_run("DOP853", "numpy", REF_IDX[[3, 11]])]}
 
     # --- rattlejax -------------------------------------------------------------------------
     configs = {

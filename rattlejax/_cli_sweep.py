@@ -85,7 +85,6 @@ def run(args) -> int:
             raise ValueError("--param needs --pmin, --pmax and --nparam >= 1")
         vals = np.linspace(args.pmin, args.pmax, args.nparam)
         body = param_batch(body, args.param, vals)
-        coords = {f"{args.param}_value": vals}
     window = None
     if args.window:
         try:

@@ -37,6 +37,11 @@ def _tableau(name: str):
 #: Fixed-step methods and their number of vector-field evaluations per step.
 FIXED_METHODS = {"rk4": 4, "tsit5": 6, "dopri5": 6, "dopri8": 12}
 
+#: Steps unrolled per loop iteration. On CPU the per-iteration cost of an XLA while loop
+#: dominates a small vmapped RK step: unrolling 8 RK4 steps made a step 1.5-4x cheaper
+#: (BENCHMARKS.md). Step counts are rounded up to a multiple of this.
+UNROLL = {"rk4": 8, "tsit5": 2, "dopri5": 2, "dopri8": 1}
+
 
 def rhs_and_contact(t, y, model: Model):
     """Vector field and the contact force's normal and tangential parts at one state.
@@ -70,7 +75,7 @@ def _merge(stats, new):
     )
 
 
-def fixed_step_solve(method: str, model: Model, y0, t1, n_steps, window):
+def fixed_step_solve(method: str, model: Model, y0, t1, n_steps, window, n_loop=None):
     r"""Integrate one lane from 0 to `t1` in `n_steps` equal steps, keeping running statistics.
 
     **Arguments:**
@@ -79,9 +84,12 @@ def fixed_step_solve(method: str, model: Model, y0, t1, n_steps, window):
     - `model`: a `Model` (one lane).
     - `y0`: state, shape (6,).
     - `t1`: final time (s), scalar array.
-    - `n_steps`: number of steps (int array; may differ between vmapped lanes, the
-        loop then runs to the largest and masks the others).
+    - `n_steps`: number of steps, a multiple of `UNROLL[method]` (int array; may differ
+        between vmapped lanes, the loop then runs to the largest and masks the others).
     - `window`: `(t_a, t_b)` in s: the spin is averaged over the grid points inside it.
+    - `n_loop`: loop length, >= `n_steps`; pass the chunk's largest `n_steps`, *not*
+        batched under `vmap`: a batched trip count makes vmap build a loop with a
+        per-lane predicate, which measured 2x-5x slower on CPU than this masked loop.
 
     **Returns:**
 
@@ -96,7 +104,17 @@ def fixed_step_solve(method: str, model: Model, y0, t1, n_steps, window):
     def spin(y):
         return -jnp.dot(y[:3], y[3:])
 
-    def body(i, carry):
+    K = UNROLL[method]
+
+    def block(i, carry):
+        for j in range(K):
+            k = i * K + j
+            new = step(k, carry)
+            active = k < n_steps
+            carry = jax.tree_util.tree_map(lambda a, b: jnp.where(active, a, b), new, carry)
+        return carry
+
+    def step(i, carry):
         y, stats, wsum, wcnt = carry
         t = i * dt
         k1, fn, ft = rhs_and_contact(t, y, model)
@@ -120,7 +138,8 @@ def fixed_step_solve(method: str, model: Model, y0, t1, n_steps, window):
 
     init_stats = jnp.array([0.0, 0.0, jnp.inf, -jnp.inf])
     carry = (y0, init_stats, jnp.zeros(()), jnp.zeros((), dtype=jnp.int32))
-    y1, stats, wsum, wcnt = jax.lax.fori_loop(0, n_steps, body, carry)
+    n_loop = n_steps if n_loop is None else n_loop
+    y1, stats, wsum, wcnt = jax.lax.fori_loop(0, -(-n_loop // K), block, carry)
     _, fn, ft = rhs_and_contact(t1, y1, model)
     stats = _merge(stats, _lane_stats(y1, fn, ft))
     inwin = (t1 >= ta) & (t1 <= tb)

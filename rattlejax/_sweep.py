@@ -22,7 +22,7 @@ import numpy as np
 from ._body import Rattleback
 from ._dynamics import Model, contact_force, vector_field
 from ._excitation import Sinusoid
-from ._fastpath import FIXED_METHODS, fixed_step_solve
+from ._fastpath import FIXED_METHODS, UNROLL, fixed_step_solve
 from ._simulate import upright_state
 from ._validate import check_body, check_finite, check_nonnegative, check_state
 
@@ -89,7 +89,7 @@ def _spin_fn(t, y, model):
     return -jnp.dot(y[:3], y[3:])
 
 
-def _lane_solve(cfg: _Cfg, lane: _Lanes, shared: _Shared):
+def _lane_solve(cfg: _Cfg, lane: _Lanes, shared: _Shared, n_loop):
     """Solve one lane; returns a dict of scalars. Traced once per sweep (see tests)."""
     model = Model(lane.body, Sinusoid(lane.amp, lane.freq), shared.drag if cfg.has_drag else None, shared.g)
     if cfg.adaptive:
@@ -131,7 +131,7 @@ def _lane_solve(cfg: _Cfg, lane: _Lanes, shared: _Shared):
         num_steps = sol.stats["num_steps"]
         num_rejected = sol.stats["num_rejected_steps"]
     else:
-        out = fixed_step_solve(cfg.method, model, lane.y0, shared.t1, lane.n_steps, shared.window)
+        out = fixed_step_solve(cfg.method, model, lane.y0, shared.t1, lane.n_steps, shared.window, n_loop)
         y1, stats, win_mean = out["y1"], out["stats"], out["win_mean"]
         status = jnp.zeros((), jnp.int32)
         num_steps = lane.n_steps
@@ -156,20 +156,20 @@ def _lane_solve(cfg: _Cfg, lane: _Lanes, shared: _Shared):
 def _runner(cfg: _Cfg):
     """The jitted chunk program for a static configuration (cached across sweeps)."""
 
-    def chunk(lanes, shared):
-        return jax.vmap(lambda ln: _lane_solve(cfg, ln, shared))(lanes)
+    def chunk(lanes, shared, n_loop):
+        return jax.vmap(lambda ln: _lane_solve(cfg, ln, shared, n_loop))(lanes)
 
     if cfg.ndev > 1:
         from jax.sharding import PartitionSpec as P
 
         mesh = jax.make_mesh((cfg.ndev,), ("lanes",), axis_types=(jax.sharding.AxisType.Auto,))
-        chunk = jax.shard_map(chunk, mesh=mesh, in_specs=(P("lanes"), P()), out_specs=P("lanes"), check_vma=False)
+        chunk = jax.shard_map(chunk, mesh=mesh, in_specs=(P("lanes"), P(), P()), out_specs=P("lanes"), check_vma=False)
     return eqx.filter_jit(chunk)
 
 
-def _run_chunk(runner, lanes, shared):
+def _run_chunk(runner, lanes, shared, n_loop):
     """Run one chunk and bring the results to the host (a seam for tests)."""
-    out = runner(lanes, shared)
+    out = runner(lanes, shared, n_loop)
     return {k: np.asarray(v) for k, v in out.items()}
 
 
@@ -205,15 +205,18 @@ def body_mode_hz(leaves: dict, g: float) -> np.ndarray:
     return np.where(np.isfinite(f), f, 0.0)
 
 
-def lane_step_estimate(freqs_hz, body_hz, *, t1: float, steps_per_period: float, dt_max: float | None):
+def lane_step_estimate(freqs_hz, body_hz, *, t1: float, steps_per_period: float, dt_max: float | None,
+                       multiple: int = 1):
     """Number of fixed steps of a lane: `ceil(t1 / dt)` with
     `dt = 1 / (steps_per_period * max(f, f_body))` (and `<= dt_max` when given), where `f`
-    is the base frequency and `f_body` the body's fastest rest mode, both in Hz."""
+    is the base frequency and `f_body` the body's fastest rest mode, both in Hz, rounded up
+    to a multiple of `multiple`."""
     f = np.maximum(np.asarray(freqs_hz, np.float64), np.asarray(body_hz, np.float64))
     dt = 1.0 / (steps_per_period * f)
     if dt_max is not None:
         dt = np.minimum(dt, dt_max)
-    return np.ceil(t1 / dt - 1e-9).astype(np.int64)
+    n = np.ceil(t1 / dt - 1e-9).astype(np.int64)
+    return -(-n // multiple) * multiple
 
 
 def sweep(
@@ -398,7 +401,8 @@ def sweep(
         n_stats = int(np.ceil(stats_per_period * t1 * fmax)) + 1
     else:
         fb = body_mode_hz(leaves, g)[bi]
-        n_steps_lane = lane_step_estimate(lane_freq, fb, t1=t1, steps_per_period=steps_per_period, dt_max=dt_max)
+        n_steps_lane = lane_step_estimate(lane_freq, fb, t1=t1, steps_per_period=steps_per_period, dt_max=dt_max,
+                                          multiple=UNROLL[core])
         cost = n_steps_lane.astype(np.float64)
         max_steps = 0
         n_stats = 0
@@ -462,7 +466,7 @@ def sweep(
                 y0=jnp.asarray(y0_flat[pad]),
                 n_steps=jnp.asarray(n_steps_lane[pad]),
             )
-            out = _run_chunk(runner, lanes, shared)
+            out = _run_chunk(runner, lanes, shared, jnp.asarray(n_steps_lane[pad].max()))
             out = {k: v[:n_real] for k, v in out.items()}
             out["lane"] = idx
             results[c] = out

@@ -17,6 +17,20 @@ import rattlejax as rj
 from rattlejax import _sweep
 
 
+@pytest.fixture(autouse=True, scope="module")
+def _cheap_rk4_compiles():
+    """Compile rk4 without its 8-step unroll here (same code path as fixed-tsit5's 2-step
+    unroll, which the diffrax cross-check covers); keeps the suite's compile time down."""
+    from rattlejax import _fastpath
+
+    old = _fastpath.UNROLL["rk4"]
+    _fastpath.UNROLL["rk4"] = 1
+    _sweep._runner.cache_clear()
+    yield
+    _fastpath.UNROLL["rk4"] = old
+    _sweep._runner.cache_clear()
+
+
 def _bodies(*bodies):
     return jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *bodies)
 
@@ -82,11 +96,10 @@ def test_padding_does_not_leak_and_compiles_once(paper1, monkeypatch):
     runs = []
     # 3 chunks, the last padded by 1; 2 chunks, the last padded by 3; unsorted reversed lanes
     for chunk, fr, srt in ((2, freqs, True), (4, freqs, True), (2, freqs[::-1], False)):
-        _sweep._runner.cache_clear()
+        # a fresh guard per sweep: each sweep may trace (compile) its chunk program once
         monkeypatch.setattr(_sweep, "_lane_solve", eqx.debug.assert_max_traces(orig, max_traces=1))
         runs.append(rj.sweep(paper1, fr, chunk_size=chunk, sort_lanes=srt, **kw))
     a, b, c = runs
-    _sweep._runner.cache_clear()
     for k in ("spin", "num_steps", "min_normal_force", "peak_w1"):
         # equal up to the last bit a SIMD lane position can change (1 ulp)
         np.testing.assert_allclose(a[k].values, b[k].values, rtol=1e-14, atol=0)
@@ -94,13 +107,11 @@ def test_padding_does_not_leak_and_compiles_once(paper1, monkeypatch):
 
 
 def test_recompiles_are_detected(paper1, monkeypatch):
-    """The trace guard can fail: a new chunk shape is a new trace."""
-    _sweep._runner.cache_clear()
+    """The trace guard can fail: a new chunk shape is a new trace (no other test uses 1 or 3)."""
     monkeypatch.setattr(_sweep, "_lane_solve", eqx.debug.assert_max_traces(_sweep._lane_solve, max_traces=1))
-    rj.sweep(paper1, [5.0, 7.0], t1=0.1, method="rk4", chunk_size=2, progress=False)
+    rj.sweep(paper1, [5.0, 7.0], t1=0.1, method="rk4", chunk_size=1, progress=False)
     with pytest.raises(RuntimeError):
-        rj.sweep(paper1, [5.0, 7.0], t1=0.1, method="rk4", chunk_size=1, progress=False)
-    _sweep._runner.cache_clear()
+        rj.sweep(paper1, [5.0, 7.0], t1=0.1, method="rk4", chunk_size=3, progress=False)
 
 
 def test_failed_lane_is_flagged_not_dropped(paper1):
