@@ -146,7 +146,7 @@ class ChunkStore:
             return
         ds = xr.Dataset({k: ("lane_in_chunk", np.asarray(v)) for k, v in out.items()})
         p = self._chunk_path(c)
-        tmp = p + ".tmp"
+        tmp = f"{p}.{os.getpid()}.tmp"
         ds.to_netcdf(tmp, engine="h5netcdf")
         os.replace(tmp, p)  # atomic: a chunk file is either complete or absent
 
@@ -156,7 +156,7 @@ class ChunkStore:
         if self.csv:
             ds.to_dataframe().to_csv(self.path)
             return
-        tmp = self.path + ".tmp"
+        tmp = f"{self.path}.{os.getpid()}.tmp"
         ds.to_netcdf(tmp, engine="h5netcdf")
         os.replace(tmp, self.path)
         shutil.rmtree(self.parts, ignore_errors=True)

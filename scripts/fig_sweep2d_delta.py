@@ -14,6 +14,10 @@ from rattlejax._cli_plot import plot_dataset
 from rattlejax._cli_sweep import param_batch
 
 
+def spin_size(ds):
+    return ds.spin.size
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default="out/figures")
@@ -28,7 +32,30 @@ def main():
     freqs = np.linspace(2.0, 38.0, nf)
     ds = rj.sweep(bodies, freqs, method="fixed-dopri8", steps_per_period=8, chunk_size=512,
                   body_dim="delta_index", output=os.path.join(a.out, "sweep2d_delta.nc"))
-    plot_dataset(ds, os.path.join(a.out, "sweep2d_delta.png"))
+    png = os.path.join(a.out, "sweep2d_delta.png")
+    plot_dataset(ds, png)
+    # overlay the linear prediction 2 f_coupled(delta) and the invalid (lift-off) lanes
+    import jax
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fpred = np.asarray(jax.vmap(rj.predicted_resonance_hz)(bodies))
+    fig, ax = plt.subplots(figsize=(6.4, 4.2), dpi=120)
+    m = ax.pcolormesh(freqs, deltas, ds.spin.values, shading="auto", cmap="viridis")
+    fig.colorbar(m, ax=ax, label="spin at t = 10 s (rad/s)")
+    ax.plot(fpred, deltas, "w--", lw=1, label="predicted_resonance_hz (2 f_coupled)")
+    bad = ds.invalid.values | ds.failed.values
+    if bad.any():
+        jj, ii = np.nonzero(bad)
+        ax.plot(freqs[ii], deltas[jj], "rx", ms=4, label="invalid (lift-off) / failed")
+    ax.set_xlabel("base frequency (Hz)")
+    ax.set_ylabel("delta (rad)")
+    ax.set_title(f"paper-I geometry, 3 m/s^2: {spin_size(ds)} lanes")
+    ax.legend(fontsize=7, loc="upper right")
+    fig.tight_layout()
+    fig.savefig(png)
     spin = ds.spin.values
     i, j = np.unravel_index(np.nanargmax(spin), spin.shape)
     print(f"{spin.size} lanes, max spin {spin[i, j]:.2f} rad/s at delta {deltas[i]:.3f} rad, {freqs[j]:.2f} Hz; "
