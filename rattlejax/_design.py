@@ -347,10 +347,9 @@ def check_design(x, constraints: DesignConstraints, free: Sequence[str] = PARAMS
 
     def bound(name, val, lo, hi, unit=""):
         span = max(abs(hi - lo), abs(val), 1e-300)
-        if val < lo * (1 - rtol) - rtol * span * 0 or val > hi + rtol * abs(hi):
-            if val < lo - rtol * abs(lo) or val > hi + rtol * abs(hi):
-                viol.append(f"{name} = {val:.6g} {unit} outside [{lo:.6g}, {hi:.6g}] {unit}".replace("  ", " "))
-                return
+        if val < lo - rtol * abs(lo) or val > hi + rtol * abs(hi):
+            viol.append(f"{name} = {val:.6g} {unit} outside [{lo:.6g}, {hi:.6g}] {unit}".replace("  ", " ").rstrip())
+            return
         if abs(val - lo) <= rtol * span:
             act.append(f"{name} at its lower bound {lo:.6g} {unit}".rstrip())
         elif abs(val - hi) <= rtol * span:
@@ -402,8 +401,9 @@ class DesignResult:
     - `body`: the designed `Rattleback` (best feasible start).
     - `target_hz`: the target (Hz).
     - `predicted_hz`: its `predicted_resonance_hz` (Hz).
-    - `history`: loss $(\\log f/f_T)^2$ per step of the best start, shape (steps,).
-    - `histories`: the same for every start, shape (n_starts, steps).
+    - `history`: loss $(\\log f/f_T)^2$ per iteration of the chosen start (adam steps,
+        then the Gauss-Newton polish), shape (steps + 20,).
+    - `histories`: the same for every start, shape (n_starts, steps + 20).
     - `report`: dict with `achieved_hz`, `relative_error`, `active_constraints`,
         `violated_constraints`, `n_starts`, `n_converged`, `spread` (min/max of every
         free parameter over the converged starts), `params`.
