@@ -29,6 +29,7 @@ def register(subparsers) -> None:
     p.add_argument("--bandwidth", type=float, default=2.0, help="random: band width in Hz (default 2)")
     p.add_argument("--seed", type=int, default=0, help="random: seed")
     p.add_argument("--csv", help="csv: file with time and acceleration columns")
+    p.add_argument("--periodic", action="store_true", help="csv: repeat the record (else rest after its end)")
     p.add_argument("--time-column", default="time")
     p.add_argument("--accel-column", default="accel")
     p.add_argument("--t-read", type=float, default=5.0, help="read-out time in s (default 5)")
@@ -54,7 +55,8 @@ def _base(args):
                                     period=max(64.0, 2 * args.t_read), seed=args.seed)
     if not args.csv:
         raise ValueError("--waveform csv needs --csv FILE")
-    return RecordedAccel.from_csv(args.csv, time_column=args.time_column, accel_column=args.accel_column)
+    return RecordedAccel.from_csv(args.csv, time_column=args.time_column, accel_column=args.accel_column,
+                                  periodic=args.periodic)
 
 
 def run(args) -> int:

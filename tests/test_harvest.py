@@ -51,9 +51,10 @@ def test_power_zero_at_zero_and_infinite_load(run):
     assert float(run.mean_spin[3]) < 0.02 * float(run.mean_spin[2])
 
 
-# Every sinusoidal call below runs 4 lanes (t1 = 1.5 s, window 1 s, no drag), so one
-# compile of the batched solve serves harvested_power, optimal_load, harvest_dataset and the CLI.
-KW = dict(accel_amplitude=3.0, t1=1.5, t_avg=1.0)
+# Every call below runs 4 lanes with the paper's (cgs) drag, like the `run` fixture, so one
+# compile of the batched solve serves harvest, harvested_power, optimal_load, harvest_dataset
+# and the CLI (t1 = 1.5 s, window 1 s).
+KW = dict(accel_amplitude=3.0, t1=1.5, t_avg=1.0, drag=rj.paper_drag("cgs"))
 FREQS = np.array([15.0, 19.0, 21.0, 25.0])
 
 
@@ -97,7 +98,7 @@ def test_optimal_load_and_dataset(paper1, batch_power):
     assert np.all((refined > first[max(kbest - 1, 0)]) & (refined < first[min(kbest + 1, 3)]))
     # the best load beats the 1e-7 N m s of batch_power at 19 Hz
     assert opt.power >= batch_power[1] * (1 - 1e-9)
-    ds = rj.harvest_dataset(paper1, [15.0, 21.0], [3.0], [1e-7, 1e-6], t1=1.5, t_avg=1.0, chunk=64)
+    ds = rj.harvest_dataset(paper1, [15.0, 21.0], [3.0], [1e-7, 1e-6], t1=1.5, t_avg=1.0, chunk=64, drag=KW["drag"])
     assert ds["power"].dims == ("freq_hz", "accel_amplitude", "load")
     assert bool(ds["ok"].all())
     # dataset lanes agree with the direct batched call
@@ -110,7 +111,7 @@ def test_cli_harvest_map_and_optimum(tmp_path, capsys):
 
     nc, png = tmp_path / "map.nc", tmp_path / "map.png"
     rc = main(["harvest", "--freq", "15,21", "--accel", "3", "--load", "1e-7,1e-6", "--t1", "1.5", "--t-avg", "1",
-               "--out", str(nc), "--plot", str(png)])
+               "--drag", "cgs", "--out", str(nc), "--plot", str(png)])
     out = capsys.readouterr().out
     assert rc == 0
     assert nc.stat().st_size > 0 and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
@@ -125,7 +126,7 @@ def test_cli_harvest_map_and_optimum(tmp_path, capsys):
     np.testing.assert_allclose([float(r[3]) for r in rows], p.ravel() * 1e6, rtol=1e-3)
     # without --load: the optimum search prints the best load and its power
     rc = main(["harvest", "--freq", "19", "--accel", "3", "--t1", "1.5", "--t-avg", "1", "--bounds", "1e-8,1e-4",
-               "--n-grid", "4", "--n-refine", "0"])
+               "--n-grid", "4", "--n-refine", "0", "--drag", "cgs"])
     out = capsys.readouterr().out
     assert rc == 0
     line = next(ln for ln in out.splitlines() if ln.startswith("optimal load"))

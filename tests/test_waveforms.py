@@ -127,6 +127,11 @@ def test_csv_sinusoid_reproduces_run(paper1, tmp_path):
     err = np.max(np.abs(np.asarray(jax.vmap(rec.accel)(tt)) - 3.0 * np.cos(2 * np.pi * f * tt)))
     bound = 3.0 * (2 * np.pi * f * h) ** 4 * 5 / 384
     assert err < bound
+    # ... and near the ends of the record (first/last 10 ms) within a few times that: the
+    # not-a-knot end condition; a natural spline (a'' = 0 at the ends) errs by 2e-3 there
+    te = np.concatenate([np.linspace(0.0, 0.01, 1001), np.linspace(t[-1] - 0.01, t[-1], 1001)])
+    err_end = np.max(np.abs(np.asarray(jax.vmap(rec.accel)(te)) - 3.0 * np.cos(2 * np.pi * f * te)))
+    assert err_end < 4 * bound
     assert abs(float(rec.peak_accel()) - 3.0) < bound
     assert f <= float(rec.max_freq_hz) <= f + 3.0
     a = _run(paper1, rj.Sinusoid(3.0, f))
@@ -163,3 +168,15 @@ def test_csv_bad_input(tmp_path):
         rj.RecordedAccel.from_csv(tmp_path / "missing.csv")
     with pytest.raises(ValueError, match="at least 4"):
         rj.RecordedAccel([0, 1, 2], [0, 1, 0])
+
+
+def test_example_csv_in_docs():
+    """docs/data/example_accel.csv (used by docs/applications.md): 19 Hz + 38 Hz, 1 s at 500 Hz."""
+    from pathlib import Path
+
+    p = Path(__file__).resolve().parents[1] / "docs" / "data" / "example_accel.csv"
+    rec = rj.RecordedAccel.from_csv(p, periodic=True)
+    assert rec.knots.shape == (501,) and float(rec.duration) == pytest.approx(1.0)
+    assert 2.3 < float(rec.peak_accel()) < 2.5  # 2 + 0.4 m/s^2 tones plus 0.05 noise
+    assert 38.0 <= float(rec.max_freq_hz) <= 45.0
+    assert float(rec.accel(1.25)) == pytest.approx(float(rec.accel(0.25)), abs=1e-12)
