@@ -123,11 +123,16 @@ def _spin_sensitivity(body: Rattleback, g, lam2):
 
     J0 = J_of(0.0)
     J1 = jax.jacfwd(J_of)(0.0)
-    lam = jnp.sqrt(lam2 + 0j)
-    # Jacobi's formula: d/dw3 det(J - lam E) = 0 gives
-    # dlam/dw3 = tr(adj(B) J1) / tr(adj(B)), B = J0 - lam E (adj(B) is rank one, r l^T).
-    adj = _adjugate4(J0 - lam * jnp.eye(4))
-    return jnp.real(jnp.trace(adj @ J1) / jnp.trace(adj))
+
+    def one(l2):
+        lam = jnp.sqrt(l2 + 0j)
+        # Jacobi's formula: d/dw3 det(J - lam E) = 0 gives
+        # dlam/dw3 = tr(adj(B) J1) / tr(adj(B)), B = J0 - lam E (adj(B) is rank one, r l^T).
+        adj = _adjugate4(J0 - lam * jnp.eye(4))
+        return jnp.real(jnp.trace(adj @ J1) / jnp.trace(adj))
+
+    # `lam2` may hold several roots (one Jacobian serves them all).
+    return jax.vmap(one)(jnp.atleast_1d(lam2)).reshape(jnp.shape(lam2))
 
 
 def _adjugate4(B):
@@ -184,9 +189,9 @@ def mode_frequencies(
     l2a, l2b, _ = _lambda_squared(body, g)
     fa = jnp.sqrt(-jnp.real(l2a)) / (2 * jnp.pi)
     fb = jnp.sqrt(-jnp.real(l2b)) / (2 * jnp.pi)
-    sa = jnp.abs(_spin_sensitivity(body, g, l2a))
-    sb = jnp.abs(_spin_sensitivity(body, g, l2b))
-    a_coupled = sa >= sb
+    # The label is a discrete choice: no gradient flows through the sensitivities.
+    sens = _spin_sensitivity(jax.lax.stop_gradient(body), g, jax.lax.stop_gradient(jnp.stack([l2a, l2b])))
+    a_coupled = jnp.abs(sens[0]) >= jnp.abs(sens[1])
     return jnp.where(a_coupled, fa, fb), jnp.where(a_coupled, fb, fa)
 
 
