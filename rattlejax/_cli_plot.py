@@ -58,7 +58,7 @@ def plot_dataset(ds, out, var="spin"):
         # the body coordinate that varies is the y axis
         cands = [c for c in ds.coords if ds[c].dims == (bdim,) and c != bdim and np.ptp(ds[c].values) > 0]
         cands.sort(key=lambda c: "units" not in ds[c].attrs)
-        ycoord = cands[0] if cands else bdim
+        ycoord = bdim if "units" in ds[bdim].attrs else (cands[0] if cands else bdim)
         y = ds[ycoord].values
         m = ax.pcolormesh(ds.freq.values, y, da.transpose(bdim, "freq").values, shading="auto", cmap="viridis")
         fig.colorbar(m, ax=ax, label=f"{var} ({units})")

@@ -210,7 +210,8 @@ def build_dataset(flat, computed, batched, B, F, freqs, amp, leaves, meta, frict
     coords["delta"] = b(leaves["delta"])
     coords["com_offset"] = b(leaves["com_offset"])
     if batched:
-        coords[body_dim] = (body_dim, np.arange(B))
+        if body_dim not in coords:  # else a body parameter (e.g. "delta") is the index itself
+            coords[body_dim] = (body_dim, np.arange(B))
         for k, v in (body_coords or {}).items():
             coords[k] = (body_dim, np.asarray(v))
     ds = ds.assign_coords(coords)

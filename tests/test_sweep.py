@@ -233,3 +233,23 @@ def test_window_average(paper1):
     mean = float(np.mean(sol.spin))
     assert abs(float(ds.spin[0]) - mean) < 2e-3
     assert float(ds.spin[0]) != float(ds.spin_t1[0])
+
+
+def test_cli_sweep_and_plot(tmp_path, capsys):
+    from rattlejax._cli import main
+
+    out = tmp_path / "s.nc"
+    common = ["--t1", "0.2", "--method", "rk4", "--chunk-size", "2", "--quiet"]
+    assert main(["sweep", "--nfreq", "4", "--fmin", "10", "--fmax", "30", "--out", str(out), *common]) == 0
+    assert "peak spin" in capsys.readouterr().out
+    assert main(["plot", str(out)]) == 0 and (tmp_path / "s.png").stat().st_size > 1000
+    out2 = tmp_path / "s2.nc"
+    assert main(["sweep", "--nfreq", "3", "--param", "delta", "--pmin", "0.1", "--pmax", "0.3", "--nparam", "2",
+                 "--out", str(out2), *common]) == 0
+    import xarray as xr
+
+    with xr.open_dataset(out2) as ds:
+        assert ds.spin.dims == ("delta", "freq") and np.allclose(ds.delta.values, [0.1, 0.3])
+    assert main(["plot", str(out2), "--out", str(tmp_path / "h.png")]) == 0
+    assert main(["sweep", "--fmin", "-1", "--out", str(out), *common]) == 2
+    assert "fmin" in capsys.readouterr().err
