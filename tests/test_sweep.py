@@ -90,11 +90,13 @@ def test_diagnostics_agree_between_paths(paper1):
 
 
 def test_padding_does_not_leak_and_compiles_once(paper1, monkeypatch):
-    freqs = np.array([6.0, 11.0, 17.0, 23.0, 31.0])
+    # 7 lanes: chunks of 2 -> last chunk 1 real + 1 padding; chunks of 4 -> last 3 real + 1
+    # padding (a shifted read of the padded chunk would put the padding's value on a real lane)
+    freqs = np.array([6.0, 11.0, 14.0, 17.0, 23.0, 27.0, 31.0])
     kw = dict(t1=0.5, method="rk4", progress=False)
     orig = _sweep._lane_solve
     runs = []
-    # 3 chunks, the last padded by 1; 2 chunks, the last padded by 3; unsorted reversed lanes
+    # sorted in chunks of 2 and 4; unsorted reversed lanes in chunks of 2
     for chunk, fr, srt in ((2, freqs, True), (4, freqs, True), (2, freqs[::-1], False)):
         # a fresh guard per sweep: each sweep may trace (compile) its chunk program once
         monkeypatch.setattr(_sweep, "_lane_solve", eqx.debug.assert_max_traces(orig, max_traces=1))
