@@ -65,7 +65,7 @@ from jaxtyping import Array, ArrayLike, Float
 
 from ._body import Rattleback
 from ._dynamics import Model, _cross, contact_vector, vector_field
-from ._simulate import _default_dtmax
+from ._simulate import _default_dtmax, _solve
 from ._validate import check_model, check_state, check_times
 
 #: Number of components of the extended state.
@@ -283,24 +283,6 @@ def _core_norm(x):
     return optx.rms_norm(x[:6])
 
 
-@eqx.filter_jit
-def _solve_attitude(model, z0, t0, t1, ts, rtol, atol, dtmax, solver, max_steps, norm):
-    controller = diffrax.PIDController(rtol=rtol, atol=atol, dtmax=dtmax, norm=norm)
-    return diffrax.diffeqsolve(
-        diffrax.ODETerm(attitude_vector_field),
-        solver,
-        t0,
-        t1,
-        None,
-        z0,
-        args=model,
-        saveat=diffrax.SaveAt(ts=ts),
-        stepsize_controller=controller,
-        max_steps=max_steps,
-        throw=False,
-    )
-
-
 def simulate_attitude(
     model: Model,
     y0: Float[ArrayLike, "6"],
@@ -378,7 +360,7 @@ def simulate_attitude(
     z0 = attitude_state(y0, model.body, heading=heading0, contact=contact0)
     if dtmax is None:
         dtmax = _default_dtmax(model.base)
-    sol = _solve_attitude(
+    sol = _solve(
         model,
         z0,
         jnp.asarray(t0, dtype=jnp.float64),
@@ -389,7 +371,9 @@ def simulate_attitude(
         jnp.asarray(dtmax, dtype=jnp.float64),
         diffrax.Dopri8() if solver is None else solver,
         max_steps,
-        _core_norm if error_control == "core" else optx.rms_norm,
+        diffrax.RecursiveCheckpointAdjoint(),
+        vf=attitude_vector_field,
+        norm=_core_norm if error_control == "core" else optx.rms_norm,
     )
     out = AttitudeSolution(sol.ts, sol.ys, dict(sol.stats), sol.result)
     if throw:

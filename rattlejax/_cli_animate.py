@@ -6,17 +6,7 @@ import json
 
 import numpy as np
 
-from ._cli_common import add_body_options, body_from_args
-
-
-def _floats(text, n, name, unit):
-    try:
-        vals = [float(x) for x in text.split(",")]
-    except ValueError:
-        raise ValueError(f"--{name} must be {n} comma-separated numbers in {unit}, got {text!r}") from None
-    if len(vals) != n or not all(np.isfinite(vals)):
-        raise ValueError(f"--{name} must be {n} finite comma-separated numbers in {unit}, got {text!r}")
-    return vals
+from ._cli_common import add_body_options, body_from_args, parse_floats
 
 
 def register(subparsers) -> None:
@@ -65,9 +55,9 @@ def run(args) -> int:
     from ._simulate import upright_state
 
     body = body_from_args(args)
-    omega = _floats(args.omega, 3, "omega", "rad/s") if args.omega else [0.0, 0.0, args.spin]
-    tilt = _floats(args.tilt, 2, "tilt", "(unit-vector components)")
-    size = _floats(args.size, 2, "size", "inches")
+    omega = parse_floats(args.omega, "--omega", 3, "rad/s") if args.omega else [0.0, 0.0, args.spin]
+    tilt = parse_floats(args.tilt, "--tilt", 2, "(unit-vector components)")
+    size = parse_floats(args.size, "--size", 2, "inches")
     if not (np.isfinite(args.duration) and args.duration > 0):
         raise ValueError(f"--duration must be > 0 s, got {args.duration!r}")
     if not (np.isfinite(args.accel) and args.accel >= 0):

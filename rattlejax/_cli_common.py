@@ -11,6 +11,25 @@ from ._body import Rattleback
 from ._presets import PRESETS, get_preset
 
 
+def parse_floats(text, name: str, n: int | None = None, unit: str = "") -> list[float]:
+    """Parse a comma-separated list of finite numbers given to option `name`.
+
+    **Raises:**
+
+    `ValueError` naming the option, its expected count and unit, if `text` is not `n`
+    (any number when `n` is None) finite comma-separated numbers.
+    """
+    what = f"{n} " if n is not None else ""
+    unit = f" in {unit}" if unit else ""
+    try:
+        vals = [float(x) for x in str(text).split(",")]
+    except ValueError:
+        vals = None
+    if vals is None or (n is not None and len(vals) != n) or not all(np.isfinite(vals)):
+        raise ValueError(f"{name} must be {what}finite comma-separated numbers{unit}, got {text!r}")
+    return vals
+
+
 def add_body_options(p: argparse.ArgumentParser) -> None:
     """Add --preset / --body / explicit geometry options to a subparser."""
     g = p.add_argument_group("body (a preset, a JSON file, or explicit solid-ellipsoid parameters)")
@@ -54,12 +73,7 @@ def body_from_args(args) -> Rattleback:
     if any(x is not None for x in explicit):
         mass = float(body.mass) if args.mass is None else args.mass
         if args.semi_axes is not None:
-            try:
-                axes = [float(x) for x in args.semi_axes.split(",")]
-            except ValueError:
-                raise ValueError(f"--semi-axes must be three comma-separated numbers in m, got {args.semi_axes!r}")
-            if len(axes) != 3:
-                raise ValueError(f"--semi-axes needs three values a1,a2,a3 in m, got {args.semi_axes!r}")
+            axes = parse_floats(args.semi_axes, "--semi-axes", 3, "m")
         else:
             axes = np.asarray(body.semi_axes)
         delta = float(body.delta) if args.delta is None else args.delta

@@ -4,15 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._cli_common import add_body_options, body_from_args
+from ._cli_common import add_body_options, body_from_args, parse_floats
 
 
 def _floats(text, name):
-    try:
-        vals = [float(x) for x in str(text).split(",")]
-    except ValueError:
-        raise ValueError(f"{name} must be comma-separated numbers, got {text!r}") from None
-    return np.asarray(vals)
+    return np.asarray(parse_floats(text, name))
 
 
 def register(subparsers) -> None:

@@ -6,7 +6,7 @@ import json
 
 import numpy as np
 
-from ._cli_common import add_body_options, body_from_args, body_from_dict
+from ._cli_common import add_body_options, body_from_args, body_from_dict, parse_floats
 
 
 def register(subparsers) -> None:
@@ -69,21 +69,13 @@ def run(args) -> int:
         raise ValueError(f"--t-read must be > 0 s, got {args.t_read}")
     if not args.threshold > 0:
         raise ValueError(f"--threshold must be > 0 rad/s, got {args.threshold}")
-    try:
-        tilt = tuple(float(x) for x in args.tilt.split(","))
-    except ValueError:
-        tilt = ()
-    if len(tilt) != 2:
-        raise ValueError(f"--tilt must be u1,u2 (about rad), got {args.tilt!r}")
+    tilt = tuple(parse_floats(args.tilt, "--tilt", 2, "(u1,u2, about rad)"))
     if args.bank:
         with open(args.bank) as f:
             data = json.load(f)
         arr = from_bodies([body_from_dict(d) for d in data])
     else:
-        try:
-            lo, hi = (float(x) for x in args.band.split(","))
-        except ValueError:
-            raise ValueError(f"--band must be f_lo,f_hi in Hz, got {args.band!r}") from None
+        lo, hi = parse_floats(args.band, "--band", 2, "Hz (f_lo,f_hi)")
         arr = design_array(lo, hi, args.K, reference=body_from_args(args), method=args.method)
     base = _base(args)
     if args.save_bank:

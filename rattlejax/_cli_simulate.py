@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pathlib
 
-from ._cli_common import add_body_options, body_from_args
+from ._cli_common import add_body_options, body_from_args, parse_floats
 
 
 def add_run_options(p) -> None:
@@ -22,16 +22,6 @@ def add_run_options(p) -> None:
     g.add_argument("--atol", type=float, default=1e-12, help="absolute tolerance (default 1e-12)")
 
 
-def _floats(text, n, name):
-    try:
-        vals = [float(x) for x in text.split(",")]
-    except ValueError:
-        raise ValueError(f"{name} must be {n} comma-separated numbers, got {text!r}") from None
-    if len(vals) != n:
-        raise ValueError(f"{name} needs {n} values, got {text!r}")
-    return vals
-
-
 def model_and_state(args):
     from ._dissipation import paper_drag
     from ._dynamics import Model
@@ -47,8 +37,8 @@ def model_and_state(args):
     if base is not None and not args.freq > 0:
         raise ValueError(f"--freq must be > 0 Hz, got {args.freq!r}")
     drag = None if args.drag == "none" else paper_drag(args.drag)
-    omega = _floats(args.omega, 3, "--omega") if args.omega else (0.0, 0.0, args.spin)
-    y0 = upright_state(tilt=_floats(args.tilt, 2, "--tilt"), omega=omega)
+    omega = parse_floats(args.omega, "--omega", 3, "rad/s") if args.omega else (0.0, 0.0, args.spin)
+    y0 = upright_state(tilt=parse_floats(args.tilt, "--tilt", 2), omega=omega)
     return Model(body, base=base, drag=drag), y0
 
 

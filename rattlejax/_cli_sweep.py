@@ -69,7 +69,7 @@ def param_batch(body, name: str, values):
 
 
 def run(args) -> int:
-    from ._cli_common import body_from_args
+    from ._cli_common import body_from_args, parse_floats
     from ._dissipation import paper_drag
     from ._sweep import sweep
 
@@ -87,10 +87,7 @@ def run(args) -> int:
         body = param_batch(body, args.param, vals)
     window = None
     if args.window:
-        try:
-            window = tuple(float(x) for x in args.window.split(","))
-        except ValueError:
-            raise ValueError(f"--window must be TA,TB in s, got {args.window!r}") from None
+        window = tuple(parse_floats(args.window, "--window", 2, "s (TA,TB)"))
     drag = None if args.drag == "none" else paper_drag(args.drag)
     if os.path.dirname(args.out):
         os.makedirs(os.path.dirname(args.out), exist_ok=True)

@@ -182,6 +182,16 @@ class ContactForce(eqx.Module):
     lift_off: Array
 
 
+def _contact_force_vector(t, y, model, accelerations):
+    """Contact force (N, body axes) from the output of `_accelerations` at the same state."""
+    wdot, _, r, rdot, v, f_d = accelerations
+    w, u = y[:3], y[3:]
+    M = model.body.mass
+    # v = -w x r; inertial derivative dv/dt = v' + w x v.
+    dvdt = -_cross(wdot, r) - _cross(w, rdot) + _cross(w, v)
+    return M * dvdt + M * model.g_app(t) * u - f_d
+
+
 def contact_force(t: Float[ArrayLike, ""], y: Float[Array, "6"], model: Model) -> ContactForce:
     r"""Contact force from Newton's law, $f = M\,dv/dt + M g_{app}\hat u - f_d$ (paper eq. newton).
 
@@ -195,12 +205,8 @@ def contact_force(t: Float[ArrayLike, ""], y: Float[Array, "6"], model: Model) -
 
     A `ContactForce`.
     """
-    wdot, _, r, rdot, v, f_d = _accelerations(t, y, model)
-    w, u = y[:3], y[3:]
-    M = model.body.mass
-    # v = -w x r; inertial derivative dv/dt = v' + w x v.
-    dvdt = -_cross(wdot, r) - _cross(w, rdot) + _cross(w, v)
-    f = M * dvdt + M * model.g_app(t) * u - f_d
+    f = _contact_force_vector(t, y, model, _accelerations(t, y, model))
+    u = y[3:]
     fn = jnp.dot(f, u)
     ft = jnp.linalg.norm(f - fn * u)
     lift = fn <= 0

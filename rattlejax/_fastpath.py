@@ -15,7 +15,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._dynamics import Model, _accelerations, _cross
+from ._dynamics import Model, _accelerations, _contact_force_vector
 
 
 def _tableau(name: str):
@@ -48,11 +48,10 @@ def rhs_and_contact(t, y, model: Model):
 
     Same formulas as `rattlejax.contact_force`, sharing one call to `_accelerations`.
     """
-    wdot, udot, r, rdot, v, f_d = _accelerations(t, y, model)
-    w, u = y[:3], y[3:]
-    M = model.body.mass
-    dvdt = -_cross(wdot, r) - _cross(w, rdot) + _cross(w, v)
-    f = M * dvdt + M * model.g_app(t) * u - f_d
+    acc = _accelerations(t, y, model)
+    wdot, udot = acc[0], acc[1]
+    f = _contact_force_vector(t, y, model, acc)
+    u = y[3:]
     fn = jnp.dot(f, u)
     ft_vec = f - fn * u
     ft = jnp.sqrt(jnp.dot(ft_vec, ft_vec))

@@ -84,9 +84,13 @@ def _default_dtmax(base) -> float:
 
 @eqx.filter_jit
 @eqx.debug.assert_max_traces(max_traces=None)  # counts traces; tests assert one per structure
-def _solve(model, y0, t0, t1, ts, rtol, atol, dtmax, solver, max_steps, adjoint):
-    term = diffrax.ODETerm(vector_field)
-    controller = diffrax.PIDController(rtol=rtol, atol=atol, dtmax=dtmax)
+def _solve(model, y0, t0, t1, ts, rtol, atol, dtmax, solver, max_steps, adjoint, vf=vector_field, norm=None):
+    """One diffrax solve of `vf` (default the 6-state `vector_field`; `rattlejax._attitude`
+    passes its extended field and error norm)."""
+    term = diffrax.ODETerm(vf)
+    controller = diffrax.PIDController(
+        rtol=rtol, atol=atol, dtmax=dtmax, **({} if norm is None else {"norm": norm})
+    )
     return diffrax.diffeqsolve(
         term,
         solver,
