@@ -94,7 +94,7 @@ def fixed_step_solve(method: str, model: Model, y0, t1, n_steps, window, n_loop=
 
     A dict with the final state `y1`, `stats` = (max |w1|, max |w2|, min normal force,
     max friction demand) over all grid points, `win_mean` (mean spin over the window's
-    grid points) and `ok` (final state finite).
+    grid points, NaN if none lies in it) and `ok` (final state finite).
     """
     c, a_lower, b = _tableau(method)
     dt = t1 / n_steps
@@ -145,5 +145,6 @@ def fixed_step_solve(method: str, model: Model, y0, t1, n_steps, window, n_loop=
     wsum = wsum + jnp.where(inwin, spin(y1), 0.0)
     wcnt = wcnt + inwin
     ok = jnp.all(jnp.isfinite(y1))
-    return dict(y1=y1, stats=stats, win_mean=wsum / jnp.maximum(wcnt, 1), ok=ok)
+    win_mean = jnp.where(wcnt > 0, wsum / jnp.maximum(wcnt, 1), jnp.nan)  # empty window: NaN, not 0
+    return dict(y1=y1, stats=stats, win_mean=win_mean, ok=ok)
 

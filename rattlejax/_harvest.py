@@ -226,7 +226,7 @@ def harvest(
         peak = np.asarray(base.peak_accel())
         if np.any(~(peak < 9.81)):
             raise ValueError(
-                f"base acceleration peak must be below g (9.81 m/s^2), otherwise the body leaves the platform; got {peak.max()!r} m/s^2"
+                f"base acceleration peak must be below g (9.81 m/s^2), otherwise the body leaves the platform; got {float(peak.max())!r} m/s^2"
             )
     load = jnp.asarray(load, jnp.float64)
     load_fraction = jnp.asarray(load_fraction, jnp.float64)

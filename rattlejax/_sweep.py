@@ -316,7 +316,7 @@ def sweep(
     if freqs.ndim != 1 or freqs.size == 0:
         raise ValueError(f"freqs_hz must be a non-empty 1-D array in Hz, got shape {freqs.shape}")
     if not np.all(np.isfinite(freqs)) or np.any(freqs <= 0):
-        raise ValueError(f"freqs_hz must be finite and > 0 Hz, got min {freqs.min()!r}")
+        raise ValueError(f"freqs_hz must be finite and > 0 Hz, got min {float(freqs.min())!r}")
     F = freqs.size
     if not (np.isscalar(g) or np.ndim(g) == 0) or not float(g) > 0:
         raise ValueError(f"g must be a scalar > 0 m/s^2, got {g!r}")
@@ -336,7 +336,7 @@ def sweep(
         i = int(np.argmax(bad))
         raise ValueError(
             f"base acceleration amplitude must be below g = {g} m/s^2 (else the body leaves the platform); "
-            f"got {amp[i]!r} m/s^2 at {freqs[i]!r} Hz"
+            f"got {float(amp[i])!r} m/s^2 at {float(freqs[i])!r} Hz"
         )
     if method in ADAPTIVE_METHODS:
         adaptive, core = True, method
@@ -404,6 +404,14 @@ def sweep(
         n_steps_lane = lane_step_estimate(lane_freq, fb, t1=t1, steps_per_period=steps_per_period, dt_max=dt_max,
                                           multiple=UNROLL[core])
         cost = n_steps_lane.astype(np.float64)
+        if window is not None:
+            dt_lane = t1 / n_steps_lane
+            if window_arr[1] - window_arr[0] < dt_lane.max():
+                raise ValueError(
+                    f"window {tuple(map(float, window_arr))} s is shorter than the fixed step "
+                    f"{float(dt_lane.max()):.4g} s of the coarsest lane, so it may hold no step; "
+                    "widen it, raise steps_per_period, or use an adaptive method"
+                )
         max_steps = 0
         n_stats = 0
     if not (isinstance(max_steps, (int, np.integer)) and max_steps >= 1) and adaptive:

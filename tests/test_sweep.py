@@ -216,6 +216,7 @@ def test_paper1_resonance_peak(paper1):
         (dict(displacement_amplitude=1e-2), "below g"),
         (dict(method="euler"), "method"),
         (dict(window=(5.0, 20.0)), "window"),
+        (dict(method="rk4", t1=1.0, window=(0.5, 0.5001)), "shorter than the fixed step"),
         (dict(chunk_size=0), "chunk_size"),
         (dict(friction_limit=-1.0), "friction_limit"),
         (dict(rtol=0.0), "rtol"),
@@ -235,6 +236,24 @@ def test_window_average(paper1):
     mean = float(np.mean(sol.spin))
     assert abs(float(ds.spin[0]) - mean) < 2e-3
     assert float(ds.spin[0]) != float(ds.spin_t1[0])
+
+
+def test_fastpath_empty_window_is_nan_not_zero(paper1):
+    """A window holding no grid point must not report a spin of 0."""
+    import jax
+
+    from rattlejax._fastpath import fixed_step_solve
+
+    m = rj.Model(paper1, rj.Sinusoid(3.0, 19.0))
+    y0 = rj.upright_state()
+
+    @jax.jit
+    def win(ta, tb):
+        return fixed_step_solve("rk4", m, y0, jnp.asarray(0.08), jnp.asarray(8), jnp.stack([ta, tb]))["win_mean"]
+
+    assert np.isnan(float(win(jnp.asarray(0.031), jnp.asarray(0.039))))  # grid 0.00, 0.01, ..., 0.08
+    full = float(win(jnp.asarray(0.0), jnp.asarray(0.08)))
+    assert np.isfinite(full) and full != 0.0
 
 
 def test_cli_sweep_and_plot(tmp_path, capsys):
