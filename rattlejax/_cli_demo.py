@@ -60,9 +60,13 @@ def run(args) -> int:
     plt.close(fig)
     np.savetxt(out / "resonance.csv", np.column_stack([freqs, spin]), delimiter=",",
                header="freq [Hz],spin [rad/s]", comments="")
-    k = int(np.argmax(spin))
+    n_failed = int(np.sum(~np.isfinite(spin)))  # failed sweep lanes carry NaN: report them, never hide them
+    if n_failed == len(spin):
+        raise RuntimeError(f"all {n_failed} resonance-scan lanes failed")
+    k = int(np.nanargmax(spin))
     print(f"resonance scan ({len(freqs)} frequencies, {time.perf_counter() - t:.1f} s): peak {spin[k]:.2f} rad/s "
-          f"at {freqs[k]:.2f} Hz (predicted {f_pred:.2f} Hz; paper: ~19 Hz, 11.5 rad/s); wrote {out / 'resonance.png'}")
+          f"at {freqs[k]:.2f} Hz (predicted {f_pred:.2f} Hz; paper: ~19 Hz, 11.5 rad/s); "
+          f"{n_failed} failed lanes; wrote {out / 'resonance.png'}")
     return 0
 
 

@@ -18,24 +18,25 @@ def register(sub) -> None:
     add_body_options(p)
     p.add_argument("--fmin", type=float, default=0.5, help="lowest base frequency in Hz (default 0.5)")
     p.add_argument("--fmax", type=float, default=38.0, help="highest base frequency in Hz (default 38)")
-    p.add_argument("--nfreq", type=int, default=1024, help="number of frequencies (default 1024)")
+    p.add_argument("--nfreq", "--n-freq", dest="nfreq", type=int, default=1024, help="number of frequencies (default 1024)")
     p.add_argument("--accel", type=float, default=3.0, help="base acceleration amplitude in m/s^2 (default 3)")
     p.add_argument("--displacement", type=float, help="base displacement amplitude in m (instead of --accel)")
     p.add_argument("--t1", type=float, default=10.0, help="horizon and read-out time in s (default 10)")
     p.add_argument("--window", metavar="TA,TB", help="average the spin over [TA, TB] s instead")
-    p.add_argument("--drag", choices=("none", "cgs", "si"), default="none",
-                   help="paper drag: none (conservative, default), cgs or si reading of its table")
+    p.add_argument("--drag", choices=("none", "cgs", "mixed", "si"), default="none",
+                   help="paper drag: none (conservative, default), cgs, mixed or si reading of its table "
+                        "(see rattlejax.paper_drag, docs/paper_errata.md)")
     p.add_argument("--method", default="fixed-dopri8",
                    help="dopri8|tsit5|dopri5 (adaptive) or rk4|fixed-tsit5|fixed-dopri8 (default fixed-dopri8)")
-    p.add_argument("--rtol", type=float, default=1e-8)
-    p.add_argument("--atol", type=float, default=1e-10)
-    p.add_argument("--steps-per-period", type=float, help="fixed-step density (default per method)")
-    p.add_argument("--friction-limit", type=float, help="flag lanes needing more friction than this")
+    p.add_argument("--rtol", type=float, default=1e-8, help="adaptive methods: relative tolerance (default 1e-8)")
+    p.add_argument("--atol", type=float, default=1e-10, help="adaptive methods: absolute tolerance, rad/s and 1 (default 1e-10)")
+    p.add_argument("--steps-per-period", type=float, help="fixed-step methods: steps per period of max(base frequency, fastest body mode) (default per method)")
+    p.add_argument("--friction-limit", type=float, help="flag lanes needing a friction coefficient (dimensionless) above this as invalid")
     p.add_argument("--param", choices=("delta", "a1", "a2", "a3", "com_offset", "mass"),
                    help="second sweep axis: a body parameter (solid ellipsoid rebuilt per value)")
     p.add_argument("--pmin", type=float, help="lowest value of --param (SI)")
     p.add_argument("--pmax", type=float, help="highest value of --param (SI)")
-    p.add_argument("--nparam", type=int, default=16, help="number of --param values (default 16)")
+    p.add_argument("--nparam", "--n-param", dest="nparam", type=int, default=16, help="number of --param values (default 16)")
     p.add_argument("--chunk-size", type=int, default=256, help="lanes per compiled chunk (default 256)")
     p.add_argument("--out", default="out/sweep.nc", help="output .nc (resumable) or .csv (default out/sweep.nc)")
     p.add_argument("--no-resume", action="store_true", help="recompute even if finished chunks exist")
