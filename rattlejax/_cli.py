@@ -42,3 +42,6 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as e:  # bad input: a clear message, no traceback
         print(f"rattlejax {args.command}: error: {e}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # output piped into e.g. `head`
+        sys.stderr.close()
+        return 0

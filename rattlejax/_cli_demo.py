@@ -6,22 +6,6 @@ import pathlib
 import time
 
 
-def resonance_scan(body, freqs_hz, accel=3.0, t1=10.0):
-    """Spin rate at `t1` for each base frequency (Hz): `rattlejax.sweep` when available."""
-    import numpy as np
-
-    import rattlejax as rj
-
-    if hasattr(rj, "sweep"):
-        ds = rj.sweep(body, np.asarray(freqs_hz), accel_amplitude=accel, t1=t1, progress=False)
-        return np.asarray(ds["spin"].values)
-    spins = []
-    for f in freqs_hz:
-        sol = rj.simulate(rj.Model(body, base=rj.Sinusoid(accel, f)), rj.upright_state(), t1, n_save=2)
-        spins.append(float(sol.spin[-1]))
-    return np.asarray(spins)
-
-
 def run(args) -> int:
     import matplotlib
 
@@ -37,22 +21,23 @@ def run(args) -> int:
     body = rj.PRESETS["paper-I"]
     model = rj.Model(body)
     t = time.perf_counter()
-    sol = rj.simulate(model, rj.upright_state(omega=(0.0, 0.0, -5.0)), 10.0, n_save=2001)
+    sol = rj.simulate(model, rj.upright_state(omega=(0.0, 0.0, -5.0)), args.t1, n_save=2001)
     cols = solution_table(sol, model)
     write_table(cols, out / "reversal")
     plot_run(cols, out / "reversal.png", title="paper-I spun at 5 rad/s against its preferred direction (paper Fig. reversal)")
-    print(f"spin reversal: n(0) = {cols['spin'][0]:.2f} -> n(10 s) = {cols['spin'][-1]:.2f} rad/s "
+    print(f"spin reversal: n(0) = {cols['spin'][0]:.2f} -> n({args.t1:g} s) = {cols['spin'][-1]:.2f} rad/s "
           f"({time.perf_counter() - t:.1f} s incl. compile); wrote {out / 'reversal.png'}")
 
     freqs = np.linspace(args.fmin, args.fmax, args.n_freq)
     t = time.perf_counter()
-    spin = resonance_scan(body, freqs)
+    ds = rj.sweep(body, freqs, accel_amplitude=3.0, t1=args.t1, progress=False)
+    spin = np.asarray(ds["spin"].values)
     f_pred = float(rj.predicted_resonance_hz(body))
     fig, ax = plt.subplots(figsize=(7, 4))
     ax.plot(freqs, spin, "o-", ms=3)
     ax.axvline(f_pred, color="C3", ls="--", label=f"predicted 2 f_coupled = {f_pred:.2f} Hz")
     ax.set_xlabel("base frequency (Hz)")
-    ax.set_ylabel("spin rate at t = 10 s (rad/s)")
+    ax.set_ylabel(f"spin rate at t = {args.t1:g} s (rad/s)")
     ax.set_title("paper-I on a platform vibrating at 3 m/s^2 (conservative)")
     ax.legend()
     fig.tight_layout()
@@ -76,4 +61,5 @@ def register(sub) -> None:
     p.add_argument("--fmin", type=float, default=5.0, help="lowest base frequency in Hz (default 5)")
     p.add_argument("--fmax", type=float, default=35.0, help="highest base frequency in Hz (default 35)")
     p.add_argument("--n-freq", type=int, default=31, help="number of frequencies (default 31)")
+    p.add_argument("--t1", type=float, default=10.0, help="horizon of both runs in s (default 10, the paper's read-out time)")
     p.set_defaults(func=run)

@@ -50,7 +50,8 @@ def run(args) -> int:
     sol = simulate(model, y0, args.t1, n_save=args.n_save, rtol=args.rtol, atol=args.atol)
     cols = solution_table(sol, model)
     out = pathlib.Path(args.out)
-    attrs = {"command": "rattlejax simulate", "preset": args.preset, "accel_amplitude_m_s2": args.accel, "freq_hz": args.freq, "drag": args.drag}
+    amp = 0.0 if model.base is None else float(model.base.accel_amplitude)  # the amplitude actually used
+    attrs = {"command": "rattlejax simulate", "preset": args.preset, "accel_amplitude_m_s2": amp, "freq_hz": args.freq, "drag": args.drag}
     files = write_table(cols, out, attrs)
     png = plot_run(cols, out.with_suffix(".png"), title=f"{args.preset}: spin from w3={y0[2]:.3g} rad/s")
     lift = bool((cols["normal_force"] <= 0).any())

@@ -54,7 +54,7 @@ def write_table(cols: dict[str, np.ndarray], path: str | pathlib.Path, attrs: di
     ds = xr.Dataset(
         {n: ("t", cols[n], {"units": UNITS.get(n, "")}) for n in names if n != "t"},
         coords={"t": ("t", cols["t"], {"units": "s"})},
-        attrs={k: str(v) for k, v in (attrs or {}).items()},
+        attrs={k: (v if isinstance(v, (int, float)) else str(v)) for k, v in (attrs or {}).items()},
     )
     nc = path.with_suffix(".nc")
     ds.to_netcdf(nc, engine="h5netcdf")
