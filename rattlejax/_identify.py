@@ -18,14 +18,14 @@ the nonlinear residuals at the interval ends.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from decimal import Decimal, InvalidOperation
 
-import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-import optimistix as optx
+from scipy.optimize import least_squares
 
 from ._body import Rattleback
 from ._dynamics import Model
@@ -161,7 +161,8 @@ def _spin_block_eigs(body, g, spin):
 @jax.jit
 def _coupled_is_fast_jit(body, g):
     l2a, l2b, _ = _lambda_squared(body, g)  # l2b is the faster (more negative) root
-    return jnp.abs(_spin_sensitivity(body, g, l2b)) >= jnp.abs(_spin_sensitivity(body, g, l2a))
+    sens = _spin_sensitivity(body, g, jnp.stack([l2b, l2a]))  # one Jacobian for both, as mode_frequencies
+    return jnp.abs(sens[0]) >= jnp.abs(sens[1])
 
 
 def _coupled_is_fast(body, g) -> bool:
@@ -169,8 +170,12 @@ def _coupled_is_fast(body, g) -> bool:
     return bool(_coupled_is_fast_jit(body, jnp.asarray(g, jnp.float64)))
 
 
-def _evaluate(obs_list, p: dict, inertia: str, g, coupled_fast):
-    r"""Model values and scaled residuals of `obs_list`.
+def _evaluate(struct, obs_value, obs_hw, p: dict, inertia: str, g, coupled_fast):
+    r"""Model values and scaled residuals of the observations described by `struct`.
+
+    `struct` is a tuple of `(kind, mode, part, spin)` per observation (the part that
+    decides the computation); `obs_value`, `obs_hw` hold the printed values and
+    half-widths as arrays, so one compiled function serves any numbers of that shape.
 
     Rest frequencies are compared through their squares, $r = (\omega^2 - v^2)/(2 v\epsilon)$,
     which equals $(\omega - v)/\epsilon$ to first order but stays smooth where a start
@@ -180,38 +185,69 @@ def _evaluate(obs_list, p: dict, inertia: str, g, coupled_fast):
     rest = None
     spin_eigs = {}
     values, res = [], []
-    for o in obs_list:
-        if o.kind != "eigenvalue":
-            v = 3.0 * jnp.asarray(p["a3"]) / 8.0 if (o.kind == "com_offset" and inertia == "semi_ellipsoid") else p[o.kind]
+    for i, (kind, mode, part, spin) in enumerate(struct):
+        val, hw = obs_value[i], obs_hw[i]
+        if kind != "eigenvalue":
+            v = 3.0 * jnp.asarray(p["a3"]) / 8.0 if (kind == "com_offset" and inertia == "semi_ellipsoid") else p[kind]
             v = jnp.asarray(v, jnp.float64)
             values.append(v)
-            res.append((v - o.value) / o.half_width)
+            res.append((v - val) / hw)
             continue
         if body is None:
             body = body_from_parameters(p, inertia)
-        fast = {"fast": True, "slow": False, "coupled": coupled_fast, "uncoupled": ~coupled_fast}[o.mode]
-        if o.spin == 0.0:
-            if o.part == "real":
+        fast = {"fast": True, "slow": False, "coupled": coupled_fast, "uncoupled": ~coupled_fast}[mode]
+        if spin == 0.0:
+            if part == "real":
                 v = jnp.zeros(())  # conservative upright body at rest: Re lambda = 0
                 values.append(v)
-                res.append((v - o.value) / o.half_width)
+                res.append((v - val) / hw)
                 continue
             if rest is None:
                 l2a, l2b, _ = _lambda_squared(body, g)
                 rest = (-jnp.real(l2b), -jnp.real(l2a))  # omega^2 of (fast, slow)
             w2 = jnp.where(fast, rest[0], rest[1])
-            if o.part == "freq_hz":
+            if part == "freq_hz":
                 w2 = w2 / (2 * jnp.pi) ** 2
             values.append(jnp.sqrt(jnp.abs(w2)) * jnp.sign(w2))
-            res.append((w2 - o.value**2) / (2 * o.value * o.half_width))
+            res.append((w2 - val**2) / (2 * val * hw))
             continue
-        if o.spin not in spin_eigs:
-            spin_eigs[o.spin] = _spin_block_eigs(body, g, jnp.asarray(o.spin, jnp.float64))
-        lam = jnp.where(fast, spin_eigs[o.spin][0], spin_eigs[o.spin][1])
-        v = jnp.real(lam) if o.part == "real" else jnp.imag(lam) / (2 * jnp.pi) if o.part == "freq_hz" else jnp.imag(lam)
+        if spin not in spin_eigs:
+            spin_eigs[spin] = _spin_block_eigs(body, g, jnp.asarray(spin, jnp.float64))
+        lam = jnp.where(fast, spin_eigs[spin][0], spin_eigs[spin][1])
+        v = jnp.real(lam) if part == "real" else jnp.imag(lam) / (2 * jnp.pi) if part == "freq_hz" else jnp.imag(lam)
         values.append(v)
-        res.append((v - o.value) / o.half_width)
+        res.append((v - val) / hw)
     return jnp.stack(values), jnp.stack(res)
+
+
+def _params_of(y, data, free, pos):
+    """Body parameters from the unknowns: log(p/p0) for positive ones, (p - p0)/scale otherwise."""
+    p = dict(data["base"])
+    for i, k in enumerate(free):
+        p[k] = data["base"][k] * jnp.exp(y[i]) if pos[i] else data["base"][k] + data["lin_scale"][i] * y[i]
+    return p
+
+
+@functools.lru_cache(maxsize=64)
+def _compiled(struct, free, inertia):
+    """One jitted function per observation structure, free set and inertia model.
+
+    It returns `(values, residuals, d residuals / d y)` for all observations; the
+    numbers themselves, the starting point, gravity and the labelling are arguments,
+    so a second fit of the same shape (another start, the CLI's `--paper I` after the
+    tests' own) does not recompile.
+    """
+    pos = tuple(k in _POSITIVE for k in free)
+
+    def f(y, data):
+        return _evaluate(struct, data["value"], data["hw"], _params_of(y, data, free, pos), inertia, data["g"], data["cf"])
+
+    @jax.jit
+    def value_and_jac(y, data):
+        vals, res = f(y, data)
+        return vals, res, jax.jacfwd(lambda yy: f(yy, data)[1])(y)
+
+    return value_and_jac
 
 
 @dataclasses.dataclass(frozen=True)
@@ -233,7 +269,7 @@ class Identification:
         half-widths ($|r| \\le 1$: rounds to the printed value).
     - `body`: the identified `Rattleback`.
     - `inertia`: the inertia model used.
-    - `converged`: whether the least-squares solver reported success.
+    - `converged`: whether the least-squares solver met a tolerance (not a step limit).
     - `label_consistent`: whether the paper's coupled/uncoupled labelling of the
         identified body agrees with the one the fit assumed.
     - `coupled_is_fast`: the labelling used (coupled mode = faster mode).
@@ -288,7 +324,12 @@ def identify(
     atol: float = 1e-9,
     max_steps: int = 256,
 ) -> Identification:
-    r"""Fit body parameters to reported numbers by least squares (optimistix Levenberg-Marquardt).
+    r"""Fit body parameters to reported numbers by least squares (Levenberg-Marquardt).
+
+    The residuals and their forward-mode Jacobian are one jitted function, compiled once
+    per problem shape (observation kinds, free set, inertia model) and reused by later
+    calls; the solver is MINPACK's Levenberg-Marquardt (`scipy.optimize.least_squares`,
+    `method="lm"`; `"trf"` when there are fewer observations than free parameters).
 
     **Arguments:**
 
@@ -300,8 +341,11 @@ def identify(
     - `predict`: further `Observation`s, not fitted, reported as predictions.
     - `inertia`: `"solid_ellipsoid"`, `"semi_ellipsoid"` or `"principal"`.
     - `g`: gravity in m/s^2.
-    - `rtol`, `atol`, `max_steps`: Levenberg-Marquardt settings (on parameters scaled by
-        their starting values).
+    - `rtol`: relative tolerance on the unknowns and on the sum of squares (scipy's
+        `xtol`, `ftol`); the unknowns are log(p/p0) for positive parameters and
+        (p - p0)/a3 (or p - p0 in rad for delta) otherwise.
+    - `atol`: tolerance on the gradient (scipy's `gtol`).
+    - `max_steps`: most residual evaluations (scipy's `max_nfev`).
 
     **Returns:**
 
@@ -336,62 +380,79 @@ def identify(
     for k in free:
         if k in _POSITIVE and not base[k] > 0:
             raise ValueError(f"starting guess of {k} must be > 0, got {base[k]!r}")
-    g = jnp.asarray(g, jnp.float64)
     # Unknowns: log(p / p0) for positive parameters, (p - p0) / a3 for delta and h, so
     # that a step cannot flip a sign and all unknowns are of order one.
-    pos = np.array([k in _POSITIVE for k in free])
-    lin_scale = np.array([1.0 if k == "delta" else base["a3"] for k in free])
-
-    def params_of(y):
-        p = {k: jnp.asarray(v, jnp.float64) for k, v in base.items()}
-        for i, k in enumerate(free):
-            p[k] = base[k] * jnp.exp(y[i]) if pos[i] else base[k] + lin_scale[i] * y[i]
-        return p
-
-    y0 = jnp.zeros(len(free))
+    pos = tuple(k in _POSITIVE for k in free)
     all_obs = observations + predict
     n_fit = len(observations)
-    evaluate = eqx.filter_jit(lambda yy, cf: _evaluate(all_obs, params_of(yy), inertia, g, cf))
+    struct = tuple((o.kind, o.mode, o.part, float(o.spin)) for o in all_obs)
+    value_and_jac = _compiled(struct, free, inertia)
+    data = {
+        "base": {k: jnp.asarray(v, jnp.float64) for k, v in base.items()},
+        "lin_scale": jnp.asarray([1.0 if k == "delta" else base["a3"] for k in free], jnp.float64),
+        "value": jnp.asarray([o.value for o in all_obs], jnp.float64),
+        "hw": jnp.asarray([o.half_width for o in all_obs], jnp.float64),
+        "g": jnp.asarray(g, jnp.float64),
+    }
 
-    def fn(yy, cf):
-        return _evaluate(observations, params_of(yy), inertia, g, cf)[1]
+    def call(y, cf):
+        vals, res, jac = value_and_jac(jnp.asarray(y, jnp.float64), {**data, "cf": jnp.asarray(cf)})
+        return np.asarray(vals), np.asarray(res), np.asarray(jac)
 
-    fn = eqx.filter_jit(fn)
-    label = lambda yy: jnp.asarray(_coupled_is_fast(body_from_parameters(params_of(yy), inertia), g))
+    def params(y):
+        return {k: float(v) for k, v in _params_of(jnp.asarray(y, jnp.float64), data, free, pos).items()}
+
+    def label(y) -> bool:
+        return _coupled_is_fast(body_from_parameters(params(y), inertia), data["g"])
+
+    y0 = np.zeros(len(free))
     coupled_fast = label(y0)
     tried = []
     for _ in range(2):  # the labelling at a degenerate start may be wrong: then try the other one
-        r0 = fn(y0, coupled_fast)
-        if not bool(jnp.all(jnp.isfinite(r0))):
-            raise ValueError(f"the starting guess gives non-finite residuals {np.asarray(r0)}; choose another start")
-        sol = optx.least_squares(
-            fn, optx.LevenbergMarquardt(rtol=rtol, atol=atol), y0, args=coupled_fast, max_steps=max_steps, throw=False
+        r0 = call(y0, coupled_fast)[1][:n_fit]
+        if not np.all(np.isfinite(r0)):
+            raise ValueError(f"the starting guess gives non-finite residuals {r0}; choose another start")
+        # MINPACK Levenberg-Marquardt on the jitted residual and its forward-mode
+        # Jacobian: one compile per problem shape (optimistix's LM traced the residual,
+        # a Jacobian of eigenvalues of an autodiff Jacobian, several times over and took
+        # about 5x longer to compile than to solve).
+        sol = least_squares(
+            lambda yy, cf=coupled_fast: call(yy, cf)[1][:n_fit],
+            y0,
+            jac=lambda yy, cf=coupled_fast: call(yy, cf)[2][:n_fit],
+            method="lm" if n_fit >= len(free) else "trf",
+            xtol=rtol,
+            ftol=rtol,
+            gtol=atol,
+            max_nfev=max_steps,
         )
-        y = sol.value
-        converged = bool(sol.result == optx.RESULTS.successful)
-        rr = np.asarray(fn(y, coupled_fast))
-        same = bool(label(y) == coupled_fast)
+        y = sol.x
+        converged = bool(sol.status > 0)
+        rr = call(y, coupled_fast)[1][:n_fit]
+        same = label(y) == coupled_fast
         tried.append((float(np.sum(rr**2)), same, y, converged, coupled_fast))
         if same and np.all(np.isfinite(rr)) and np.max(np.abs(rr)) <= 1.0:
             break
-        coupled_fast = ~coupled_fast
+        coupled_fast = not coupled_fast
     # keep the best self-consistent fit (or the best fit if none is)
     cands = [t for t in tried if t[1]] or tried
     _, label_consistent, y, converged, coupled_fast = min(cands, key=lambda t: t[0])
-    fn = lambda yy, args, cf=coupled_fast: evaluate(yy, cf)[1][:n_fit]
-    r = np.asarray(fn(y, None))
-    p = {k: float(v) for k, v in params_of(y).items()}
+    vals, r_all, G = call(y, coupled_fast)
+    r, G = r_all[:n_fit], G[:n_fit]
+    p_raw = params(y)
+    p = dict(p_raw)
     if "delta" in free:  # the inertia matrix has period pi in delta
         p["delta"] = float((p["delta"] + np.pi / 2) % np.pi - np.pi / 2)
 
     # Linearised feasibility intervals: min/max y_k subject to -1 <= r + G dy <= 1.
-    G = np.asarray(jax.jacfwd(lambda yy: fn(yy, None))(y))
-    shift = {k: p[k] - float(params_of(y)[k]) for k in free}
-    to_param = lambda k, yk: float(params_of(jnp.asarray(y).at[free.index(k)].set(yk))[k]) + shift[k]
-    interval, check = _intervals(G, r, np.asarray(y), to_param, free, lambda yy: np.asarray(fn(jnp.asarray(yy), None)))
+    shift = {k: p[k] - p_raw[k] for k in free}
 
-    vals, _ = evaluate(y, coupled_fast)
-    vals = np.asarray(vals)
+    def to_param(k, yk):
+        yy = np.array(y, dtype=np.float64)
+        yy[free.index(k)] = yk
+        return params(yy)[k] + shift[k]
+
+    interval, check = _intervals(G, r, np.asarray(y), to_param, free, lambda yy: call(yy, coupled_fast)[1][:n_fit])
 
     def rows(obs_list, offset):
         return tuple(

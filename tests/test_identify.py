@@ -73,3 +73,89 @@ def test_identify_bad_input():
         eigenvalue("1.0", "pitch")
     with pytest.raises(ValueError, match="empty"):
         rj.identify([], ("delta",), start)
+
+
+# --- CLI `rattlejax identify` (shares the compiled fits above: same observation shapes) ---
+
+GENERAL_I = ["identify", "--rest", "63.225,7.24", "--spin", "0.5", "--spin-eig=-0.4558+63.226j,0.006+7.246j",
+             "--free", "a2,a3,delta", "--start", "mass=7e-4,a1=0.047,a2=0.01,a3=0.01,delta=0.2"]
+
+
+def _cli_json(capsys, argv):
+    import json
+
+    from rattlejax._cli import main
+
+    assert main(argv + ["--json"]) == 0
+    return json.loads(capsys.readouterr().out)
+
+
+def test_cli_paper_I_writes_a_body_that_modes_reads(capsys, tmp_path):
+    out = tmp_path / "id.json"
+    d = _cli_json(capsys, ["identify", "--paper", "I", "--out", str(out)])
+    assert d["consistent"] and d["n_fitted"] == 6 and d["n_free"] == 3 and d["n_predicted"] == 0
+    assert [r["id"] for r in d["fitted"]] == ["rest-c", "rest-u", "n0.5-c-re", "n0.5-c-im", "n0.5-u-re", "n0.5-u-im"]
+    a = np.asarray(rj.PRESETS["paper-I"].semi_axes)
+    assert abs(d["parameters"]["a2"] - a[1]) < 1e-6 and abs(d["parameters"]["a3"] - a[2]) < 1e-6
+    lo, hi = d["interval"]["delta"]
+    assert lo < d["parameters"]["delta"] < hi and hi - lo < 1e-3
+    # the written file is a body for every other subcommand: its modes give the printed numbers
+    m = _cli_json(capsys, ["modes", "--body", str(out), "--spin", "0.5"])
+    assert abs(m["coupled"]["growth_rate_per_s"] + 0.4558) <= 5e-5
+    assert abs(2 * np.pi * m["coupled"]["freq_hz"] - 63.226) <= 5e-4
+    assert abs(2 * np.pi * m["uncoupled"]["freq_hz"] - 7.246) <= 5e-4
+
+
+def test_cli_general_form_equals_paper_I_and_precision_counts(capsys):
+    paper = _cli_json(capsys, ["identify", "--paper", "I"])
+    gen = _cli_json(capsys, GENERAL_I)
+    for k in ("a2", "a3", "delta"):
+        assert abs(gen["parameters"][k] - paper["parameters"][k]) < 1e-12 * abs(paper["parameters"][k]) + 1e-15
+    # one more printed digit on every number (a trailing zero counts: "7.2460") shrinks each
+    # rounding tenfold, and with it every interval
+    more = ["63.2249,7.2428", "--spin", "0.5", "--spin-eig=-0.45580+63.2261j,0.00596+7.2460j"]
+    tight = _cli_json(capsys, GENERAL_I[:2] + more + GENERAL_I[6:])
+    assert [r["half_width"] for r in tight["fitted"]] == pytest.approx([5e-5, 5e-5, 5e-6, 5e-5, 5e-6, 5e-5])
+    assert tight["consistent"]
+    w = lambda d, k: d["interval"][k][1] - d["interval"][k][0]
+    assert all(w(tight, k) < 0.3 * w(gen, k) for k in ("a2", "a3", "delta"))
+    # fitting three and predicting three: docs/presets.md's second row (7.246 is informative)
+    pred = _cli_json(capsys, ["identify", "--paper", "I", "--predict", "n0.5-c-im,n0.5-u-re,n0.5-u-im"])
+    assert pred["n_fitted"] == 3 and pred["n_predicted"] == 3
+    r = {row["id"]: row["r"] for row in pred["predicted"]}
+    assert abs(r["n0.5-c-im"]) < 1 and abs(r["n0.5-u-re"]) < 1 and r["n0.5-u-im"] < -5
+
+
+def test_cli_paper_II_text(capsys):
+    from rattlejax._cli import main
+
+    assert main(["identify", "--paper", "II"]) == 0
+    text = capsys.readouterr().out
+    assert "com_offset -0.00351075" in text and "consistent (every fitted number rounds to its printed value): True" in text
+    d = _cli_json(capsys, ["identify", "--paper", "II", "--free", "delta"])
+    assert not d["consistent"] and d["fitted"][0]["r"] > 100  # table axes, h = 0: impossible
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["--paper", "III"], "--paper must be I or II"),
+        (["--rest", "63.225", "--spin", "0.5"], "each --spin needs one --spin-eig"),
+        (["--rest", "63.225", "--spin", "0.5", "--spin-eig", "0.1+63j+1"], "not a complex number"),
+        (["--rest", "63.225", "--spin", "0.5", "--spin-eig=-0.4+abcj"], "not a complex number"),
+        (["--rest", "abc"], "--rest must be a finite number"),
+        (["--rest", "1,2,3"], "one or two values"),
+        (["--paper", "I", "--free", "radius"], "--free: unknown parameter 'radius'"),
+        (["--paper", "I", "--predict", "rest-x"], "no observation 'rest-x'"),
+        (["--paper", "I", "--inertia", "cube"], "--inertia must be one of"),
+        (["--paper", "I", "--start", "a2"], "NAME=VALUE"),
+        (["--table", "a9=1"], "unknown parameter 'a9'"),
+        (["--free", "delta"], "no observations"),
+        (["--paper", "II", "--g", "-1"], "--g must be > 0"),
+    ],
+)
+def test_cli_bad_input(capsys, argv, message):
+    from rattlejax._cli import main
+
+    assert main(["identify"] + argv) == 2
+    assert message in capsys.readouterr().err

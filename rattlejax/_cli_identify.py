@@ -1,0 +1,254 @@
+"""`rattlejax identify`: body parameters from reported eigenvalues, with rounding intervals."""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+
+from ._cli_common import add_body_options, body_from_args, body_to_dict
+
+# The paper's numbers (section 4.3) and the starting points of docs/presets.md.
+_PAPER = {
+    "I": {
+        "rest": "63.225,7.24",
+        "spin": ["0.5"],
+        "spin_eig": ["-.4558+63.226j,.006+7.246j"],
+        "table": None,
+        "start": {"mass": 7e-4, "a1": 4.7e-2, "a2": 1.0e-2, "a3": 1.0e-2, "delta": 0.2},
+        "free": "a2,a3,delta",
+        "inertia": "solid_ellipsoid",
+        "what": "Rattleback-I: six printed eigenvalue parts, table start (a2 = a3 = 1.0e-2 m), delta guess 0.2 rad",
+    },
+    "II": {
+        "rest": "10.62,1.203",
+        "spin": [],
+        "spin_eig": [],
+        "table": None,
+        "start": {"mass": 4.5, "a1": 0.845, "a2": 0.268, "a3": 0.259, "delta": 0.1638, "com_offset": 0.0},
+        "free": "delta,com_offset",
+        "inertia": "solid_ellipsoid",
+        "what": "Rattleback-II: rest eigenvalues, table axes, delta and centre-of-mass offset h free",
+    },
+}
+
+_COMPLEX = re.compile(r"^\s*([+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?)\s*([+-])\s*((?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?)\s*[jJ]\s*$")
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "identify",
+        help="fit body parameters to reported eigenvalues, with rounding intervals",
+        description="Least-squares identification of rattleback parameters from printed eigenvalues (paper "
+        "section 4.3). Residuals are scaled by half a unit of each number's last printed digit, so type the "
+        "numbers exactly as printed (trailing zeros count). Eigenvalues in 1/s (rad/s), spin in rad/s, "
+        "lengths in m, mass in kg, delta in rad. The starting point is the body named by --preset/--body/"
+        "explicit options (default paper-I), overridden by --start.",
+    )
+    p.add_argument("--paper", metavar="I|II", help="reproduce the identification of docs/presets.md for the "
+                   "paper's Rattleback-I or -II (other options override its observations, start and free set)")
+    p.add_argument("--rest", metavar="W1[,W2]", help="|Im lambda| of the oscillatory modes at upright rest, in "
+                   "rad/s, as printed, coupled mode first (see --order), e.g. 63.225,7.24")
+    p.add_argument("--spin", action="append", default=None, metavar="N",
+                   help="spin rate n in rad/s of an upright linearisation state (repeat for several spins)")
+    p.add_argument("--spin-eig", action="append", default=None, metavar="Z1[,Z2]",
+                   help="eigenvalues at the matching --spin, as printed complex numbers, coupled first, e.g. "
+                   "--spin-eig=-0.4558+63.226j,0.006+7.246j (use '=' when it starts with '-')")
+    p.add_argument("--table", metavar="NAME=VALUE,...", help="table entries fitted as observations with their "
+                   "printed precision, e.g. a2=0.268,a3=0.259")
+    p.add_argument("--order", default="coupled", help="what the first/second value of --rest and --spin-eig "
+                   "are: 'coupled' (coupled, uncoupled; default) or 'fast' (fast, slow)")
+    p.add_argument("--inertia", help="parametrisation: solid_ellipsoid (default), semi_ellipsoid or principal")
+    p.add_argument("--free", metavar="P1,P2,...", help="parameters to fit, from mass, a1, a2, a3, delta, "
+                   "com_offset, I11, I22, I33 (default a2,a3,delta)")
+    p.add_argument("--start", metavar="NAME=VALUE,...", help="starting guesses / fixed values overriding the body's, "
+                   "e.g. a2=0.01,a3=0.01,delta=0.2 (SI units)")
+    p.add_argument("--predict", metavar="ID,...", help="observations to report as predictions instead of fitting "
+                   "them, by the ids the output lists (e.g. n0.5-c-im,n0.5-u-re)")
+    p.add_argument("--g", type=float, default=9.81, help="gravity in m/s^2 (default 9.81)")
+    p.add_argument("--out", metavar="JSON", help="write the identified body (readable by --body) and the fit to this file")
+    p.add_argument("--json", action="store_true", help="print JSON instead of text")
+    add_body_options(p)
+    p.set_defaults(func=run)
+
+
+def _split_complex(text: str, opt: str) -> tuple[str, str]:
+    """`"-0.4558+63.226j"` -> ("-0.4558", "63.226"), keeping the printed digits."""
+    m = _COMPLEX.match(text)
+    if not m:
+        raise ValueError(f"{opt}: {text!r} is not a complex number written as RE+IMj (e.g. -0.4558+63.226j)")
+    re_s, sign, im_s = m.groups()
+    return re_s, ("-" if sign == "-" else "") + im_s
+
+
+def _key_values(text: str, opt: str) -> dict[str, str]:
+    out = {}
+    for item in text.split(","):
+        if "=" not in item:
+            raise ValueError(f"{opt} must be NAME=VALUE pairs separated by commas, got {item!r}")
+        k, v = (s.strip() for s in item.split("=", 1))
+        out[k] = v
+    return out
+
+
+def _finite(text: str, opt: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        v = math.nan
+    if not math.isfinite(v):
+        raise ValueError(f"{opt} must be a finite number, got {text!r}")
+    return v
+
+
+def _observations(args, preset):
+    """(id, Observation) pairs from the options (or the --paper defaults)."""
+    from ._identify import PARAMETER_NAMES, eigenvalue, table
+
+    if args.order not in ("coupled", "fast"):
+        raise ValueError(f"--order must be 'coupled' or 'fast', got {args.order!r}")
+    first, second = ("coupled", "uncoupled") if args.order == "coupled" else ("fast", "slow")
+    tag = {first: "c", second: "u"} if args.order == "coupled" else {first: "f", second: "s"}
+    obs = []
+    rest = args.rest if args.rest is not None else (preset or {}).get("rest")
+    if rest:
+        vals = [s.strip() for s in rest.split(",")]
+        if not 1 <= len(vals) <= 2:
+            raise ValueError(f"--rest takes one or two values (rad/s), got {rest!r}")
+        for v, mode in zip(vals, (first, second)):
+            if _finite(v, "--rest") <= 0:
+                raise ValueError(f"--rest values are |Im lambda| > 0 in rad/s, got {v!r}")
+            obs.append((f"rest-{tag[mode]}", eigenvalue(v, mode, "imag", 0.0, f"rest {mode} |Im| (rad/s)")))
+    spins = args.spin if args.spin is not None else (preset or {}).get("spin", [])
+    eigs = args.spin_eig if args.spin_eig is not None else (preset or {}).get("spin_eig", [])
+    if len(spins) != len(eigs):
+        raise ValueError(f"each --spin needs one --spin-eig (got {len(spins)} --spin and {len(eigs)} --spin-eig)")
+    for n_text, eig_text in zip(spins, eigs):
+        n = _finite(n_text, "--spin")
+        if n == 0.0:
+            raise ValueError("--spin must be nonzero (rest eigenvalues go in --rest)")
+        zs = [s.strip() for s in eig_text.split(",")]
+        if not 1 <= len(zs) <= 2:
+            raise ValueError(f"--spin-eig takes one or two complex numbers, got {eig_text!r}")
+        for z, mode in zip(zs, (first, second)):
+            re_s, im_s = _split_complex(z, "--spin-eig")
+            if float(im_s) <= 0:
+                raise ValueError(f"--spin-eig: give the eigenvalue with positive imaginary part, got {z!r}")
+            for part, text in (("re", re_s), ("im", im_s)):
+                full = "real" if part == "re" else "imag"
+                obs.append((f"n{n:g}-{tag[mode]}-{part}", eigenvalue(text, mode, full, n, f"n={n:g} {mode} {full}")))
+    tab = args.table if args.table is not None else (preset or {}).get("table")
+    if tab:
+        for k, v in _key_values(tab, "--table").items():
+            if k not in PARAMETER_NAMES:
+                raise ValueError(f"--table: unknown parameter {k!r}; valid: {', '.join(PARAMETER_NAMES)}")
+            _finite(v, "--table")
+            obs.append((f"table-{k}", table(k, v, f"table {k}")))
+    if not obs:
+        raise ValueError("no observations: give --paper I|II, or --rest and/or --spin/--spin-eig and/or --table")
+    return obs
+
+
+def _start(args, preset, inertia):
+    from ._identify import PARAMETER_NAMES
+
+    if preset is not None and not (args.body or args.mass is not None or args.semi_axes or args.delta is not None
+                                   or args.com_offset is not None):
+        start = dict(preset["start"])
+    else:
+        body = body_from_args(args)
+        a = [float(x) for x in body.semi_axes]
+        start = {"mass": float(body.mass), "a1": a[0], "a2": a[1], "a3": a[2], "delta": float(body.delta),
+                 "com_offset": float(body.com_offset)}
+        if inertia == "principal":
+            start.update(zip(("I11", "I22", "I33"), (float(x) for x in body.principal_inertia)))
+    if args.start:
+        for k, v in _key_values(args.start, "--start").items():
+            if k not in PARAMETER_NAMES:
+                raise ValueError(f"--start: unknown parameter {k!r}; valid: {', '.join(PARAMETER_NAMES)}")
+            start[k] = _finite(v, "--start")
+    return start
+
+
+def run(args) -> int:
+    from ._identify import INERTIA_MODELS, PARAMETER_NAMES, identify
+
+    preset = None
+    if args.paper is not None:
+        key = args.paper.strip().upper()
+        if key not in _PAPER:
+            raise ValueError(f"--paper must be I or II, got {args.paper!r}")
+        preset = _PAPER[key]
+    if not (math.isfinite(args.g) and args.g > 0):
+        raise ValueError(f"--g must be > 0 m/s^2, got {args.g!r}")
+    inertia = args.inertia or (preset or {}).get("inertia", "solid_ellipsoid")
+    if inertia not in INERTIA_MODELS:
+        raise ValueError(f"--inertia must be one of {', '.join(INERTIA_MODELS)}, got {inertia!r}")
+    free = tuple(s.strip() for s in (args.free or (preset or {}).get("free", "a2,a3,delta")).split(","))
+    for k in free:
+        if k not in PARAMETER_NAMES:
+            raise ValueError(f"--free: unknown parameter {k!r}; valid: {', '.join(PARAMETER_NAMES)}")
+    if len(set(free)) != len(free):
+        raise ValueError(f"--free names a parameter twice: {','.join(free)}")
+    obs = _observations(args, preset)
+    ids = [i for i, _ in obs]
+    pred_ids = [s.strip() for s in args.predict.split(",")] if args.predict else []
+    for i in pred_ids:
+        if i not in ids:
+            raise ValueError(f"--predict: no observation {i!r}; the observations are {', '.join(ids)}")
+    fit = [(i, o) for i, o in obs if i not in pred_ids]
+    pred = [(i, o) for i, o in obs if i in pred_ids]
+    if not fit:
+        raise ValueError("--predict leaves no observation to fit")
+    start = _start(args, preset, inertia)
+    res = identify([o for _, o in fit], free, start, predict=[o for _, o in pred], inertia=inertia, g=args.g)
+
+    def row(i, o, v, r):
+        return {"id": i, "what": o.describe(), "printed": o.value, "half_width": o.half_width, "model": v,
+                "r": r, "within_rounding": abs(r) <= 1.0}
+
+    out = {
+        "paper": None if preset is None else args.paper.strip().upper(),
+        "inertia": inertia,
+        "free": list(free),
+        "start": start,
+        "parameters": res.parameters,
+        "interval": {k: list(res.interval[k]) for k in free},
+        "interval_check": res.interval_check,
+        "consistent": res.consistent,
+        "converged": res.converged,
+        "label_consistent": res.label_consistent,
+        "coupled_is_fast": res.coupled_is_fast,
+        "n_fitted": res.n_fitted,
+        "n_free": res.n_free,
+        "n_predicted": len(res.predicted),
+        "fitted": [row(i, *t) for (i, _), t in zip(fit, res.fitted)],
+        "predicted": [row(i, *t) for (i, _), t in zip(pred, res.predicted)],
+        "body": body_to_dict(res.body),
+        "units": "SI: kg, m, rad, kg m^2; eigenvalues 1/s; r in half-units of the last printed digit",
+    }
+    if args.out:
+        with open(args.out, "w") as f:
+            json.dump(out, f, indent=2)
+    if args.json:
+        print(json.dumps(out, indent=2))
+        return 0
+    if preset is not None:
+        print(preset["what"])
+    print(f"inertia model {inertia}; free {', '.join(free)}; {res.n_fitted} fitted numbers "
+          f"({res.n_fitted - res.n_free} beyond the {res.n_free} free parameters), {len(res.predicted)} predicted")
+    print(f"consistent (every fitted number rounds to its printed value): {res.consistent}; converged: {res.converged}"
+          + ("" if res.label_consistent else "; WARNING: the identified body labels its modes differently"))
+    print("parameter       value            interval (all fitted numbers within their rounding)")
+    for k in free:
+        lo, hi = res.interval[k]
+        print(f"  {k:10s} {res.parameters[k]:.8g}   [{lo:.8g}, {hi:.8g}]")
+    for title, rows in (("fitted", out["fitted"]), ("predicted", out["predicted"])):
+        for d in rows:
+            ok = "ok" if d["within_rounding"] else "OUTSIDE rounding"
+            print(f"  {title:9s} {d['id']:12s} {d['what']:30s} printed {d['printed']:<9g} model {d['model']:<11.6g} "
+                  f"r={d['r']:+.3f} {ok}")
+    print(f"interval ends checked with the nonlinear model: max |r| = {res.interval_check:.3f} (about 1 expected)")
+    if args.out:
+        print(f"wrote {args.out} (use it with --body {args.out})")
+    return 0
