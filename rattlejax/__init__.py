@@ -83,6 +83,8 @@ from ._design import (
     peak_estimate as peak_estimate,
     refine_simulated_peak as refine_simulated_peak,
     verification_sweep as verification_sweep,
+    width_estimate as width_estimate,
+    resonance_width as resonance_width,
 )
 # --- applications exports (issue 6) ---
 from ._waveforms import (

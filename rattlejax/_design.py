@@ -30,6 +30,7 @@ homogeneous solid ellipsoid has $k_j = 1/5$.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from typing import Sequence
 
@@ -41,6 +42,7 @@ import numpy as np
 import optax
 
 from ._body import Rattleback
+from ._dissipation import QuadraticDrag
 from ._dynamics import Model, spin_rate, vector_field
 from ._excitation import Sinusoid
 from ._linear import mode_frequencies, predicted_resonance_hz, rest_eigenvalues
@@ -577,15 +579,20 @@ def _linear_runner(free, inertia, density_mode, g, steps, n_polish):
     return fn
 
 
-@jax.jit
-def _true_resonance_batch(bodies, g):
-    """`predicted_resonance_hz` and the coupled-mode label for a batch of bodies."""
+@functools.partial(jax.jit, static_argnames=("inertia",))
+def _true_resonance_batch(xs, g, inertia):
+    """`predicted_resonance_hz` and the coupled-mode label for a batch of parameter vectors."""
+    bodies = jax.vmap(lambda x: body_from_params(x, inertia))(xs)
     fc, fu = jax.vmap(mode_frequencies, in_axes=(0, None))(bodies, g)
     return 2.0 * fc, fc < fu  # predicted_resonance_hz is 2 f_coupled
 
 
+@functools.partial(jax.jit, static_argnames=("free", "density_mode"))
 def _decode_batch(z, base, free, cons, density_mode):
     return jax.vmap(lambda zz: _decode(zz, base, free, cons, density_mode)[0])(z)
+
+
+_decode_jit = jax.jit(_decode, static_argnames=("free", "density_mode"))
 
 
 def _z_from_x(x, base, free, cons_arrays, density_mode):
@@ -593,7 +600,7 @@ def _z_from_x(x, base, free, cons_arrays, density_mode):
     z = np.zeros(len(free))
     # decode sequentially: each interval depends only on earlier entries
     for k, n in enumerate(free):
-        _, L, U, _, _ = _decode(jnp.asarray(z), jnp.asarray(x), free, cons_arrays, density_mode)
+        _, L, U, _, _ = _decode_jit(jnp.asarray(z), jnp.asarray(x), free, cons_arrays, density_mode)
         l, u = float(L[n]), float(max(U[n], L[n]))
         v = float(x[_IDX[n]] / x[_IDX["a3"]]) if n == "h" else float(x[_IDX[n]])
         if n in ("a1", "a2", "a3", "mass"):
@@ -723,16 +730,16 @@ def _run_linear(run, z0, base, ca, target, lr, free, cons, g):
     jbase = jnp.asarray(base)
     g = jnp.asarray(g, jnp.float64)
     x0 = _decode_batch(jnp.asarray(z0), jbase, free, ca, density_mode)
-    _, labels = _true_resonance_batch(jax.vmap(lambda x: body_from_params(x, cons.inertia))(x0), g)
+    _, labels = _true_resonance_batch(x0, g, cons.inertia)
     # Start 0 (the initial body) takes only Gauss-Newton steps, a minimum-norm path from
     # `init`; the random starts run adam first.
     lrs = jnp.full((z0.shape[0],), lr, dtype=jnp.float64).at[0].set(0.0)
     z, xs, hists, sig, Li, Ui = run(jnp.asarray(z0), jbase, ca, labels, jnp.asarray(math.log(target)), lrs)
-    fs, labels_end = _true_resonance_batch(jax.vmap(lambda x: body_from_params(x, cons.inertia))(xs), g)
+    fs, labels_end = _true_resonance_batch(xs, g, cons.inertia)
     # A start whose coupled-mode label changed on the way is re-labelled once and rerun.
     if bool(jnp.any(labels_end != labels)):
         z, xs, hists, sig, Li, Ui = run(z, jbase, ca, labels_end, jnp.asarray(math.log(target)), lrs * 0.1)
-        fs, _ = _true_resonance_batch(jax.vmap(lambda x: body_from_params(x, cons.inertia))(xs), g)
+        fs, _ = _true_resonance_batch(xs, g, cons.inertia)
     return tuple(np.asarray(a) for a in (z, xs, fs, labels_end, hists, sig, Li, Ui))
 
 
@@ -821,6 +828,79 @@ def peak_estimate(spins, freqs_hz, temperature: float = 0.03):
     return w @ freqs_hz, w @ spins
 
 
+def width_estimate(spins, freqs_hz, temperature: float = 0.03, threshold_temperature: float = 0.1, level: float = 0.5):
+    r"""Smooth width (Hz) of a spin-vs-frequency resonance: a soft count of lanes above `level` x maximum.
+
+    $\hat w = \Delta f \sum_i \sigma\big((|s_i|/\hat s - \ell)/\tau_w\big)$, with
+    $\hat s$ the softmax-weighted peak spin of `peak_estimate` (differentiable) and
+    $\Delta f$ the grid step. As $\tau_w \to 0$ this is the number of grid points at or
+    above $\ell$ times the maximum times the step: for $\ell = 1/2$ the full width at
+    half maximum on that grid.
+    The estimate saturates at the window width when the half-maximum region reaches the
+    grid edges; `refine_simulated_peak` reports that.
+
+    **Arguments:**
+
+    - `spins`: spin rates (rad/s) on an equally spaced grid, shape (n,).
+    - `freqs_hz`: the grid (Hz), shape (n,).
+    - `temperature`: softmax temperature of the peak spin (as `peak_estimate`).
+    - `threshold_temperature`: $\tau_w$, width of the soft threshold relative to the peak.
+    - `level`: $\ell \in (0, 1)$, the fraction of the peak spin that defines the width
+        (0.5: full width at half maximum).
+
+    **Returns:**
+
+    The width estimate in Hz.
+    """
+    s = jnp.abs(spins)
+    _, s_hat = peak_estimate(s, freqs_hz, temperature)
+    df = (freqs_hz[-1] - freqs_hz[0]) / (freqs_hz.shape[0] - 1)
+    return df * jnp.sum(jax.nn.sigmoid((s / s_hat - level) / threshold_temperature))
+
+
+def resonance_width(freqs_hz, spins, level: float = 0.5):
+    """Full width (Hz) of a sampled resonance at `level` x its maximum, by linear interpolation.
+
+    The region is the contiguous run of grid points around the largest `|spin|` with
+    `|spin| >= level * max`; its ends are interpolated linearly to the crossings.
+    NaN where the run reaches either end of the grid (the width is not resolved) or no
+    lane succeeded. A plain NumPy computation, independent of `width_estimate`.
+
+    **Arguments:**
+
+    - `freqs_hz`: increasing grid (Hz), shape (n,).
+    - `spins`: spin rates (rad/s), NaN in failed lanes, shape (n,).
+    - `level`: fraction of the peak in (0, 1) (0.5: full width at half maximum).
+
+    **Returns:**
+
+    The width in Hz (float).
+
+    **Raises:**
+
+    `ValueError` for `level` outside (0, 1).
+    """
+    if not (0 < level < 1):
+        raise ValueError(f"level must be in (0, 1), got {level!r}")
+    f = np.asarray(freqs_hz, dtype=np.float64)
+    s = np.abs(np.asarray(spins, dtype=np.float64))
+    if not np.any(np.isfinite(s)):
+        return float("nan")
+    k = int(np.nanargmax(s))
+    half = level * s[k]
+    lo = k
+    while lo > 0 and np.isfinite(s[lo - 1]) and s[lo - 1] >= half:
+        lo -= 1
+    hi = k
+    while hi < f.size - 1 and np.isfinite(s[hi + 1]) and s[hi + 1] >= half:
+        hi += 1
+    if lo == 0 or hi == f.size - 1 or not (np.isfinite(s[lo - 1]) and np.isfinite(s[hi + 1])):
+        return float("nan")
+    fl = f[lo - 1] + (half - s[lo - 1]) / (s[lo] - s[lo - 1]) * (f[lo] - f[lo - 1])
+    fh = f[hi] + (s[hi] - half) / (s[hi] - s[hi + 1]) * (f[hi + 1] - f[hi])
+    return float(fh - fl)
+
+
 @dataclasses.dataclass
 class PeakDesign:
     """Result of `refine_simulated_peak`.
@@ -861,6 +941,7 @@ def refine_simulated_peak(
     rtol: float = 1e-6,
     objective: str = "peak",
     spin_weight: float = 0.05,
+    width_level: float = 0.5,
 ) -> PeakDesign:
     r"""Stage two: place the *simulated* spin-resonance peak at the target.
 
@@ -877,7 +958,11 @@ def refine_simulated_peak(
        log peak spin in the null space of the frequency gradient (weight `spin_weight`),
        keeping the frequency fixed to first order; a step that loses more than 10 % of
        the spin or moves the peak away is rejected and the weight halved; two
-       frequency-only steps end the climb.
+       frequency-only steps end the climb. `objective="bandwidth"` climbs the log of
+       the resonance width (`width_estimate`, soft full width at half maximum of the
+       same sweep) in the same way; use a `window` wide enough to hold the half-maximum
+       region (`report["width_saturated"]` says when the end lanes are above half
+       maximum).
 
     **Arguments:**
 
@@ -889,7 +974,12 @@ def refine_simulated_peak(
     - `temperature`: softmax temperature of `peak_estimate`.
     - `steps`: refinement iterations; `max_step_norm`: global-norm clip in z-space.
     - `rtol`: solver tolerance of the design sweep.
-    - `objective`: `"peak"` or `"spin"`.
+    - `objective`: `"peak"`, `"spin"` (maximise the resonant spin) or `"bandwidth"`
+        (maximise the resonance width), both with the peak kept at the target.
+    - `spin_weight`: step length (in z-space) of the spin or bandwidth climb.
+    - `width_level`: the bandwidth is the width at this fraction of the peak spin
+        (0.5: full width at half maximum; a higher level suits a window that cannot hold
+        the half-maximum region).
 
     **Returns:**
 
@@ -906,8 +996,12 @@ def refine_simulated_peak(
         raise ValueError(f"window must be in (0, 0.5), got {window!r}")
     if not (isinstance(n_lanes, int) and n_lanes >= 3):
         raise ValueError(f"n_lanes must be an int >= 3, got {n_lanes!r}")
-    if objective not in ("peak", "spin"):
-        raise ValueError(f"objective must be 'peak' or 'spin', got {objective!r}")
+    if objective not in ("peak", "spin", "bandwidth"):
+        raise ValueError(f"objective must be 'peak', 'spin' or 'bandwidth', got {objective!r}")
+    if not (math.isfinite(spin_weight) and spin_weight > 0):
+        raise ValueError(f"spin_weight must be > 0, got {spin_weight!r}")
+    if not (0 < width_level < 1):
+        raise ValueError(f"width_level must be in (0, 1), got {width_level!r}")
     target = linear.target_hz
     cons = linear.constraints
     free = linear.free
@@ -915,10 +1009,13 @@ def refine_simulated_peak(
     ca = cons.arrays()
     t1 = horizon_cycles / target
     base = jnp.asarray(linear.base)
+    # The conservative model as a zero QuadraticDrag (exactly the same vector field): one
+    # compiled design sweep serves both the conservative case and the paper's drag.
+    sim_drag = QuadraticDrag(0.0, 0.0) if drag is None else drag
 
     # -- 1. coarse sweep of the linear design and secant retarget
     coarse = np.linspace(0.7, 1.1, 33) * target
-    s0, okc = _design_sweep(linear.body, coarse, accel_amplitude, drag, t1, rtol)
+    s0, okc = _design_sweep(linear.body, coarse, accel_amplitude, sim_drag, t1, rtol)
     if not np.all(okc):
         raise ValueError(f"design sweep failed in {int((~okc).sum())} lanes (solver); try a looser rtol")
     f0 = float(coarse[np.argmax(s0)])
@@ -937,21 +1034,23 @@ def refine_simulated_peak(
     opt = optax.chain(optax.clip_by_global_norm(max_step_norm), optax.sgd(1.0))
     state = opt.init(z)
     history = []
-    args = (base, ca, grid, jnp.asarray(accel_amplitude), drag, jnp.asarray(t1), jnp.asarray(temperature), jnp.asarray(rtol))
+    args = (base, ca, grid, jnp.asarray(accel_amplitude), sim_drag, jnp.asarray(t1), jnp.asarray(temperature), jnp.asarray(rtol),
+            jnp.asarray(width_level))
     def evaluate(zz):
-        val, jac, ok = est(zz, *args)
+        val, jac, ok, spins = est(zz, *args)
         if not bool(np.all(np.asarray(ok))):
             raise ValueError("design sweep failed in some lanes during refinement; try a looser rtol")
-        return np.asarray(val), np.asarray(jac)
+        return np.asarray(val), np.asarray(jac), np.asarray(spins)
 
     def record(val, jac, accepted=True):
         r = (val[0] - target) / target
         history.append(dict(peak_hz=float(val[0]), loss=float(r**2), grad_norm=float(np.linalg.norm(jac[0] / target)),
-                            peak_spin=float(np.exp(val[1])), accepted=accepted))
+                            peak_spin=float(np.exp(val[1])), width_hz=float(np.exp(val[2])), accepted=accepted))
 
-    climb = objective == "spin" and len(free) > 1
+    climb = objective in ("spin", "bandwidth") and len(free) > 1
+    kc = 1 if objective == "spin" else 2  # row of the climbed quantity (log spin, log width)
     w = spin_weight
-    val, jac = evaluate(z)
+    val, jac, spins = evaluate(z)
     record(val, jac)
     n_polish = 2 if climb else 0  # frequency-only steps after the spin climb
     for it in range(steps + n_polish):
@@ -959,22 +1058,23 @@ def refine_simulated_peak(
         gr = jac[0] / target
         d = r * gr / (gr @ gr + 1e-30)
         if climb and it < steps:
-            gs = jac[1]
+            gs = jac[kc]
             gs_perp = gs - (gs @ gr) / (gr @ gr + 1e-30) * gr
             d = d - w * gs_perp / (np.linalg.norm(gs_perp) + 1e-30)
         upd, state_try = opt.update(jnp.asarray(d), state, z)
         z_try = optax.apply_updates(z, upd)
-        val_try, jac_try = evaluate(z_try)
+        val_try, jac_try, spins_try = evaluate(z_try)
         r_try = (val_try[0] - target) / target
-        if climb and it < steps and (val_try[1] < val[1] + math.log(0.9) or abs(r_try) > max(2 * abs(r), 5e-3)):
-            # The climb left the resonance (spin fell or the peak moved away): reject, halve the weight.
+        if climb and it < steps and (val_try[kc] < val[kc] + math.log(0.9) or abs(r_try) > max(2 * abs(r), 5e-3)):
+            # The climb left the resonance (spin/width fell or the peak moved away): reject, halve the weight.
             record(val_try, jac_try, accepted=False)
             w *= 0.5
             continue
-        z, state, val, jac = z_try, state_try, val_try, jac_try
+        z, state, val, jac, spins = z_try, state_try, val_try, jac_try, spins_try
         record(val, jac)
     history_acc = [h for h in history if h["accepted"]]
-    x, *_ = _decode(z, base, free, ca, density_mode)
+    width_saturated = bool(np.any(np.abs(spins[[0, -1]]) >= width_level * np.max(np.abs(spins))))
+    x, *_ = _decode_jit(z, base, free, ca, density_mode)
     body = body_from_params(x, cons.inertia)
     viol, act = check_design(np.asarray(x), cons, free=free)
     return PeakDesign(
@@ -992,6 +1092,9 @@ def refine_simulated_peak(
             violated_constraints=viol,
             active_constraints=act,
             objective=objective,
+            drag=None if drag is None else repr(drag),
+            width_hz=history_acc[-1]["width_hz"],
+            width_saturated=width_saturated,
             params={n: float(x[_IDX[n]]) for n in PARAMS if cons.inertia == "free" or not n.startswith("k")},
         ),
     )
@@ -1026,20 +1129,20 @@ def _peak_fn(free, inertia, density_mode, objective):
     if key in _PEAK_CACHE:
         return _PEAK_CACHE[key]
 
-    def values(z, base, ca, grid, accel, drag, t1, temp, rtol):
+    def values(z, base, ca, grid, accel, drag, t1, temp, rtol, level):
         x, *_ = _decode(z, base, free, ca, density_mode)
         body = body_from_params(x, inertia)
         spins, ok = jax.vmap(_lane_spin, in_axes=(None, 0, None, None, None, None, None, None))(
             body, grid, accel, drag, t1, 8, rtol, diffrax.ForwardMode()
         )
         f_hat, s_hat = peak_estimate(spins, grid, temp)
-        return jnp.stack([f_hat, jnp.log(jnp.abs(s_hat))]), ok
+        width = width_estimate(spins, grid, temp, level=level)
+        return jnp.stack([f_hat, jnp.log(jnp.abs(s_hat)), jnp.log(width)]), (ok, spins)
 
     @eqx.filter_jit
     def fn(z, *args):
-        (val, ok) = values(z, *args)
-        jac = jax.jacfwd(lambda zz: values(zz, *args)[0])(z)
-        return val, jac, ok
+        jac, (val, (ok, spins)) = jax.jacfwd(lambda zz: (lambda v, aux: (v, (v, aux)))(*values(zz, *args)), has_aux=True)(z)
+        return val, jac, ok, spins
 
     _PEAK_CACHE[key] = fn
     return fn
@@ -1065,7 +1168,9 @@ class Verification:
 
     - `freqs_hz`: grid (Hz); `spin`: spin rate at `t1` (rad/s), NaN in failed lanes;
         `ok`: per-lane solver success; `peak_hz`: grid frequency of the largest spin;
-        `grid_step_hz`; `t1`: horizon (s); `method`: what computed it.
+        `grid_step_hz`; `t1`: horizon (s); `method`: what computed it; `width_hz`: width
+        of the spin curve at `width_level` x its maximum (`resonance_width`, Hz; NaN
+        when that region reaches the grid ends).
     """
 
     freqs_hz: np.ndarray
@@ -1075,6 +1180,7 @@ class Verification:
     grid_step_hz: float
     t1: float
     method: str
+    width_hz: float = float("nan")
 
 
 def verification_sweep(
@@ -1085,6 +1191,7 @@ def verification_sweep(
     t1: float | None = None,
     drag=None,
     rtol: float = 1e-9,
+    width_level: float = 0.5,
 ) -> Verification:
     """Spin at `t1` against forcing frequency, by an independent route (Dopri8 `simulate`).
 
@@ -1103,6 +1210,7 @@ def verification_sweep(
         its compiled program across targets).
     - `drag`: `AbstractDissipation` or `None`.
     - `rtol`: solver tolerance.
+    - `width_level`: `width_hz` is the width at this fraction of the peak (`resonance_width`).
 
     **Returns:**
 
@@ -1122,6 +1230,9 @@ def verification_sweep(
     check_model(Model(body, base=Sinusoid(accel_amplitude, float(f.max())), drag=drag))
     import rattlejax
 
+    # drag=None as a zero QuadraticDrag: the same vector field, and one compiled sweep for
+    # the conservative and the paper-drag verifications.
+    drag = QuadraticDrag(0.0, 0.0) if drag is None else drag
     if hasattr(rattlejax, "sweep"):  # the sweep layer (issue 4): Dopri8, chunked, lane status
         ds = rattlejax.sweep(
             body, f, accel_amplitude=accel_amplitude, t1=float(t1), drag=drag, rtol=rtol, atol=rtol * 1e-2,
@@ -1131,7 +1242,8 @@ def verification_sweep(
         ok = ~np.asarray(ds["failed"].values, dtype=bool)
         s = np.where(ok, s, np.nan)
         peak = float(f[np.nanargmax(s)]) if np.any(ok) else float("nan")
-        return Verification(f, s, ok, peak, float(f[1] - f[0]), float(t1), f"rattlejax.sweep dopri8 rtol={rtol:g}")
+        return Verification(f, s, ok, peak, float(f[1] - f[0]), float(t1), f"rattlejax.sweep dopri8 rtol={rtol:g}",
+                            resonance_width(f, s, width_level))
     y0 = upright_state()
 
     def lane(fr):
@@ -1144,4 +1256,5 @@ def verification_sweep(
     s, ok = np.asarray(s), np.asarray(ok)
     s = np.where(ok, s, np.nan)
     peak = float(f[np.nanargmax(s)]) if np.any(ok) else float("nan")
-    return Verification(f, s, ok, peak, float(f[1] - f[0]), float(t1), f"rattlejax.simulate Dopri8 rtol={rtol:g}")
+    return Verification(f, s, ok, peak, float(f[1] - f[0]), float(t1), f"rattlejax.simulate Dopri8 rtol={rtol:g}",
+                        resonance_width(f, s, width_level))

@@ -152,24 +152,92 @@ def test_peak_estimate_is_argmax_in_the_sharp_limit():
     assert abs(float(fh) - 14.0) < 1e-6 and abs(float(sh) - 1.0) < 1e-6
 
 
+# Stage two at 25 Hz: one linear design and one peak-only refinement, shared by the
+# stage-two tests (the compiled design sweep is shared too: every refinement uses 9 lanes,
+# and every verification 17 lanes over 4 s, conservative or with drag).
+T25 = 25.0
+NL_KW = dict(n_lanes=9, horizon_cycles=50.0)
+GRID_FINE = np.linspace(0.92, 1.08, 17) * T25  # step 0.25 Hz
+GRID_WIDE = np.linspace(0.8, 1.2, 17) * T25  # step 0.625 Hz, holds the 80 % width
+
+
+@pytest.fixture(scope="module")
+def lin25(paper1):
+    return rj.design_for_resonance(T25, paper1, free=FREE)
+
+
+@pytest.fixture(scope="module")
+def nl25(lin25):
+    return rj.refine_simulated_peak(lin25, steps=3, **NL_KW)
+
+
 @pytest.mark.slow
-def test_nonlinear_stage_places_the_simulated_peak(paper1):
+def test_nonlinear_stage_places_the_simulated_peak(lin25, nl25):
     """Small fast case: stage two, then an independent sweep peaks within one grid step."""
-    target = 25.0
-    lin = rj.design_for_resonance(target, paper1, free=FREE)
-    nl = rj.refine_simulated_peak(lin, steps=3, n_lanes=9, horizon_cycles=50.0)
+    target, lin, nl = T25, lin25, nl25
     assert nl.report["violated_constraints"] == []
     _independent_constraint_check(nl.body, lin.constraints, lin.free)
     assert abs(nl.peak_hz - target) / target < 1e-3
     # The simulated peak sits below the linear prediction (softening).
     assert nl.predicted_hz > target * 1.02
-    grid = np.linspace(0.96, 1.04, 9) * target
-    v = rj.verification_sweep(nl.body, grid, t1=4.0)
+    v = rj.verification_sweep(nl.body, GRID_FINE, t1=4.0)
     assert np.all(v.ok)
     assert abs(v.peak_hz - target) <= v.grid_step_hz + 1e-9, (v.peak_hz, v.spin)
     # The linear design's own peak is more than a grid step below the target.
-    v0 = rj.verification_sweep(lin.body, grid, t1=4.0)
+    v0 = rj.verification_sweep(lin.body, GRID_FINE, t1=4.0)
     assert v0.peak_hz < target - v0.grid_step_hz
+
+
+@pytest.mark.slow
+def test_nonlinear_stage_with_paper_drag(lin25, nl25):
+    """drag=paper_drag("cgs") enters the design sweep, and the drag design's peak is on target."""
+    drag = rj.paper_drag("cgs")
+    dr = rj.refine_simulated_peak(lin25, steps=3, drag=drag, **NL_KW)
+    assert dr.report["violated_constraints"] == [] and dr.report["drag"] is not None
+    _independent_constraint_check(dr.body, lin25.constraints, lin25.free)
+    assert abs(dr.peak_hz - T25) / T25 < 1e-3
+    # Drag reached the simulation: the same start spins less and the design moves.
+    assert dr.history[0]["peak_spin"] < nl25.history[0]["peak_spin"] * (1 - 5e-4)
+    assert abs(dr.predicted_hz - nl25.predicted_hz) > 1e-3
+    v = rj.verification_sweep(dr.body, GRID_FINE, t1=4.0, drag=drag)
+    assert np.all(v.ok)
+    assert abs(v.peak_hz - T25) <= v.grid_step_hz + 1e-9, (v.peak_hz, v.spin)
+    v_cons = rj.verification_sweep(dr.body, GRID_FINE, t1=4.0)
+    assert np.nanmax(v.spin) < np.nanmax(v_cons.spin)  # drag dissipates
+
+
+def test_width_estimates_against_a_known_curve():
+    """Soft width -> grid width at low threshold temperature; interpolated width exact on a tent."""
+    f = jnp.linspace(10.0, 20.0, 101)
+    s = jnp.maximum(1.0 - jnp.abs(f - 15.0) / 2.0, 0.0) + 0.01  # tent, half width 2 Hz at its base
+    w = float(rj.width_estimate(s, f, temperature=1e-3, threshold_temperature=1e-4))
+    exact = 2.0 * 2.0 * (1.0 - (0.5 * 1.01 - 0.01))  # full width at half of the peak 1.01
+    assert abs(w - exact) <= 0.1 + 1e-9  # one grid step
+    assert abs(rj.resonance_width(np.asarray(f), np.asarray(s)) - exact) < 1e-9
+    assert abs(rj.resonance_width(np.asarray(f), np.asarray(s), level=0.8) - 4.0 * (1 - (0.8 * 1.01 - 0.01))) < 1e-9
+    assert math.isnan(rj.resonance_width(np.asarray(f[:60]), np.asarray(s[:60]) * 0 + 1.0))  # not resolved
+    with pytest.raises(ValueError, match="level"):
+        rj.resonance_width(np.asarray(f), np.asarray(s), level=1.5)
+
+
+@pytest.mark.slow
+def test_bandwidth_objective_widens_the_resonance_at_fixed_peak(lin25, nl25):
+    """objective="bandwidth": a wider resonance (independent sweep), the peak still on target."""
+    kw = dict(NL_KW, window=0.1, width_level=0.8)
+    for bad, match in ((dict(objective="width"), "objective"), (dict(width_level=1.0), "width_level")):
+        with pytest.raises(ValueError, match=match):
+            rj.refine_simulated_peak(lin25, **bad)
+    bw = rj.refine_simulated_peak(lin25, steps=2, objective="bandwidth", spin_weight=0.1, **kw)
+    assert bw.report["violated_constraints"] == [] and not bw.report["width_saturated"]
+    _independent_constraint_check(bw.body, lin25.constraints, lin25.free)
+    assert abs(bw.peak_hz - T25) / T25 < 1e-3
+    v_bw = rj.verification_sweep(bw.body, GRID_WIDE, t1=4.0, width_level=0.8)
+    v_pk = rj.verification_sweep(nl25.body, GRID_WIDE, t1=4.0, width_level=0.8)
+    assert np.all(v_bw.ok) and np.all(v_pk.ok)
+    assert abs(v_bw.peak_hz - T25) <= v_bw.grid_step_hz + 1e-9, (v_bw.peak_hz, v_bw.spin)
+    assert abs(v_pk.peak_hz - T25) <= v_pk.grid_step_hz + 1e-9
+    assert np.isfinite(v_bw.width_hz) and np.isfinite(v_pk.width_hz)
+    assert v_bw.width_hz > 1.15 * v_pk.width_hz, (v_bw.width_hz, v_pk.width_hz)
 
 
 def test_cli_rejects_bad_input_before_compiling(capsys):
@@ -182,18 +250,14 @@ def test_cli_rejects_bad_input_before_compiling(capsys):
 
 
 @pytest.mark.slow
-def test_spin_objective_raises_resonant_spin_at_fixed_peak(paper1):
+def test_spin_objective_raises_resonant_spin_at_fixed_peak(lin25, nl25):
     """objective="spin": more spin at the target, the peak still on it (independent sweep)."""
-    target = 25.0
-    lin = rj.design_for_resonance(target, paper1, free=FREE)
-    kw = dict(n_lanes=9, horizon_cycles=50.0)
-    base = rj.refine_simulated_peak(lin, steps=3, **kw)
-    up = rj.refine_simulated_peak(lin, steps=6, objective="spin", spin_weight=0.2, **kw)
+    target, lin, base = T25, lin25, nl25
+    up = rj.refine_simulated_peak(lin, steps=6, objective="spin", spin_weight=0.2, **NL_KW)
     assert up.report["violated_constraints"] == []
     _independent_constraint_check(up.body, lin.constraints, lin.free)
     assert abs(up.peak_hz - target) / target < 1e-3
-    grid = np.linspace(0.96, 1.04, 9) * target
-    v_up = rj.verification_sweep(up.body, grid, t1=4.0)
-    v_base = rj.verification_sweep(base.body, grid, t1=4.0)
+    v_up = rj.verification_sweep(up.body, GRID_FINE, t1=4.0)
+    v_base = rj.verification_sweep(base.body, GRID_FINE, t1=4.0)
     assert abs(v_up.peak_hz - target) <= v_up.grid_step_hz + 1e-9
     assert np.nanmax(v_up.spin) > 1.5 * np.nanmax(v_base.spin), (np.nanmax(v_up.spin), np.nanmax(v_base.spin))
