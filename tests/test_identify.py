@@ -43,6 +43,23 @@ def test_paper_I_recovers_preset_from_table_start():
         lo, hi = res.interval[k]
         assert lo < res.parameters[k] < hi and (hi - lo) < 1e-3 * abs(res.parameters[k])
     assert 0.9 < res.interval_check < 1.2  # linearised interval ends really sit on a rounding edge
+    # the intervals documented in docs/presets.md (mm, mm, rad): they depend on each
+    # residual's scaling by half a unit of its last printed digit
+    doc = {"a2": (10.36635e-3, 10.36696e-3), "a3": (9.96794e-3, 9.96839e-3), "delta": (0.163724, 0.163782)}
+    for k, (lo, hi) in doc.items():
+        tol = 1e-8 if k != "delta" else 1e-6
+        assert abs(res.interval[k][0] - lo) < tol and abs(res.interval[k][1] - hi) < tol, (k, res.interval[k])
+    # the reported model values, recomputed independently from the identified body
+    b = res.body
+    m0, m5 = rj.modes(b, 0.0), rj.modes(b, 0.5)
+    w = lambda f: 2 * np.pi * float(f)
+    indep = [w(m0.freq_coupled_hz), w(m0.freq_uncoupled_hz), float(m5.growth_coupled), w(m5.freq_coupled_hz),
+             float(m5.growth_uncoupled), w(m5.freq_uncoupled_hz)]
+    np.testing.assert_allclose([v for _, v, _ in res.fitted], indep, rtol=1e-9, atol=1e-12)
+    printed_values = [63.225, 7.24, -0.4558, 63.226, 0.006, 7.246]
+    half_widths = [5e-4, 5e-3, 5e-5, 5e-4, 5e-4, 5e-4]  # half a unit of each last printed digit
+    np.testing.assert_allclose([r for _, _, r in res.fitted],
+                               (np.array(indep) - printed_values) / half_widths, atol=1e-6)
 
 
 def test_paper_II_needs_a_com_offset():
@@ -61,6 +78,9 @@ def test_paper_II_needs_a_com_offset():
     assert abs(dh.parameters["com_offset"] - float(p.com_offset)) < 1e-7
     lo, hi = dh.interval["com_offset"]
     assert hi < 0  # h = 0 excluded
+    # docs/presets.md: delta in [0.16640, 0.17079], h in [-3.534, -3.487] mm
+    assert abs(dh.interval["delta"][0] - 0.16640) < 1e-5 and abs(dh.interval["delta"][1] - 0.17079) < 1e-5
+    assert abs(lo + 3.534e-3) < 1e-6 and abs(hi + 3.487e-3) < 1e-6
 
 
 def test_identify_bad_input():

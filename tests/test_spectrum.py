@@ -21,6 +21,44 @@ def test_sinusoid_amplitude_and_frequency():
     p = rj.find_peaks(s, 2)
     np.testing.assert_allclose(p.freqs_hz, [3.0, 7.2], atol=1e-3)
     np.testing.assert_allclose(p.amplitude, [0.3, 0.1], rtol=1e-3)  # on-bin: exact scaling
+    assert float(s.amplitude[0]) < 1e-12  # the mean (5.0) is removed
+    np.testing.assert_allclose(np.asarray(s.freqs_hz)[p.bins], [3.0, 7.2], atol=1e-12)  # bin m at m / (N dt)
+    # the same line through a rectangular window: same height on-bin (normalised by sum w)
+    r = rj.find_peaks(rj.amplitude_spectrum(ts, x, window="rect"), 2)
+    np.testing.assert_allclose(r.amplitude, [0.3, 0.1], rtol=1e-9)
+
+
+@pytest.mark.parametrize("frac", [0.23, 0.5, -0.37])
+def test_off_bin_peak_interpolation(frac):
+    """Between bins the log-parabola recovers the frequency to a few % of a bin (the raw bin
+    is up to half a bin off), and the Hann scalloping loss is at most 15% (docs/linear_analysis.md)."""
+    ts = np.arange(2000) * 0.01  # bins 0.05 Hz
+    f0 = 3.0 + frac * 0.05
+    s = rj.amplitude_spectrum(ts, 0.3 * np.sin(2 * np.pi * f0 * ts + 0.4))
+    p = rj.find_peaks(s, 1)
+    assert abs(p.freqs_hz[0] - f0) < 0.03 * 0.05
+    assert abs(np.asarray(s.freqs_hz)[p.bins[0]] - f0) == pytest.approx(abs(frac) * 0.05 if abs(frac) <= 0.5 else 0, abs=1e-9)
+    assert 0.3 * 0.84 < p.amplitude[0] <= 0.3 * (1 + 1e-9)
+    if frac == 0.5:
+        assert p.amplitude[0] == pytest.approx(0.255, abs=1e-3)  # the worst case, as documented
+
+
+def test_peak_selection_options():
+    ts = np.arange(2000) * 0.01  # bins 0.05 Hz
+    x = 1.0 * np.sin(2 * np.pi * 0.5 * ts) + 0.3 * np.sin(2 * np.pi * 3.0 * ts) + 0.2 * np.sin(2 * np.pi * 3.2 * ts)
+    s = rj.amplitude_spectrum(ts, x)
+    assert rj.find_peaks(s, 1).freqs_hz[0] == pytest.approx(0.5, abs=1e-3)
+    assert rj.find_peaks(s, 1, fmin_hz=1.0).freqs_hz[0] == pytest.approx(3.0, abs=2e-3)
+    # 3.2 Hz is 4 bins from 3.0 Hz: kept by the default 3-bin separation, dropped by a wider one
+    np.testing.assert_allclose(rj.find_peaks(s, 3).freqs_hz, [0.5, 3.0, 3.2], atol=2e-3)
+    np.testing.assert_allclose(rj.find_peaks(s, 3, min_separation_hz=0.25).freqs_hz, [0.5, 3.0], atol=2e-3)
+    assert len(rj.find_peaks(s, 3, min_rel_height=0.5).freqs_hz) == 1
+    # default separation 3 bins: two on-bin lines 2 bins apart (distinct maxima through a
+    # rectangular window) give one peak; with a 1-bin separation both
+    y = 0.3 * np.sin(2 * np.pi * 3.0 * ts) + 0.2 * np.sin(2 * np.pi * 3.1 * ts)
+    r = rj.amplitude_spectrum(ts, y, window="rect")
+    np.testing.assert_allclose(rj.find_peaks(r, 2).freqs_hz, [3.0], atol=1e-3)
+    np.testing.assert_allclose(rj.find_peaks(r, 2, min_separation_hz=0.05).freqs_hz, [3.0, 3.1], atol=1e-3)
 
 
 def test_spectrum_bad_input():
