@@ -25,6 +25,12 @@ def register(sub) -> None:
                    help="comma-separated free parameters among a1,a2,a3,delta,h,mass (default a1,a2,delta)")
     p.add_argument("--stage", choices=("linear", "nonlinear"), default="linear",
                    help="linear: predicted resonance only; nonlinear: also place the simulated peak")
+    p.add_argument("--objective", choices=("peak", "spin", "bandwidth"), default="peak",
+                   help="stage two: peak only (default), or also maximise the resonant spin or the resonance "
+                        "width with the peak kept at the target (spin/bandwidth imply --stage nonlinear)")
+    p.add_argument("--width-level", type=float, default=0.8,
+                   help="the bandwidth is the width at this fraction of the peak spin, in (0, 1) (default 0.8: "
+                        "the short-horizon resonance is broad, its half-maximum region spans more than +-20%%)")
     p.add_argument("--amin", type=float, default=1e-3, help="lower bound of every free semi-axis in m (default 1e-3)")
     p.add_argument("--amax", type=float, default=0.5, help="upper bound of every free semi-axis in m (default 0.5)")
     p.add_argument("--margin", type=float, default=0.02,
@@ -48,6 +54,11 @@ def run(args) -> int:
         raise ValueError(f"--target-hz must be a positive frequency in Hz, got {args.target_hz!r}")
     if not (0 < args.accel < 9.81):
         raise ValueError(f"--accel must be in (0, 9.81) m/s^2, got {args.accel!r}")
+    if not (0 < args.width_level < 1):
+        raise ValueError(f"--width-level must be in (0, 1), got {args.width_level!r}")
+    if args.objective != "peak" and args.stage != "nonlinear":
+        print(f"--objective {args.objective} acts on the simulated peak: running --stage nonlinear")
+        args.stage = "nonlinear"
     init = body_from_args(args)
     cons = DesignConstraints(
         a1=(args.amin, args.amax), a2=(args.amin, args.amax), a3=(args.amin, args.amax),
@@ -55,16 +66,17 @@ def run(args) -> int:
     )
     res = design_for_resonance(
         args.target_hz, init, free=args.free, constraints=cons, n_starts=args.starts, stage=args.stage,
-        nonlinear_options=dict(accel_amplitude=args.accel),
+        nonlinear_options=_nonlinear_options(args),
     )
     designs = [("linear", res.body, res.predicted_hz)]
     if res.nonlinear is not None:
         designs.append(("nonlinear", res.nonlinear.body, res.nonlinear.predicted_hz))
-    out = {"target_hz": args.target_hz, "free": list(res.free), "stage": args.stage,
+    out = {"target_hz": args.target_hz, "free": list(res.free), "stage": args.stage, "objective": args.objective,
            "accel_amplitude": args.accel, "linear": {}, "units": {"frequency": "Hz", "spin": "rad/s"}}
     print(f"target {args.target_hz:.6g} Hz, free: {', '.join(res.free)}, {res.report['n_converged']}"
           f"/{res.report['n_starts']} starts converged")
-    grid = np.linspace(0.7, 1.1, 41) * args.target_hz  # the simulated peak sits below the prediction
+    # The simulated peak sits below the prediction; a widened resonance needs room above it.
+    grid = np.linspace(0.7, 1.3 if args.objective == "bandwidth" else 1.1, 41) * args.target_hz
     for name, body, pred in designs:
         a = np.asarray(body.semi_axes)
         print(f"[{name}] a = ({a[0]*1e3:.4f}, {a[1]*1e3:.4f}, {a[2]*1e3:.4f}) mm, delta = {float(body.delta):.5f} rad, "
@@ -72,14 +84,18 @@ def run(args) -> int:
         print(f"[{name}] predicted resonance 2 f_coupled = {float(predicted_resonance_hz(body)):.6g} Hz")
         entry = {"body": body_to_dict(body), "predicted_hz": float(pred)}
         if not args.no_verify:
-            v = verification_sweep(body, grid, accel_amplitude=args.accel, t1=args.verify_t1)
+            v = verification_sweep(body, grid, accel_amplitude=args.accel, t1=args.verify_t1,
+                                   width_level=args.width_level)
             print(f"[{name}] simulated spin peak (verification sweep, {v.method}, t1 = {v.t1:.3g} s, "
-                  f"step {v.grid_step_hz:.3g} Hz): {v.peak_hz:.6g} Hz, spin {np.nanmax(v.spin):.4g} rad/s"
+                  f"step {v.grid_step_hz:.3g} Hz): {v.peak_hz:.6g} Hz, spin {np.nanmax(v.spin):.4g} rad/s, "
+                  f"width at {args.width_level:g} x peak {v.width_hz:.4g} Hz"
                   + (" (at the edge of the grid: the peak may lie outside it)"
                      if v.peak_hz in (v.freqs_hz[0], v.freqs_hz[-1]) else "")
                   + ("" if v.ok.all() else f"; {int((~v.ok).sum())} lanes FAILED"))
             entry["verification"] = {"freqs_hz": v.freqs_hz.tolist(), "spin": [None if not np.isfinite(s) else float(s) for s in v.spin],
-                                     "ok": v.ok.tolist(), "peak_hz": v.peak_hz, "t1": v.t1, "method": v.method}
+                                     "ok": v.ok.tolist(), "peak_hz": v.peak_hz, "t1": v.t1, "method": v.method,
+                                     "width_hz": None if not np.isfinite(v.width_hz) else v.width_hz,
+                                     "width_level": args.width_level}
         out[name] = entry
     out["report"] = _jsonable(res.report)
     out["history"] = np.asarray(res.history).tolist()
@@ -96,6 +112,15 @@ def run(args) -> int:
         json.dump(out, f, indent=1)
     print(f"wrote {args.out} (read it back with --body {args.out})")
     return 0
+
+
+def _nonlinear_options(args) -> dict:
+    opts = dict(accel_amplitude=args.accel, objective=args.objective)
+    if args.objective == "spin":
+        opts.update(spin_weight=0.2, steps=6)
+    elif args.objective == "bandwidth":
+        opts.update(spin_weight=0.1, steps=2, window=0.1, width_level=args.width_level)
+    return opts
 
 
 def _jsonable(x):

@@ -247,6 +247,8 @@ def test_cli_rejects_bad_input_before_compiling(capsys):
     assert "--target-hz" in capsys.readouterr().err
     assert main(["design", "--target-hz", "30", "--free", "a1,wings"]) == 2
     assert "unknown parameter 'wings'" in capsys.readouterr().err
+    assert main(["design", "--target-hz", "30", "--objective", "bandwidth", "--width-level", "1.2"]) == 2
+    assert "--width-level" in capsys.readouterr().err
 
 
 @pytest.mark.slow
