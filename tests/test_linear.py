@@ -24,11 +24,14 @@ def _bodies(rng, n, with_offset):
     return jax.tree.map(lambda *x: jnp.stack(x), *bs)
 
 
+# Jitted once per session: eager vmap dispatches (and compiles) op by op.
+_both_jacobians = jax.jit(jax.vmap(lambda b: (rj.jacobian_analytic(b), rj.jacobian(rj.Model(b), REST))))
+
+
 @pytest.mark.parametrize("with_offset", [False, True])
 def test_analytic_jacobian_matches_autodiff(rng, with_offset):
     bodies = _bodies(rng, 64, with_offset)
-    Ja = jax.vmap(rj.jacobian_analytic)(bodies)
-    Jd = jax.vmap(lambda b: rj.jacobian(rj.Model(b), REST))(bodies)
+    Ja, Jd = _both_jacobians(bodies)  # one compile serves both parametrisations
     scale = jnp.max(jnp.abs(Jd), axis=(1, 2), keepdims=True)
     assert float(jnp.max(jnp.abs(Ja - Jd) / scale)) < 1e-9
     if with_offset:
@@ -136,7 +139,7 @@ def test_no_chirality_no_growth(paper1, spin):
 
 def test_vmap_and_grad(rng):
     bodies = _bodies(rng, 8, True)
-    fc, fu = jax.vmap(rj.mode_frequencies)(bodies)
+    fc, fu = jax.jit(jax.vmap(rj.mode_frequencies))(bodies)
     ref = np.array([rj.mode_frequencies(jax.tree.map(lambda x: x[i], bodies)) for i in range(8)])
     np.testing.assert_allclose(np.stack([fc, fu], 1), ref, rtol=1e-12)
     m = jax.vmap(rj.modes)(bodies)
