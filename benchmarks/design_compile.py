@@ -14,10 +14,10 @@ which = sys.argv[1]
 x0 = jax.block_until_ready(jax.jit(lambda z: D._decode_batch(z, base, free, ca, False))(z0))
 t=time.process_time(); w=time.time()
 if which == "cf":
-    lab = D._true_resonance_batch(jax.vmap(lambda x: D.body_from_params(x))(x0), jnp.asarray(9.81))[1]
+    lab = D._true_resonance_batch(x0, jnp.asarray(9.81), "solid")[1]
     run = D._linear_runner(free, "solid", False, 9.81, 300, 20)
     o = run(z0, base, ca, lab, jnp.log(25.), jnp.full(16,.1)); jax.block_until_ready(o)
-    xs=o[1]; o2 = D._true_resonance_batch(jax.vmap(lambda x: D.body_from_params(x))(xs), jnp.asarray(9.81)); jax.block_until_ready(o2)
+    xs=o[1]; o2 = D._true_resonance_batch(xs, jnp.asarray(9.81), "solid"); jax.block_until_ready(o2)
 else:
     steps=300
     def rfun(z):

@@ -153,12 +153,11 @@ def test_peak_estimate_is_argmax_in_the_sharp_limit():
 
 
 # Stage two at 25 Hz: one linear design and one peak-only refinement, shared by the
-# stage-two tests (the compiled design sweep is shared too: every refinement uses 9 lanes,
-# and every verification 17 lanes over 4 s, conservative or with drag).
+# stage-two tests (the compiled programs are shared too: every refinement uses 9 lanes,
+# and every verification the same 33-lane grid over 4 s, conservative or with drag).
 T25 = 25.0
 NL_KW = dict(n_lanes=9, horizon_cycles=50.0)
-GRID_FINE = np.linspace(0.92, 1.08, 17) * T25  # step 0.25 Hz
-GRID_WIDE = np.linspace(0.8, 1.2, 17) * T25  # step 0.625 Hz, holds the 80 % width
+GRID = np.linspace(0.8, 1.2, 33) * T25  # step 0.25 Hz; wide enough for the 80 % width
 
 
 @pytest.fixture(scope="module")
@@ -180,11 +179,11 @@ def test_nonlinear_stage_places_the_simulated_peak(lin25, nl25):
     assert abs(nl.peak_hz - target) / target < 1e-3
     # The simulated peak sits below the linear prediction (softening).
     assert nl.predicted_hz > target * 1.02
-    v = rj.verification_sweep(nl.body, GRID_FINE, t1=4.0)
+    v = rj.verification_sweep(nl.body, GRID, t1=4.0)
     assert np.all(v.ok)
     assert abs(v.peak_hz - target) <= v.grid_step_hz + 1e-9, (v.peak_hz, v.spin)
     # The linear design's own peak is more than a grid step below the target.
-    v0 = rj.verification_sweep(lin.body, GRID_FINE, t1=4.0)
+    v0 = rj.verification_sweep(lin.body, GRID, t1=4.0)
     assert v0.peak_hz < target - v0.grid_step_hz
 
 
@@ -199,10 +198,10 @@ def test_nonlinear_stage_with_paper_drag(lin25, nl25):
     # Drag reached the simulation: the same start spins less and the design moves.
     assert dr.history[0]["peak_spin"] < nl25.history[0]["peak_spin"] * (1 - 5e-4)
     assert abs(dr.predicted_hz - nl25.predicted_hz) > 1e-3
-    v = rj.verification_sweep(dr.body, GRID_FINE, t1=4.0, drag=drag)
+    v = rj.verification_sweep(dr.body, GRID, t1=4.0, drag=drag)
     assert np.all(v.ok)
     assert abs(v.peak_hz - T25) <= v.grid_step_hz + 1e-9, (v.peak_hz, v.spin)
-    v_cons = rj.verification_sweep(dr.body, GRID_FINE, t1=4.0)
+    v_cons = rj.verification_sweep(dr.body, GRID, t1=4.0)
     assert np.nanmax(v.spin) < np.nanmax(v_cons.spin)  # drag dissipates
 
 
@@ -231,8 +230,8 @@ def test_bandwidth_objective_widens_the_resonance_at_fixed_peak(lin25, nl25):
     assert bw.report["violated_constraints"] == [] and not bw.report["width_saturated"]
     _independent_constraint_check(bw.body, lin25.constraints, lin25.free)
     assert abs(bw.peak_hz - T25) / T25 < 1e-3
-    v_bw = rj.verification_sweep(bw.body, GRID_WIDE, t1=4.0, width_level=0.8)
-    v_pk = rj.verification_sweep(nl25.body, GRID_WIDE, t1=4.0, width_level=0.8)
+    v_bw = rj.verification_sweep(bw.body, GRID, t1=4.0, width_level=0.8)
+    v_pk = rj.verification_sweep(nl25.body, GRID, t1=4.0, width_level=0.8)
     assert np.all(v_bw.ok) and np.all(v_pk.ok)
     assert abs(v_bw.peak_hz - T25) <= v_bw.grid_step_hz + 1e-9, (v_bw.peak_hz, v_bw.spin)
     assert abs(v_pk.peak_hz - T25) <= v_pk.grid_step_hz + 1e-9
@@ -259,7 +258,7 @@ def test_spin_objective_raises_resonant_spin_at_fixed_peak(lin25, nl25):
     assert up.report["violated_constraints"] == []
     _independent_constraint_check(up.body, lin.constraints, lin.free)
     assert abs(up.peak_hz - target) / target < 1e-3
-    v_up = rj.verification_sweep(up.body, GRID_FINE, t1=4.0)
-    v_base = rj.verification_sweep(base.body, GRID_FINE, t1=4.0)
+    v_up = rj.verification_sweep(up.body, GRID, t1=4.0)
+    v_base = rj.verification_sweep(base.body, GRID, t1=4.0)
     assert abs(v_up.peak_hz - target) <= v_up.grid_step_hz + 1e-9
     assert np.nanmax(v_up.spin) > 1.5 * np.nanmax(v_base.spin), (np.nanmax(v_up.spin), np.nanmax(v_base.spin))
