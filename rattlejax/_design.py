@@ -510,10 +510,11 @@ def resonance_closed_form(body: Rattleback, coupled_is_slow, g: float = 9.81):
     `rest_eigenvalues` orders the modes fast first; `coupled_is_slow` (bool) picks the
     slow one. With the label that `mode_frequencies` assigns, this *equals*
     `predicted_resonance_hz` and has the same gradient (the label is piecewise
-    constant), but it compiles in about a second instead of tens: the label needs
-    autodiff Jacobians of the vector field, the frequency does not. The optimiser uses
-    it with the label of each start, and every result is re-evaluated with
-    `predicted_resonance_hz` itself.
+    constant), but inside the vmapped optimiser it compiles faster: the label needs an
+    autodiff Jacobian of the vector field, the frequency does not (compile of a whole
+    design 13 CPU s against 17 to 19 s optimising `predicted_resonance_hz` directly,
+    `benchmarks/design_compile.py`). The optimiser uses it with the label of each start,
+    and every result is re-evaluated with `predicted_resonance_hz` itself.
     """
     lam = rest_eigenvalues(body, g)
     f_fast = jnp.abs(jnp.imag(lam[1])) / (2 * jnp.pi)
