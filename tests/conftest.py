@@ -16,8 +16,9 @@ def paper1():
     return rj.PRESETS["paper-I"]
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture
 def rng():
+    """A freshly seeded generator per test: a test's draws do not depend on which tests ran before."""
     import numpy as np
 
     return np.random.default_rng(20261213)
