@@ -43,10 +43,10 @@ import optax
 
 from ._body import Rattleback
 from ._dissipation import QuadraticDrag
-from ._dynamics import Model, spin_rate, vector_field
+from ._dynamics import Model, spin_rate
 from ._excitation import Sinusoid
 from ._linear import mode_frequencies, predicted_resonance_hz, rest_eigenvalues
-from ._simulate import simulate, upright_state
+from ._simulate import _solve, simulate, upright_state
 from ._validate import check_body
 
 PARAMS = ("a1", "a2", "h", "a3", "delta", "mass", "k1", "k2", "k3")
@@ -790,20 +790,7 @@ def _lane_spin(body, freq_hz, accel, drag, t1, n_avg, rtol, adjoint):
     model = Model(body, base=Sinusoid(accel, freq_hz), drag=drag)
     y0 = jnp.array([0.0, 0.0, 0.0, 0.02, 0.02, -jnp.sqrt(1.0 - 8e-4)])
     ts = jnp.linspace(0.75 * t1, t1, n_avg)
-    sol = diffrax.diffeqsolve(
-        diffrax.ODETerm(vector_field),
-        diffrax.Tsit5(),
-        0.0,
-        t1,
-        None,
-        y0,
-        args=model,
-        saveat=diffrax.SaveAt(ts=ts),
-        stepsize_controller=diffrax.PIDController(rtol=rtol, atol=rtol * 1e-2, dtmax=0.1 / freq_hz),
-        max_steps=50_000,
-        adjoint=adjoint,
-        throw=False,
-    )
+    sol = _solve(model, y0, 0.0, t1, ts, rtol, rtol * 1e-2, 0.1 / freq_hz, diffrax.Tsit5(), 50_000, adjoint)
     spin = jax.vmap(spin_rate)(sol.ys)
     return jnp.mean(spin), sol.result == diffrax.RESULTS.successful
 

@@ -24,11 +24,11 @@ from jaxtyping import Array, ArrayLike, Float
 
 from ._body import Rattleback
 from ._dissipation import AbstractDissipation
-from ._dynamics import Model, spin_rate, vector_field
+from ._dynamics import Model, spin_rate
 from ._excitation import AbstractExcitation, Sinusoid
 from ._linear import predicted_resonance_hz
 from ._presets import PRESETS
-from ._simulate import upright_state
+from ._simulate import _solve, upright_state
 from ._validate import check_body
 
 
@@ -160,12 +160,8 @@ def from_bodies(bodies, *, g: float = 9.81) -> SensorArray:
 
 def _solve_lane(body, base, drag, y0, ts, rtol, atol, dtmax, max_steps):
     model = Model(body, base, drag)
-    sol = diffrax.diffeqsolve(
-        diffrax.ODETerm(vector_field), diffrax.Dopri8(), 0.0, ts[-1], None, y0, args=model,
-        saveat=diffrax.SaveAt(ts=ts),
-        stepsize_controller=diffrax.PIDController(rtol=rtol, atol=atol, dtmax=dtmax),
-        max_steps=max_steps, throw=False,
-    )
+    sol = _solve(model, y0, 0.0, ts[-1], ts, rtol, atol, dtmax, diffrax.Dopri8(), max_steps,
+                 diffrax.RecursiveCheckpointAdjoint())
     ok = (sol.result == diffrax.RESULTS.successful) & jnp.all(jnp.isfinite(sol.ys))
     n = jax.vmap(spin_rate)(sol.ys)
     return jnp.where(ok, n, jnp.nan), ok
