@@ -1,0 +1,36 @@
+"""Outputs recorded before the engine was unified (`tests/record_regression.py`), pinned.
+
+Every feature that runs a trajectory is covered; a change of numerics anywhere in the
+integration path, the lane runner or a feature's read-out shows up here.
+"""
+
+import json
+import pathlib
+
+import numpy as np
+import pytest
+
+from record_regression import cases
+
+RECORDED = json.loads((pathlib.Path(__file__).parent / "data" / "regression.json").read_text())
+
+# Adaptive-path diagnostics of lanes below the sweep's highest frequency are sampled on a
+# grid set by the lane's own frequency now (they used to depend on the sweep's highest
+# frequency); the top lane's grid is unchanged, so it stays pinned.
+TOP_LANE_ONLY = {"sweep_adaptive_peak_w1", "sweep_adaptive_peak_w2", "sweep_adaptive_min_normal_force"}
+
+
+@pytest.fixture(scope="module")
+def now():
+    return cases()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", sorted(RECORDED))
+def test_output_unchanged(now, name):
+    want = np.asarray(RECORDED[name], dtype=np.float64)
+    got = np.asarray(now[name], dtype=np.float64)
+    assert got.shape == want.shape, name
+    if name in TOP_LANE_ONLY:
+        got, want = got[..., -1:], want[..., -1:]
+    np.testing.assert_allclose(got, want, rtol=1e-10, atol=1e-13, err_msg=name)
