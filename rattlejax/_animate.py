@@ -7,10 +7,12 @@ round hole that `footprint_radius` sizes (dashed) and the contact path drawn as 
 
 The scene is drawn in the coordinates $(X, -Y, \text{up})$, which show the platform
 as seen from above with the inertial $\hat x_1$ to the right: the inertial frame of
-`rattlejax._attitude` has $\hat z_1$ pointing down, so $(\hat x_1, -\hat y_1, \hat u)$ is
+`simulate_attitude` has $\hat z_1$ pointing down, so $(\hat x_1, -\hat y_1, \hat u)$ is
 its right-handed upward version. Lengths on the plots are in mm.
 
-Effects only: nothing here is traced or differentiated.
+Effects only: nothing here is traced or differentiated. Figures are made outside pyplot
+(`matplotlib.figure.Figure` on an Agg canvas), so a user's backend, current figure and open
+windows are left as they were.
 """
 
 from __future__ import annotations
@@ -187,6 +189,18 @@ class _Scene:
         return arts
 
 
+def _new_figure(**kwargs):
+    """A figure on its own Agg canvas, outside pyplot: the user's backend, current figure and
+    open windows are left alone, and the figure is freed with its last reference."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+    from mpl_toolkits.mplot3d import Axes3D  # noqa: F401  (registers the "3d" projection)
+
+    fig = Figure(**kwargs)
+    FigureCanvasAgg(fig)
+    return fig
+
+
 def _check_common(sol, body, dpi, size):
     if not isinstance(sol, AttitudeSolution):
         raise TypeError(f"sol must be an AttitudeSolution (from simulate_attitude), got {type(sol).__name__}")
@@ -241,10 +255,6 @@ def animate(
         `n_frames`, or a solution saved more coarsely than the frames.
     - `TypeError` if `sol` or `body` have the wrong type.
     """
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
     from matplotlib import animation
 
     _check_common(sol, body, dpi, size)
@@ -264,7 +274,7 @@ def animate(
         times = frame_times(float(ts[0]), float(ts[-1]), fps, slowdown)
     idx = _frame_indices(ts, times)
     scene = _Scene(sol, body)
-    fig = plt.figure(figsize=size, dpi=dpi)
+    fig = _new_figure(figsize=size, dpi=dpi)
     ax = fig.add_axes([0, 0, 1, 0.93 if title else 1], projection="3d")
     scene.setup_axes(ax, elev, azim)
     if title:
@@ -279,10 +289,7 @@ def animate(
 
     anim = animation.FuncAnimation(fig, update, frames=len(idx), blit=False)
     writer = animation.PillowWriter(fps=fps) if ext == ".gif" else animation.FFMpegWriter(fps=fps)
-    try:
-        anim.save(path, writer=writer, dpi=dpi)
-    finally:
-        plt.close(fig)
+    anim.save(path, writer=writer, dpi=dpi)
     return {
         "path": path,
         "n_frames": int(len(idx)),
@@ -330,11 +337,6 @@ def film_strip(
 
     `ValueError` for bad `n_panels`, `ncols` or `times`; `TypeError` as for `animate`.
     """
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
-
     _check_common(sol, body, dpi, (panel_size, panel_size))
     ts = np.asarray(sol.ts)
     if times is None:
@@ -350,7 +352,7 @@ def film_strip(
     scene = _Scene(sol, body)
     n = len(idx) + 1
     nrows = int(np.ceil(n / ncols))
-    fig = plt.figure(figsize=(panel_size * min(ncols, n), panel_size * 0.85 * nrows), dpi=dpi)
+    fig = _new_figure(figsize=(panel_size * min(ncols, n), panel_size * 0.85 * nrows), dpi=dpi)
     for k, i in enumerate(idx):
         ax = fig.add_subplot(nrows, min(ncols, n), k + 1, projection="3d")
         scene.setup_axes(ax, elev, azim)
@@ -373,5 +375,4 @@ def film_strip(
         fig.suptitle(title, fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=dpi)
-    plt.close(fig)
     return {"path": path, "times": ts[idx], "footprint_radius": scene.radius}

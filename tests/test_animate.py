@@ -76,11 +76,32 @@ def test_film_strip(short_run, paper1, tmp_path):
         rj.film_strip(short_run, paper1, str(tmp_path / "t.png"), times=[0.1, 2.0])
 
 
+def test_user_backend_and_figures_untouched(short_run, paper1, tmp_path):
+    """`animate` and `film_strip` draw outside pyplot: a user's backend, open figures and
+    current figure are the same afterwards (no `matplotlib.use`, no `plt.close`)."""
+    import matplotlib
+    import matplotlib.pyplot as plt
+
+    before = matplotlib.get_backend()
+    plt.switch_backend("svg")  # a non-Agg backend a user might have chosen
+    try:
+        mine = plt.figure()
+        fignums = plt.get_fignums()
+        rj.animate(short_run, paper1, str(tmp_path / "u.gif"), n_frames=2, dpi=20, size=(1.5, 1.2))
+        rj.film_strip(short_run, paper1, str(tmp_path / "u.png"), n_panels=1, dpi=20, panel_size=1.5)
+        assert matplotlib.get_backend().lower() == "svg"
+        assert plt.get_fignums() == fignums
+        assert plt.gcf() is mine
+        plt.close(mine)
+    finally:
+        plt.switch_backend(before)
+
+
 def test_cli_animate(tmp_path, capsys):
     gif, png, js = tmp_path / "r.gif", tmp_path / "r.png", tmp_path / "r.json"
     rc = main(
-        ["animate", "--spin", "-5", "--duration", "0.3", "--fps", "10", "--dpi", "20", "--size", "2,1.6",
-         "-o", str(gif), "--film-strip", str(png), "--panels", "2", "--json", str(js)]
+        ["animate", "--spin", "-5", "--accel", "0", "--duration", "0.3", "--fps", "10", "--dpi", "20", "--size", "2,1.6",
+         "--out", str(gif), "--film-strip", str(png), "--panels", "2", "--json", str(js)]
     )
     assert rc == 0
     assert _gif_frames(gif) == 4
@@ -97,7 +118,7 @@ def test_cli_animate(tmp_path, capsys):
     [
         (["--accel", "3"], "--freq"),
         (["--duration", "100", "--fps", "20"], "max-frames"),
-        (["-o", "x.avi"], ".gif or .mp4"),
+        (["--out", "x.avi"], ".gif or .mp4"),
         (["--tilt", "0.1"], "--tilt"),
     ],
 )
