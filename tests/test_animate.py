@@ -1,4 +1,4 @@
-"""Animation, film strip and the `rattlejax animate` CLI (rattlejax/_animate.py, _cli_animate.py)."""
+"""Animation, film strip and the `rattlejax animate` CLI (rattlejax/_animate.py, rattlejax/cli/_animate.py)."""
 
 import shutil
 
@@ -8,7 +8,7 @@ import pytest
 from PIL import Image
 
 import rattlejax as rj
-from rattlejax._cli import main
+from rattlejax.cli import main
 
 
 @pytest.fixture(scope="module")
@@ -98,26 +98,27 @@ def test_user_backend_and_figures_untouched(short_run, paper1, tmp_path):
 
 
 def test_cli_animate(tmp_path, capsys):
-    gif, png, js = tmp_path / "r.gif", tmp_path / "r.png", tmp_path / "r.json"
+    import json
+
+    gif, png = tmp_path / "r.gif", tmp_path / "r.png"
     rc = main(
-        ["animate", "--spin", "-5", "--accel", "0", "--duration", "0.3", "--fps", "10", "--dpi", "20", "--size", "2,1.6",
-         "--out", str(gif), "--film-strip", str(png), "--panels", "2", "--json", str(js)]
+        ["animate", "--spin", "-5", "--accel", "0", "--t1", "0.3", "--fps", "10", "--dpi", "20", "--size", "2,1.6",
+         "--out", str(gif), "--film-strip", str(png), "--panels", "2", "--json"]
     )
     assert rc == 0
     assert _gif_frames(gif) == 4
     assert png.stat().st_size > 0
-    import json
-
-    rep = json.loads(js.read_text())
+    captured = capsys.readouterr()
+    rep = json.loads(captured.out)  # --json: stdout is the ground-track report only
     assert rep["footprint_radius"] >= 0.047  # paper-I's a1
-    assert "ground track" in capsys.readouterr().out
+    assert str(gif) in captured.err  # progress lines go to stderr
 
 
 @pytest.mark.parametrize(
     "argv, msg",
     [
-        (["--accel", "3"], "--freq"),
-        (["--duration", "100", "--fps", "20"], "max-frames"),
+        (["--accel", "20"], "below g"),  # the rolling model would lift off
+        (["--t1", "100", "--fps", "20"], "max-frames"),
         (["--out", "x.avi"], ".gif or .mp4"),
         (["--tilt", "0.1"], "--tilt"),
     ],

@@ -1,0 +1,92 @@
+site_name: rattlejax
+site_description: A differentiable, batched rattleback (celt) simulator in JAX
+docs_dir: docs
+site_dir: build/site
+strict: true
+exclude_docs: |
+  hooks.py
+
+hooks:
+  - docs/hooks.py
+
+theme:
+  name: material
+  features:
+    - navigation.sections
+    - navigation.top
+    - content.code.copy
+    - search.highlight
+  palette:
+    - scheme: default
+      toggle:
+        icon: material/weather-night
+        name: Switch to dark mode
+    - scheme: slate
+      toggle:
+        icon: material/weather-sunny
+        name: Switch to light mode
+
+markdown_extensions:
+  - admonition
+  - attr_list
+  - tables
+  - toc:
+      permalink: true
+  - pymdownx.arithmatex:
+      generic: true
+  - pymdownx.highlight
+  - pymdownx.superfences
+  - pymdownx.details
+
+extra_javascript:
+  - javascripts/mathjax.js
+  - https://cdn.jsdelivr.net/npm/mathjax@3/es5/tex-mml-chtml.js
+
+plugins:
+  - search
+  - mkdocs-jupyter:
+      include: ["*.ipynb"]
+      execute: false
+      cache: false
+      include_requirejs: false
+  - mkdocstrings:
+      default_handler: python
+      handlers:
+        python:
+          options:
+            docstring_style: null
+            show_root_heading: true
+            show_root_full_path: true
+            show_root_toc_entry: true
+            show_source: false
+            show_signature_annotations: true
+            separate_signature: true
+            members_order: source
+            show_bases: true
+            filters: ["!^_"]
+            heading_level: 2
+
+nav:
+  - Home: index.md
+  - Guide:
+      - The model: model.md
+      - Linear analysis: linear_analysis.md
+      - Presets: presets.md
+      - Sweeps: sweeps.md
+      - Inverse design: design.md
+      - Applications: applications.md
+      - Attitude and animation: attitude.md
+      - Paper errata: paper_errata.md
+  - Notebooks:
+      - Linear analysis: notebooks/linear_analysis.ipynb
+      - Inverse design: notebooks/inverse_design.ipynb
+  - API reference:
+      - reference/index.md
+      - Model: reference/model.md
+      - Analysis: reference/analysis.md
+      - Batch: reference/batch.md
+      - Design: reference/design.md
+      - Applications: reference/applications.md
+      - I/O and plots: reference/io.md
+  - Benchmarks: BENCHMARKS.md
+  - Changelog: CHANGELOG.md

@@ -1,0 +1,72 @@
+"""Every ```python block of README.md and docs/*.md runs as pasted, and the API reference
+covers every public name.
+
+The blocks of one file run in order in one namespace (a later block may use names an
+earlier one defined), from a scratch folder that sees the repository's docs/ (for the
+example data), so files the examples write land there.
+"""
+
+import os
+import pathlib
+import re
+
+import pytest
+
+ROOT = pathlib.Path(__file__).resolve().parent.parent
+DOC_FILES = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+_BLOCK = re.compile(r"^```python[ \t]*\n(.*?)^```[ \t]*$", re.MULTILINE | re.DOTALL)
+
+
+def python_blocks(text: str) -> list[str]:
+    """The ```python blocks of a Markdown text, in order (other languages are skipped)."""
+    return [m.group(1) for m in _BLOCK.finditer(text)]
+
+
+def test_python_blocks_are_found():
+    text = "a\n```python\nx = 1\n```\n```bash\nls\n```\n```python\ny = x + 1\n```\n"
+    assert python_blocks(text) == ["x = 1\n", "y = x + 1\n"]
+
+
+FILES_WITH_CODE = [p for p in DOC_FILES if python_blocks(p.read_text())]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("path", FILES_WITH_CODE, ids=[p.relative_to(ROOT).as_posix() for p in FILES_WITH_CODE])
+def test_doc_blocks_run(path, tmp_path, monkeypatch):
+    import matplotlib
+
+    matplotlib.use("Agg")  # the test's own choice: examples may plot
+    (tmp_path / "docs").symlink_to(ROOT / "docs")
+    monkeypatch.chdir(tmp_path)
+    namespace = {"__name__": "__main__"}
+    for i, block in enumerate(python_blocks(path.read_text())):
+        code = compile(block, f"{path.relative_to(ROOT)} (python block {i + 1})", "exec")
+        exec(code, namespace)
+
+
+def _reference_names() -> set[str]:
+    names = set()
+    for page in (ROOT / "docs" / "reference").glob("*.md"):
+        names |= set(re.findall(r"^::: rattlejax\.(\w+)\s*$", page.read_text(), re.MULTILINE))
+    return names
+
+
+def test_reference_covers_public_api():
+    """Every name in `rattlejax.__all__` has a `::: rattlejax.NAME` entry in docs/reference/,
+    and every entry names a public object."""
+    import rattlejax
+
+    public = set(rattlejax.__all__)
+    documented = _reference_names()
+    assert not public - documented, f"missing from docs/reference/: {sorted(public - documented)}"
+    assert not documented - public, f"not public names: {sorted(documented - public)}"
+
+
+def test_docs_teach_public_names_only():
+    """No page tells users to import or call a private module (`rattlejax._x`)."""
+    offenders = []
+    for path in [*DOC_FILES, *sorted((ROOT / "docs" / "reference").glob("*.md"))]:
+        for n, line in enumerate(path.read_text().splitlines(), 1):
+            if re.search(r"rattlejax\._\w|from \._", line):
+                offenders.append(f"{path.relative_to(ROOT)}:{n}: {line.strip()}")
+    assert not offenders, "\n".join(offenders)
