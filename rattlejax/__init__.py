@@ -1,13 +1,27 @@
 """rattlejax: a differentiable, batched simulator of the rattleback (celt) in JAX.
 
-Implements Nanda, Singla & Karami, "Spontaneous spinning of a rattleback placed on
-vibrating platform" (J. Sound Vib. 369 (2016) 195-208), with its errata corrected.
+Implements Nanda, Singla & Karami, "Energy harvesting using a Rattleback: Theoretical
+analysis and simulations of spin resonance", J. Sound Vib. 369 (2016) 195-208 (arXiv:
+"Spontaneous spinning of a rattleback placed on vibrating platform"), with its errata
+corrected.
+
+**float64.** Importing rattlejax turns on JAX's 64-bit mode (`jax_enable_x64`): through
+the `JAX_ENABLE_X64` environment variable when jax is not imported yet, through
+`jax.config.update` otherwise. Set the environment variable `RATTLEJAX_DISABLE_X64=1`
+before the import to leave JAX's setting alone; float32 is not supported (adaptive steps
+fail and gradients turn NaN at the tolerances used here), and a warning says so.
+
+The public names below are loaded on first use, so `import rattlejax` (and the command
+line's `--help`) does not import jax until a name that needs it is touched.
 """
 
-import jax as _jax
+from __future__ import annotations
 
-_jax.config.update("jax_enable_x64", True)
-
+import importlib as _importlib
+import os as _os
+import sys as _sys
+import typing as _typing
+import warnings as _warnings
 from importlib.metadata import PackageNotFoundError as _PNF, version as _version
 
 try:
@@ -15,116 +29,319 @@ try:
 except _PNF:  # pragma: no cover - running from a source tree without install
     __version__ = "0.0.0"
 
-from ._body import Rattleback as Rattleback
-from ._dissipation import (
-    AbstractDissipation as AbstractDissipation,
-    Dissipations as Dissipations,
-    QuadraticDrag as QuadraticDrag,
-    SpinLoad as SpinLoad,
-    ViscousTorque as ViscousTorque,
-    paper_drag as paper_drag,
-)
-from ._dynamics import (
-    ContactForce as ContactForce,
-    Model as Model,
-    com_height as com_height,
-    contact_force as contact_force,
-    contact_vector as contact_vector,
-    dissipated_power as dissipated_power,
-    energy as energy,
-    injected_power as injected_power,
-    spin_rate as spin_rate,
-    vector_field as vector_field,
-)
-from ._excitation import AbstractExcitation as AbstractExcitation, Sinusoid as Sinusoid
-from ._presets import PAPER_DELTA as PAPER_DELTA, PRESETS as PRESETS, get_preset as get_preset
-from ._simulate import Solution as Solution, simulate as simulate, upright_state as upright_state
-from ._validate import UnstableUprightWarning as UnstableUprightWarning, check_body as check_body
-from ._linear import (
-    jacobian as jacobian,
-    jacobian_analytic as jacobian_analytic,
-    mode_frequencies as mode_frequencies,
-    predicted_resonance_hz as predicted_resonance_hz,
-    rest_eigenvalues as rest_eigenvalues,
-)
 
-# --- linear analysis exports (issue 3) ---
-from ._linear import (
-    Modes as Modes,
-    characteristic_eigenvalues as characteristic_eigenvalues,
-    modes as modes,
-    upright_spin_state as upright_spin_state,
-)
-from ._spectrum import (
-    Peaks as Peaks,
-    Spectrum as Spectrum,
-    amplitude_spectrum as amplitude_spectrum,
-    find_peaks as find_peaks,
-    rate_spectra as rate_spectra,
-)
-from ._identify import (
-    Identification as Identification,
-    Observation as Observation,
-    body_from_parameters as body_from_parameters,
-    eigenvalue as eigenvalue_observation,
-    identify as identify,
-    printed as printed,
-    table as table_observation,
-)
-# --- sweep exports (issue 4) ---
-from ._sweep import STATUS_MEANINGS as STATUS_MEANINGS, sweep as sweep
-# --- design exports (issue 5) ---
-from ._design import (
-    DesignConstraints as DesignConstraints,
-    DesignResult as DesignResult,
-    PeakDesign as PeakDesign,
-    Verification as Verification,
-    design_for_resonance as design_for_resonance,
-    peak_estimate as peak_estimate,
-    refine_simulated_peak as refine_simulated_peak,
-    verification_sweep as verification_sweep,
-    width_estimate as width_estimate,
-    resonance_width as resonance_width,
-)
-# --- applications exports (issue 6) ---
-from ._waveforms import (
-    MultiTone as MultiTone,
-    PeriodicWave as PeriodicWave,
-    RandomVibration as RandomVibration,
-    RecordedAccel as RecordedAccel,
-    read_accel_csv as read_accel_csv,
-)
-from ._harvest import (
-    HarvestResult as HarvestResult,
-    OptimalLoad as OptimalLoad,
-    coil_load as coil_load,
-    harvest as harvest,
-    harvest_dataset as harvest_dataset,
-    harvested_power as harvested_power,
-    optimal_load as optimal_load,
-)
-from ._sensor import (
-    FrequencyEstimate as FrequencyEstimate,
-    SensorArray as SensorArray,
-    array_response as array_response,
-    calibrate_bias as calibrate_bias,
-    characterise_sensor as characterise_sensor,
-    design_sensor_array as design_sensor_array,
-    estimate_frequency as estimate_frequency,
-    read_sensor_array as read_sensor_array,
-    scaled_body as scaled_body,
-    sensor_array_from_bodies as sensor_array_from_bodies,
-    sensor_baseline_spins as sensor_baseline_spins,
-)
-# --- attitude/animation exports (issue 7) ---
-from ._attitude import (
-    AttitudeSolution as AttitudeSolution,
-    attitude_state as attitude_state,
-    attitude_vector_field as attitude_vector_field,
-    bounding_radius as bounding_radius,
-    footprint_radius as footprint_radius,
-    ground_track_report as ground_track_report,
-    heading_angle as heading_angle,
-    simulate_attitude as simulate_attitude,
-)
-from ._animate import animate as animate, film_strip as film_strip, frame_times as frame_times
+def _enable_x64() -> None:
+    if _os.environ.get("RATTLEJAX_DISABLE_X64", "").strip().lower() in ("1", "true", "yes", "on"):
+        _warnings.warn(
+            "RATTLEJAX_DISABLE_X64 is set: rattlejax leaves jax_enable_x64 as it is; float32 is not "
+            "supported (solver steps fail and gradients turn NaN at rattlejax's tolerances)",
+            UserWarning,
+            stacklevel=3,
+        )
+        return
+    if "jax" in _sys.modules:
+        _sys.modules["jax"].config.update("jax_enable_x64", True)
+        return
+    old = _os.environ.get("JAX_ENABLE_X64")
+    if old is not None and old.strip().lower() in ("0", "false", "no", "off"):
+        _warnings.warn(
+            f"JAX_ENABLE_X64={old} is overridden: rattlejax needs float64; set RATTLEJAX_DISABLE_X64=1 "
+            "to keep float32 (not supported)",
+            UserWarning,
+            stacklevel=3,
+        )
+    _os.environ["JAX_ENABLE_X64"] = "1"
+
+
+_enable_x64()
+
+# Public name -> private module that defines it ("module:attribute" where the public name
+# differs from the one in the module). Grouped by layer, as in the reference docs.
+_EXPORTS: dict[str, str] = {
+    # --- model: the body, the forces, one trajectory ---
+    "Rattleback": "_body",
+    "AbstractDissipation": "_dissipation",
+    "Dissipations": "_dissipation",
+    "QuadraticDrag": "_dissipation",
+    "SpinLoad": "_dissipation",
+    "ViscousTorque": "_dissipation",
+    "paper_drag": "_dissipation",
+    "ContactForce": "_dynamics",
+    "Model": "_dynamics",
+    "com_height": "_dynamics",
+    "contact_force": "_dynamics",
+    "contact_vector": "_dynamics",
+    "dissipated_power": "_dynamics",
+    "energy": "_dynamics",
+    "injected_power": "_dynamics",
+    "spin_rate": "_dynamics",
+    "vector_field": "_dynamics",
+    "AbstractExcitation": "_excitation",
+    "Sinusoid": "_excitation",
+    "MultiTone": "_waveforms",
+    "PeriodicWave": "_waveforms",
+    "RandomVibration": "_waveforms",
+    "RecordedAccel": "_waveforms",
+    "read_accel_csv": "_waveforms",
+    "PAPER_DELTA": "_presets",
+    "PRESETS": "_presets",
+    "get_preset": "_presets",
+    "UnstableUprightWarning": "_validate",
+    "check_body": "_validate",
+    "Solution": "_simulate",
+    "simulate": "_simulate",
+    "upright_state": "_simulate",
+    "G": "_constants",
+    "PAPER_TILT": "_constants",
+    "integrate": "_integrate",
+    "Adaptive": "_integrate",
+    "Fixed": "_integrate",
+    "Extrema": "_integrate",
+    "WindowMean": "_integrate",
+    "Outcome": "_integrate",
+    "LaneStatus": "_integrate",
+    "FIXED_METHODS": "_integrate",
+    "default_dtmax": "_integrate",
+    "AttitudeSolution": "_attitude",
+    "attitude_state": "_attitude",
+    "attitude_vector_field": "_attitude",
+    "bounding_radius": "_attitude",
+    "footprint_radius": "_attitude",
+    "ground_track_report": "_attitude",
+    "heading_angle": "_attitude",
+    "simulate_attitude": "_attitude",
+    # --- analysis: linearisation, spectra, parameter identification ---
+    "Modes": "_linear",
+    "characteristic_eigenvalues": "_linear",
+    "jacobian": "_linear",
+    "jacobian_analytic": "_linear",
+    "mode_frequencies": "_linear",
+    "modes": "_linear",
+    "predicted_resonance_hz": "_linear",
+    "rest_eigenvalues": "_linear",
+    "upright_spin_state": "_linear",
+    "Peaks": "_spectrum",
+    "Spectrum": "_spectrum",
+    "amplitude_spectrum": "_spectrum",
+    "find_peaks": "_spectrum",
+    "rate_spectra": "_spectrum",
+    "IDENTIFY_PARAMETERS": "_identify:PARAMETER_NAMES",
+    "INERTIA_MODELS": "_identify",
+    "Identification": "_identify",
+    "Observation": "_identify",
+    "body_from_parameters": "_identify",
+    "eigenvalue_observation": "_identify:eigenvalue",
+    "identify": "_identify",
+    "printed": "_identify",
+    "table_observation": "_identify:table",
+    # --- batch: frequency sweeps over many lanes ---
+    "STATUS_MEANINGS": "_integrate",
+    "run_lanes": "_runner",
+    "LaneFailure": "_runner",
+    "sweep": "_sweep",
+    # --- design: inverse design of a body for a target resonance ---
+    "DesignConstraints": "_design",
+    "DesignResult": "_design",
+    "PeakDesign": "_design",
+    "Verification": "_design",
+    "design_for_resonance": "_design",
+    "peak_estimate": "_design",
+    "refine_simulated_peak": "_design",
+    "resonance_width": "_design",
+    "verification_sweep": "_design",
+    "width_estimate": "_design",
+    # --- applications: energy harvesting, vibration-frequency sensing ---
+    "HarvestResult": "_harvest",
+    "OptimalLoad": "_harvest",
+    "coil_load": "_harvest",
+    "harvest": "_harvest",
+    "harvest_dataset": "_harvest",
+    "harvested_power": "_harvest",
+    "optimal_load": "_harvest",
+    "FrequencyEstimate": "_sensor",
+    "SensorArray": "_sensor",
+    "array_response": "_sensor",
+    "calibrate_bias": "_sensor",
+    "characterise_sensor": "_sensor",
+    "design_sensor_array": "_sensor",
+    "estimate_frequency": "_sensor",
+    "read_sensor_array": "_sensor",
+    "scaled_body": "_sensor",
+    "sensor_array_from_bodies": "_sensor",
+    "sensor_baseline_spins": "_sensor",
+    # --- I/O: files, tables, plots and animations ---
+    "body_from_dict": "_bodyio",
+    "body_to_dict": "_bodyio",
+    "load_body": "_bodyio",
+    "save_body": "_bodyio",
+    "solution_table": "_timeseries",
+    "write_solution_table": "_timeseries:write_table",
+    "plot_solution_table": "_timeseries:plot_run",
+    "animate": "_animate",
+    "film_strip": "_animate",
+    "frame_times": "_animate",
+}
+
+__all__ = list(_EXPORTS)
+
+
+def __getattr__(name: str):
+    try:
+        target = _EXPORTS[name]
+    except KeyError:
+        raise AttributeError(f"module 'rattlejax' has no attribute {name!r}") from None
+    module, _, attr = target.partition(":")
+    value = getattr(_importlib.import_module(f"{__name__}.{module}"), attr or name)
+    globals()[name] = value  # later look-ups skip this function
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))
+
+
+if _typing.TYPE_CHECKING:
+    # The same names, imported eagerly, for type checkers and documentation tools.
+    # --- model ---
+    from ._attitude import (
+        AttitudeSolution as AttitudeSolution,
+        attitude_state as attitude_state,
+        attitude_vector_field as attitude_vector_field,
+        bounding_radius as bounding_radius,
+        footprint_radius as footprint_radius,
+        ground_track_report as ground_track_report,
+        heading_angle as heading_angle,
+        simulate_attitude as simulate_attitude,
+    )
+    from ._body import Rattleback as Rattleback
+    from ._dissipation import (
+        AbstractDissipation as AbstractDissipation,
+        Dissipations as Dissipations,
+        QuadraticDrag as QuadraticDrag,
+        SpinLoad as SpinLoad,
+        ViscousTorque as ViscousTorque,
+        paper_drag as paper_drag,
+    )
+    from ._dynamics import (
+        ContactForce as ContactForce,
+        Model as Model,
+        com_height as com_height,
+        contact_force as contact_force,
+        contact_vector as contact_vector,
+        dissipated_power as dissipated_power,
+        energy as energy,
+        injected_power as injected_power,
+        spin_rate as spin_rate,
+        vector_field as vector_field,
+    )
+    from ._excitation import AbstractExcitation as AbstractExcitation, Sinusoid as Sinusoid
+    from ._presets import PAPER_DELTA as PAPER_DELTA, PRESETS as PRESETS, get_preset as get_preset
+    from ._simulate import Solution as Solution, simulate as simulate, upright_state as upright_state
+    from ._constants import G as G, PAPER_TILT as PAPER_TILT
+    from ._integrate import (
+        FIXED_METHODS as FIXED_METHODS,
+        Adaptive as Adaptive,
+        Extrema as Extrema,
+        Fixed as Fixed,
+        LaneStatus as LaneStatus,
+        Outcome as Outcome,
+        WindowMean as WindowMean,
+        default_dtmax as default_dtmax,
+        integrate as integrate,
+    )
+    from ._validate import UnstableUprightWarning as UnstableUprightWarning, check_body as check_body
+    from ._waveforms import (
+        MultiTone as MultiTone,
+        PeriodicWave as PeriodicWave,
+        RandomVibration as RandomVibration,
+        RecordedAccel as RecordedAccel,
+        read_accel_csv as read_accel_csv,
+    )
+
+    # --- analysis ---
+    from ._identify import (
+        INERTIA_MODELS as INERTIA_MODELS,
+        PARAMETER_NAMES as IDENTIFY_PARAMETERS,
+        Identification as Identification,
+        Observation as Observation,
+        body_from_parameters as body_from_parameters,
+        eigenvalue as eigenvalue_observation,
+        identify as identify,
+        printed as printed,
+        table as table_observation,
+    )
+    from ._linear import (
+        Modes as Modes,
+        characteristic_eigenvalues as characteristic_eigenvalues,
+        jacobian as jacobian,
+        jacobian_analytic as jacobian_analytic,
+        mode_frequencies as mode_frequencies,
+        modes as modes,
+        predicted_resonance_hz as predicted_resonance_hz,
+        rest_eigenvalues as rest_eigenvalues,
+        upright_spin_state as upright_spin_state,
+    )
+    from ._spectrum import (
+        Peaks as Peaks,
+        Spectrum as Spectrum,
+        amplitude_spectrum as amplitude_spectrum,
+        find_peaks as find_peaks,
+        rate_spectra as rate_spectra,
+    )
+
+    # --- batch ---
+    from ._integrate import STATUS_MEANINGS as STATUS_MEANINGS
+    from ._runner import LaneFailure as LaneFailure, run_lanes as run_lanes
+    from ._sweep import sweep as sweep
+
+    # --- design ---
+    from ._design import (
+        DesignConstraints as DesignConstraints,
+        DesignResult as DesignResult,
+        PeakDesign as PeakDesign,
+        Verification as Verification,
+        design_for_resonance as design_for_resonance,
+        peak_estimate as peak_estimate,
+        refine_simulated_peak as refine_simulated_peak,
+        resonance_width as resonance_width,
+        verification_sweep as verification_sweep,
+        width_estimate as width_estimate,
+    )
+
+    # --- applications ---
+    from ._harvest import (
+        HarvestResult as HarvestResult,
+        OptimalLoad as OptimalLoad,
+        coil_load as coil_load,
+        harvest as harvest,
+        harvest_dataset as harvest_dataset,
+        harvested_power as harvested_power,
+        optimal_load as optimal_load,
+    )
+    from ._sensor import (
+        FrequencyEstimate as FrequencyEstimate,
+        SensorArray as SensorArray,
+        array_response as array_response,
+        calibrate_bias as calibrate_bias,
+        characterise_sensor as characterise_sensor,
+        design_sensor_array as design_sensor_array,
+        estimate_frequency as estimate_frequency,
+        read_sensor_array as read_sensor_array,
+        scaled_body as scaled_body,
+        sensor_array_from_bodies as sensor_array_from_bodies,
+        sensor_baseline_spins as sensor_baseline_spins,
+    )
+
+    # --- I/O ---
+    from ._animate import animate as animate, film_strip as film_strip, frame_times as frame_times
+    from ._bodyio import (
+        body_from_dict as body_from_dict,
+        body_to_dict as body_to_dict,
+        load_body as load_body,
+        save_body as save_body,
+    )
+    from ._timeseries import (
+        plot_run as plot_solution_table,
+        solution_table as solution_table,
+        write_table as write_solution_table,
+    )
