@@ -1,3 +1,5 @@
-from ._cli import main
+"""`python -m rattlejax ...`: the same command line as `rattlejax ...`."""
+
+from .cli import main
 
 raise SystemExit(main())

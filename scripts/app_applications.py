@@ -1,4 +1,4 @@
-"""Applications of the rattleback (issue 6): harvested power, a sensor bank, random vibration.
+"""Applications of the rattleback: harvested power, a sensor bank, random vibration.
 
 Writes docs/figures/app_*.png and prints the numbers quoted in docs/applications.md.
 Run: `.venv/bin/python scripts/app_applications.py` (a few minutes on 2 CPU cores);
@@ -16,7 +16,24 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 import rattlejax as rj
-from rattlejax._cli_harvest import plot_map
+
+
+def plot_map(ds, path, var="power"):
+    """Heat map of `var` (W, shown in uW) over the two swept dims of a `harvest_dataset`."""
+    da = ds[var].squeeze(drop=True) * 1e6
+    fig, ax = plt.subplots(figsize=(6, 4))
+    y, x = da.dims[1], da.dims[0]
+    m = ax.pcolormesh(ds[x], ds[y], da.transpose(y, x), shading="nearest")
+    if y == "load":
+        ax.set_yscale("log")
+    ax.set_xlabel(f"{x} ({ds[x].attrs.get('units', '')})")
+    ax.set_ylabel(f"{y} ({ds[y].attrs.get('units', '')})")
+    fig.colorbar(m, ax=ax, label="mean power (uW)")
+    ax.set_title(f"harvested power, window [{ds.attrs['t1_s'] - ds.attrs['t_avg_s']:g}, {ds.attrs['t1_s']:g}] s")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
 
 ap = argparse.ArgumentParser()
 ap.add_argument("--quick", action="store_true")
@@ -54,8 +71,8 @@ if "harvest" in SECTIONS:
                              t1=t1, t_avg=tavg)
     plot_map(ds2, f"{args.out}/app_power_freq_amp.png")
     res["map_max_uW"] = float(ds.power.max()) * 1e6
-    res["map_failed"] = int((~ds.ok).sum() + (~ds2.ok).sum())
-    res["amp_map_uW_at_20Hz"] = {f"{a:g}": float(ds2.power.sel(freq_hz=20.0, method="nearest").sel(accel_amplitude=a).item()) * 1e6
+    res["map_failed"] = int(ds.failed.sum() + ds2.failed.sum())
+    res["amp_map_uW_at_20Hz"] = {f"{a:g}": float(ds2.power.sel(freq=20.0, method="nearest").sel(accel_amplitude=a).item()) * 1e6
                                 for a in ds2.accel_amplitude.values}
     print(f"[{time.time() - T0:.0f}s] maps done; max {res['map_max_uW']:.3g} uW")
 

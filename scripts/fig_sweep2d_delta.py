@@ -1,7 +1,7 @@
 """2-D sweep: spin at t = 10 s over base frequency x delta for paper-I geometry (thousands of
 lanes), heat map, resumable NetCDF. Rerunning after an interruption resumes.
 
-Usage: python scripts/fig_sweep2d_delta.py [--out out/figures] [--nfreq 96] [--ndelta 32] [--quick]
+Usage: python scripts/fig_sweep2d_delta.py [--out out/figures] [--n-freq 96] [--n-delta 32] [--quick]
 """
 
 import argparse
@@ -10,8 +10,15 @@ import os
 import numpy as np
 
 import rattlejax as rj
-from rattlejax._cli_plot import plot_dataset
-from rattlejax._cli_sweep import param_batch
+
+
+def delta_batch(body, deltas):
+    """A batch of solid ellipsoids equal to `body` except for delta (rad)."""
+    n = len(deltas)
+    return rj.Rattleback.solid_ellipsoid(
+        np.full(n, float(body.mass)), np.tile(np.asarray(body.semi_axes), (n, 1)), np.asarray(deltas),
+        np.full(n, float(body.com_offset)),
+    )
 
 
 def spin_size(ds):
@@ -21,20 +28,19 @@ def spin_size(ds):
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default="out/figures")
-    ap.add_argument("--nfreq", type=int, default=96)
-    ap.add_argument("--ndelta", type=int, default=32)
+    ap.add_argument("--n-freq", "--nfreq", dest="nfreq", type=int, default=96)
+    ap.add_argument("--n-delta", "--ndelta", dest="ndelta", type=int, default=32)
     ap.add_argument("--quick", action="store_true")
     a = ap.parse_args()
     os.makedirs(a.out, exist_ok=True)
     nf, nd = (24, 8) if a.quick else (a.nfreq, a.ndelta)
     deltas = np.linspace(0.02, 0.6, nd)
-    bodies = param_batch(rj.PRESETS["paper-I"], "delta", deltas)
+    bodies = delta_batch(rj.PRESETS["paper-I"], deltas)
     freqs = np.linspace(2.0, 38.0, nf)
     ds = rj.sweep(bodies, freqs, method="fixed-dopri8", steps_per_period=8, chunk_size=512,
                   body_dim="delta_index", output=os.path.join(a.out, "sweep2d_delta.nc"))
     png = os.path.join(a.out, "sweep2d_delta.png")
-    plot_dataset(ds, png)
-    # overlay the linear prediction 2 f_coupled(delta) and the invalid (lift-off) lanes
+    # heat map with the linear prediction 2 f_coupled(delta) and the invalid (lift-off) lanes
     import jax
     import matplotlib
 

@@ -1,26 +1,149 @@
-"""The command line: `simulate` and `demo` (what `make run` runs), end to end on tiny runs."""
+"""The command line (rattlejax/cli/): one grammar, one-line errors, no jax for --help, tiny end-to-end runs."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
 
 import numpy as np
 import pytest
 import xarray as xr
 
-from rattlejax._cli import main
+import rattlejax as rj
+from rattlejax.cli import build_parser, main
+from rattlejax.cli import _common
+
+COMMANDS = ("simulate", "demo", "modes", "identify", "sweep", "plot", "design", "harvest", "sensor", "animate")
+# --drag cgs here and --drag si for the all-failed sweep: the same compiled lanes
+TINY_SWEEP = ["sweep", "--t1", "0.2", "--n-freq", "2", "--fmin", "10", "--fmax", "20", "--quiet", "--drag", "cgs"]
 
 
-def test_simulate_writes_series_and_records_amplitude(tmp_path, capsys):
-    stem = tmp_path / "run"
+def _one_line_error(capsys, match=""):
+    err = capsys.readouterr().err
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert len(lines) == 1 and lines[0].startswith("rattlejax: error: "), err
+    assert match in lines[0], err
+    return lines[0]
+
+
+def _subcommands():
+    p = build_parser()
+    sub = next(a for a in p._actions if a.dest == "command")
+    return sub.choices
+
+
+# ---------------------------------------------------------------- start-up without jax
+
+
+def test_help_and_argument_errors_import_no_jax():
+    code = (
+        "import sys\n"
+        "from rattlejax.cli import main\n"
+        f"codes = [main([c, '--help']) for c in {COMMANDS!r}] + [main(['--help'])]\n"
+        "codes += [main(['sweep', '--n-freq', '0']), main(['sweep', '--bogus']), main(['simulate', '--preset', 'x']),\n"
+        "          main(['animate', '--out', 'x.avi']), main(['plot', 'x.png', '--out', 'x.txt'])]\n"
+        "print(codes, sorted(m for m in sys.modules if m.split('.')[0] in ('jax', 'jaxlib', 'diffrax', 'equinox')))\n"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip().endswith("[0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 2, 2, 2, 2, 2] []"), r.stdout[-300:]
+
+
+def test_console_entry_point_runs():
+    r = subprocess.run([sys.executable, "-m", "rattlejax", "--version"], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0 and r.stdout.startswith("rattlejax ")
+
+
+def test_preset_names_listed_without_jax_are_the_presets():
+    assert _common.PRESET_NAMES == tuple(rj.PRESETS)
+
+
+# ---------------------------------------------------------------- one grammar
+
+
+def test_one_grammar_across_subcommands(capsys):
+    subs = _subcommands()
+    assert tuple(subs) == COMMANDS
+    for name, p in subs.items():
+        opts = {s: a for a in p._actions for s in a.option_strings}
+        visible = {s for s, a in opts.items() if a.help != "==SUPPRESS=="}
+        assert "--out" in visible, name
+        assert not {"-o", "--output", "--nfreq", "--nparam", "--save-bank", "--duration"} & visible, name
+        if "--json" in opts:
+            assert opts["--json"].nargs == 0, name  # a flag: JSON on stdout
+        if "--accel" in opts:
+            assert float(opts["--accel"].default) == 3.0, name
+        if "--freq" in opts:
+            assert float(opts["--freq"].default) == 19.0, name
+        if "--drag" in opts:
+            assert opts["--drag"].default == "none", name
+            for choice in ("none", "cgs", "mixed", "si"):
+                assert p.parse_args(["--drag", choice]).drag == choice, name
+        if "--fmin" in opts:
+            assert "--n-freq" in visible, name
+    # the old spellings still parse, say which one replaces them, and mean the same
+    parser = build_parser()
+    assert parser.parse_args(["sweep", "--nfreq", "5"]).n_freq == 5
+    assert parser.parse_args(["sweep", "--nparam", "3"]).n_param == 3
+    a = parser.parse_args(["animate", "-o", "v.gif", "--duration", "2", "--drag", "paper"])
+    assert (a.out, a.t1, a.drag) == ("v.gif", 2.0, "cgs")
+    err = capsys.readouterr().err
+    assert "use --n-freq" in err and "use --out" in err and "use --t1" in err and "use --drag cgs" in err
+
+
+def test_default_out_names_follow_the_arguments(tmp_path):
+    parser = build_parser()
+
+    def name(*argv):
+        return _common.default_out("sweep", parser.parse_args(["sweep", *argv]), ".nc")
+
+    assert name("--n-freq", "2") == name("--n-freq", "2", "--quiet", "--no-resume")  # display options do not count
+    assert len({name(), name("--n-freq", "2"), name("--accel", "2"), name("--drag", "cgs")}) == 4
+    assert name().startswith(os.path.join("out", "sweep-")) and name().endswith(".nc")
+    # a body file enters by its content, not its name
+    f = tmp_path / "b.json"
+    rj.save_body(rj.PRESETS["paper-I"], f)
+    first = name("--body", str(f))
+    rj.save_body(rj.PRESETS["paper-II"], f)
+    assert name("--body", str(f)) != first
+
+
+# ---------------------------------------------------------------- simulate and demo
+
+
+def test_simulate_writes_the_format_of_its_extension(tmp_path, capsys):
     f = 19.0
-    rc = main(["simulate", "--displacement", str(2.0 / (2 * np.pi * f) ** 2), "--freq", str(f), "--t1", "0.3",
-               "--n-save", "31", "--out", str(stem)])
-    assert rc == 0
+    body_file = rj.save_body(rj.PRESETS["paper-I"], tmp_path / "my-body.json")
+    nc, csv, png = tmp_path / "run.nc", tmp_path / "run.csv", tmp_path / "run.png"
+    common = ["simulate", "--displacement", str(2.0 / (2 * np.pi * f) ** 2), "--freq", str(f), "--t1", "0.3",
+              "--n-save", "31", "--body", str(body_file)]
+    assert main([*common, "--out", str(nc), "--plot", str(png)]) == 0
     out = capsys.readouterr().out
     assert "spin at t1" in out and "lift-off: no" in out
-    ds = xr.open_dataset(stem.with_suffix(".nc"), engine="h5netcdf")
-    assert ds.attrs["accel_amplitude_m_s2"] == pytest.approx(2.0)
-    assert ds.sizes["t"] == 31 and ds["spin"].attrs["units"] == "rad/s"
-    csv = np.loadtxt(stem.with_suffix(".csv"), delimiter=",", skiprows=1)
-    np.testing.assert_allclose(csv[:, 0], ds["t"].values)
-    assert stem.with_suffix(".png").stat().st_size > 1000
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["my-body.json", "run.nc", "run.png"]
+    with xr.open_dataset(nc, engine="h5netcdf") as ds:
+        assert ds.attrs["accel_amplitude_m_s2"] == pytest.approx(2.0)
+        assert ds.attrs["body"] == "my-body.json"  # labelled by the body actually used
+        assert ds.sizes["t"] == 31 and ds["spin"].attrs["units"] == "rad/s"
+        t = ds["t"].values
+    assert png.stat().st_size > 1000
+    assert main([*common, "--out", str(csv)]) == 0
+    np.testing.assert_allclose(np.loadtxt(csv, delimiter=",", skiprows=1)[:, 0], t)
+    assert not (tmp_path / "run.png").with_name("run.csv.png").exists()
+
+
+def test_simulate_defaults_to_the_papers_platform(monkeypatch):
+    seen = {}
+
+    def fake(model, y0, t1, **kw):
+        seen["base"] = model.base
+        raise KeyboardInterrupt  # stop before integrating
+
+    monkeypatch.setattr(rj, "simulate", fake)
+    assert main(["simulate"]) == 130
+    assert float(seen["base"].accel_amplitude) == 3.0 and float(seen["base"].freq_hz) == 19.0
 
 
 @pytest.mark.parametrize(
@@ -30,11 +153,14 @@ def test_simulate_writes_series_and_records_amplitude(tmp_path, capsys):
         (["simulate", "--tilt", "0.1"], "--tilt"),
         (["simulate", "--preset", "nope"], "valid presets"),
         (["simulate", "--semi-axes", "0.04,-0.01,0.009"], "semi_axes"),
+        (["simulate", "--out", "run.txt"], "--out must end in .nc or .csv"),
+        (["simulate", "--drag", "paper-ish"], "--drag"),
+        (["simulate", "--n-save", "x"], "--n-save"),
     ],
 )
 def test_simulate_bad_input(argv, match, capsys):
     assert main(argv) == 2
-    assert match in capsys.readouterr().err
+    _one_line_error(capsys, match)
 
 
 def test_demo_smoke(tmp_path, capsys):
@@ -46,3 +172,187 @@ def test_demo_smoke(tmp_path, capsys):
         assert (tmp_path / name).stat().st_size > 0
     spin = np.loadtxt(tmp_path / "resonance.csv", delimiter=",", skiprows=1)[:, 1]
     assert spin[-1] > spin[0]  # 19 Hz spins up faster than 10 Hz, already within 1 s
+
+
+# ---------------------------------------------------------------- sweep and plot
+
+
+def test_sweep_default_name_label_resume_refusal_and_plot(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    rj.save_body(rj.PRESETS["paper-I"], "mine.json")
+    argv = [*TINY_SWEEP, "--body", "mine.json"]
+    assert main(argv) == 0
+    out = capsys.readouterr().out
+    files = list((tmp_path / "out").glob("sweep-*.nc"))
+    assert len(files) == 1 and str(files[0].relative_to(tmp_path)) in out
+    assert os.fspath(files[0].relative_to(tmp_path)) == _common.default_out("sweep", build_parser().parse_args(argv), ".nc")
+    with xr.open_dataset(files[0]) as ds:
+        assert ds.attrs["body_label"] == "mine.json"
+        assert ds.sizes["freq"] == 2 and not ds["failed"].any()
+    # the same file asked to hold another sweep: the refusal names the flag
+    assert main([*TINY_SWEEP, "--accel", "2", "--out", str(files[0])]) == 2
+    err = _one_line_error(capsys, "--no-resume")
+    assert "resume=False" not in err
+    # plot: a title from the body used, the predicted resonance drawn
+    png = tmp_path / "p.png"
+    assert main(["plot", str(files[0]), "--out", str(png)]) == 0
+    assert "2 successful" in capsys.readouterr().out and png.stat().st_size > 1000
+
+
+class _no_runtime_warning:
+    """No numpy 'All-NaN slice' (or other RuntimeWarning) escapes."""
+
+    def __enter__(self):
+        import warnings
+
+        self._cm = warnings.catch_warnings()
+        self._cm.__enter__()
+        warnings.simplefilter("error", RuntimeWarning)
+
+    def __exit__(self, *exc):
+        return self._cm.__exit__(*exc)
+
+
+def test_all_failed_sweep_is_reported_and_plotted(tmp_path, capsys):
+    nc = tmp_path / "si.nc"
+    argv = [*TINY_SWEEP, "--fmin", "1", "--fmax", "5", "--drag", "si", "--out", str(nc)]
+    with _no_runtime_warning():
+        assert main(argv) == 0
+        out = capsys.readouterr().out
+        assert "all 2 lanes failed" in out and "2 failed (" in out
+        assert main(["plot", str(nc)]) == 0
+    assert "2 failed" in capsys.readouterr().out
+    assert (tmp_path / "si.png").stat().st_size > 1000
+
+
+def _write_simulate_nc(path):
+    xr.Dataset({"spin": ("t", np.zeros(3))}, coords={"t": np.arange(3.0)}).to_netcdf(path, engine="h5netcdf")
+
+
+@pytest.mark.parametrize(
+    "make, match",
+    [
+        (lambda p: p.with_suffix(".nc").write_bytes(b"\x89HDF\r\n\x1a\n" + b"\0" * 40), "cannot read"),
+        (lambda p: p.with_suffix(".nc").write_text("hello"), "cannot read"),
+        (lambda p: _write_simulate_nc(p.with_suffix(".nc")), "not a sweep file"),
+        (lambda p: p.with_suffix(".csv").write_text("a,b\n1,2\n"), "not a sweep file"),
+        (lambda p: p.with_suffix(".csv").write_bytes(b"\xff\xfe\x00\x81" * 20), "not a CSV table"),
+        (lambda p: None, "no such sweep file"),
+    ],
+)
+def test_plot_of_a_file_that_is_not_a_sweep(tmp_path, capsys, make, match):
+    base = tmp_path / "f"
+    make(base)
+    path = next(iter(tmp_path.iterdir()), base.with_suffix(".nc"))
+    assert main(["plot", str(path)]) == 2
+    _one_line_error(capsys, match)
+
+
+def test_truncated_sweep_file_is_named_with_a_remedy(tmp_path, capsys):
+    nc = tmp_path / "s.nc"
+    ds = xr.Dataset({"spin": ("freq", np.ones(400))}, coords={"freq": np.linspace(1, 2, 400)})
+    ds.to_netcdf(nc, engine="h5netcdf")
+    nc.write_bytes(nc.read_bytes()[:2000])
+    assert main(["plot", str(nc)]) == 2
+    line = _one_line_error(capsys, "s.nc")
+    assert "delete it" in line
+
+
+# ---------------------------------------------------------------- errors, debug, interrupt
+
+
+@pytest.fixture
+def bad_files(tmp_path):
+    (tmp_path / "list.json").write_text("[1, 2, 3]")
+    (tmp_path / "keys.json").write_text('{"mass": 0.001}')
+    (tmp_path / "binary.json").write_bytes(b"\x00\xff\xfe\x81")
+    (tmp_path / "text.json").write_text("mass = 1")
+    (tmp_path / "a_file").write_text("x")
+    (tmp_path / "binary.csv").write_bytes(b"\x00\xff\xfe\x81" * 10)
+    return tmp_path
+
+
+@pytest.mark.parametrize(
+    "argv, match",
+    [
+        (["modes", "--body", "{d}/missing.json"], "does not exist"),
+        (["modes", "--body", "{d}/list.json"], "JSON list"),
+        (["modes", "--body", "{d}/keys.json"], "lacks the keys"),
+        (["modes", "--body", "{d}/binary.json"], "not a JSON text file"),
+        (["modes", "--body", "{d}/text.json"], "not valid JSON"),
+        (["modes", "--body", "{d}"], "is a folder"),
+        (["simulate", "--t1", "0.1", "--out", "{d}/a_file/run.nc"], "is a file, not a folder"),
+        (["sweep", "--n-freq", "2", "--out", "{d}/a_file/s.nc"], "is a file, not a folder"),
+        (["sensor", "-K", "2", "--waveform", "csv", "--csv", "{d}/binary.csv"], "binary.csv"),
+        (["sensor", "-K", "2", "--bank", "{d}/keys.json"], "must hold a non-empty list"),
+        (["sensor", "--bank", "{d}/missing.json"], "does not exist"),
+        (["design", "--target-hz", "20", "--body", "{d}/list.json"], "JSON list"),
+        (["identify", "--paper", "III"], "--paper must be I or II"),
+    ],
+)
+def test_user_mistakes_end_in_one_line(bad_files, capsys, argv, match):
+    argv = [a.format(d=bad_files) for a in argv]
+    assert main(argv) == 2
+    line = _one_line_error(capsys, match)
+    assert "Traceback" not in line
+
+
+def test_debug_shows_the_traceback(tmp_path, capsys):
+    assert main(["--debug", "modes", "--body", str(tmp_path / "missing.json")]) == 2
+    err = capsys.readouterr().err
+    assert "Traceback" in err and err.rstrip().splitlines()[-1].startswith("rattlejax: error: ")
+    assert main(["modes", "--body", str(tmp_path / "missing.json"), "--debug"]) == 2  # after the subcommand too
+    assert "Traceback" in capsys.readouterr().err
+
+
+def test_interrupt_names_the_kept_chunks(tmp_path, monkeypatch, capsys):
+    out = tmp_path / "s.nc"
+
+    def interrupted(*a, output=None, **kw):
+        os.makedirs(os.fspath(output) + ".parts")
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(rj, "sweep", interrupted)
+    assert main([*TINY_SWEEP, "--out", str(out)]) == 130
+    err = capsys.readouterr().err.strip()
+    assert err == f"rattlejax: interrupted; finished chunks are kept in {out}.parts, rerun the same command to resume"
+    monkeypatch.setattr(rj, "modes", lambda *a, **k: (_ for _ in ()).throw(KeyboardInterrupt))
+    assert main(["modes"]) == 130
+    assert capsys.readouterr().err.strip() == "rattlejax: interrupted"
+
+
+@pytest.mark.slow
+def test_ctrl_c_of_a_running_sweep(tmp_path):
+    """A real SIGINT while `rattlejax sweep` runs: one line, exit 130, the chunk folder kept."""
+    out = tmp_path / "s.nc"
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    proc = subprocess.Popen([sys.executable, "-m", "rattlejax", "sweep", "--t1", "5", "--n-freq", "64",
+                             "--chunk-size", "8", "--quiet", "--out", str(out)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    deadline = time.time() + 120
+    while not (tmp_path / "s.nc.parts").exists() and proc.poll() is None and time.time() < deadline:
+        time.sleep(0.1)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert err.strip().splitlines()[-1] == (
+        f"rattlejax: interrupted; finished chunks are kept in {out}.parts, rerun the same command to resume"
+    )
+    assert "Traceback" not in err
+
+
+# ---------------------------------------------------------------- modes, --json
+
+
+def test_modes_json_and_unstable_rest(capsys):
+    assert main(["modes", "--json"]) == 0
+    d = json.loads(capsys.readouterr().out, parse_constant=lambda c: pytest.fail(f"{c} in JSON"))
+    assert d["unstable"] is False and d["predicted_resonance_hz"] == pytest.approx(
+        float(rj.predicted_resonance_hz(rj.PRESETS["paper-I"])))
+    assert main(["modes", "--com-offset", "-0.009"]) == 0
+    out = capsys.readouterr().out
+    assert "UNSTABLE" in out and "+13.96" in out and "nan Hz" not in out
+    assert main(["modes", "--com-offset", "-0.009", "--json"]) == 0
+    d = json.loads(capsys.readouterr().out, parse_constant=lambda c: pytest.fail(f"{c} in JSON"))
+    assert d["unstable"] is True and d["divergence_rate_per_s"] == pytest.approx(13.96, abs=0.01)
+    assert d["uncoupled"]["freq_hz"] is None

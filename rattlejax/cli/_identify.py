@@ -6,7 +6,9 @@ import json
 import math
 import re
 
-from ._cli_common import add_body_options, body_from_args, body_to_dict
+import rattlejax as rj
+
+from . import _common as c
 
 # The paper's numbers (section 4.3) and the starting points of docs/presets.md.
 _PAPER = {
@@ -66,9 +68,9 @@ def register(subparsers) -> None:
     p.add_argument("--predict", metavar="ID,...", help="observations to report as predictions instead of fitting "
                    "them, by the ids the output lists (e.g. n0.5-c-im,n0.5-u-re)")
     p.add_argument("--g", type=float, default=9.81, help="gravity in m/s^2 (default 9.81)")
-    p.add_argument("--out", metavar="JSON", help="write the identified body (readable by --body) and the fit to this file")
-    p.add_argument("--json", action="store_true", help="print JSON instead of text")
-    add_body_options(p)
+    c.add_out_option(p, "write the identified body (readable by --body) and the fit to this file (.json)", None)
+    c.add_json_option(p)
+    c.add_body_options(p)
     p.set_defaults(func=run)
 
 
@@ -103,8 +105,8 @@ def _finite(text: str, opt: str) -> float:
 
 def _observations(args, preset):
     """(id, Observation) pairs from the options (or the --paper defaults)."""
-    from ._identify import PARAMETER_NAMES, eigenvalue, table
-
+    PARAMETER_NAMES = rj.IDENTIFY_PARAMETERS
+    eigenvalue, table = rj.eigenvalue_observation, rj.table_observation
     if args.order not in ("coupled", "fast"):
         raise ValueError(f"--order must be 'coupled' or 'fast', got {args.order!r}")
     first, second = ("coupled", "uncoupled") if args.order == "coupled" else ("fast", "slow")
@@ -150,13 +152,12 @@ def _observations(args, preset):
 
 
 def _start(args, preset, inertia):
-    from ._identify import PARAMETER_NAMES
-
+    PARAMETER_NAMES = rj.IDENTIFY_PARAMETERS
     if preset is not None and not (args.body or args.mass is not None or args.semi_axes or args.delta is not None
                                    or args.com_offset is not None):
         start = dict(preset["start"])
     else:
-        body = body_from_args(args)
+        body = c.body_from_args(args)
         a = [float(x) for x in body.semi_axes]
         start = {"mass": float(body.mass), "a1": a[0], "a2": a[1], "a3": a[2], "delta": float(body.delta),
                  "com_offset": float(body.com_offset)}
@@ -171,7 +172,7 @@ def _start(args, preset, inertia):
 
 
 def run(args) -> int:
-    from ._identify import INERTIA_MODELS, PARAMETER_NAMES, identify
+    INERTIA_MODELS, PARAMETER_NAMES = rj.INERTIA_MODELS, rj.IDENTIFY_PARAMETERS
 
     preset = None
     if args.paper is not None:
@@ -201,7 +202,9 @@ def run(args) -> int:
     if not fit:
         raise ValueError("--predict leaves no observation to fit")
     start = _start(args, preset, inertia)
-    res = identify([o for _, o in fit], free, start, predict=[o for _, o in pred], inertia=inertia, g=args.g)
+    if args.out:
+        c.out_path("identify", args, (".json",))
+    res = rj.identify([o for _, o in fit], free, start, predict=[o for _, o in pred], inertia=inertia, g=args.g)
 
     def row(i, o, v, r):
         return {"id": i, "what": o.describe(), "printed": o.value, "half_width": o.half_width, "model": v,
@@ -224,14 +227,17 @@ def run(args) -> int:
         "n_predicted": len(res.predicted),
         "fitted": [row(i, *t) for (i, _), t in zip(fit, res.fitted)],
         "predicted": [row(i, *t) for (i, _), t in zip(pred, res.predicted)],
-        "body": body_to_dict(res.body),
+        "body": rj.body_to_dict(res.body),
         "units": "SI: kg, m, rad, kg m^2; eigenvalues 1/s; r in half-units of the last printed digit",
     }
     if args.out:
+        c.make_parent(args.out)
         with open(args.out, "w") as f:
             json.dump(out, f, indent=2)
     if args.json:
         print(json.dumps(out, indent=2))
+        if args.out:
+            c.say(args, f"wrote {args.out} (use it with --body {args.out})")
         return 0
     if preset is not None:
         print(preset["what"])

@@ -3,14 +3,14 @@
 from __future__ import annotations
 
 import json
-import os
+import math
 
-import numpy as np
+import rattlejax as rj
+
+from . import _common as c
 
 
 def register(sub) -> None:
-    from ._cli_common import add_body_options
-
     p = sub.add_parser(
         "design",
         help="inverse design: a buildable rattleback whose spin resonance is at --target-hz",
@@ -37,41 +37,40 @@ def register(sub) -> None:
                    help="stability margin: radii of curvature >= (1+margin) x centre-of-mass height (default 0.02)")
     p.add_argument("--density", type=float, help="solid of this density in kg/m^3 (mass follows the geometry)")
     p.add_argument("--starts", type=int, default=16, help="number of initial guesses, vmapped (default 16)")
-    p.add_argument("--accel", type=float, default=3.0, help="base acceleration amplitude in m/s^2 (default 3)")
+    c.add_accel_option(p)
     p.add_argument("--verify-t1", type=float, help="horizon of the verification sweep in s (default 120 periods)")
     p.add_argument("--no-verify", action="store_true", help="skip the verification sweep")
-    p.add_argument("--out", default="design.json", help="output JSON (readable by --body; default design.json)")
-    add_body_options(p)
+    c.add_out_option(p, "output JSON (.json; readable by --body)", "out/design-<hash of the arguments>.json")
+    c.add_body_options(p)
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
-    from ._cli_common import body_from_args, body_to_dict
-    from ._design import DesignConstraints, design_for_resonance, verification_sweep
-    from ._linear import predicted_resonance_hz
+    import numpy as np
 
-    if not (args.target_hz > 0 and np.isfinite(args.target_hz)):
-        raise ValueError(f"--target-hz must be a positive frequency in Hz, got {args.target_hz!r}")
-    if not (0 < args.accel < 9.81):
-        raise ValueError(f"--accel must be in (0, 9.81) m/s^2, got {args.accel!r}")
-    if not (0 < args.width_level < 1):
-        raise ValueError(f"--width-level must be in (0, 1), got {args.width_level!r}")
+    c.check_body_args(args)
+    c.positive(args.target_hz, "--target-hz", "Hz")
+    c.require(math.isfinite(args.accel) and 0 < args.accel < 9.81,
+              f"--accel must be in (0, 9.81) m/s^2, got {args.accel!r}")
+    c.require(0 < args.width_level < 1, f"--width-level must be in (0, 1), got {args.width_level!r}")
+    c.require(args.starts >= 1, f"--starts must be >= 1, got {args.starts}")
+    out_file = c.out_path("design", args, (".json",))
     if args.objective != "peak" and args.stage != "nonlinear":
         print(f"--objective {args.objective} acts on the simulated peak: running --stage nonlinear")
         args.stage = "nonlinear"
-    init = body_from_args(args)
-    cons = DesignConstraints(
+    init = c.body_from_args(args)
+    cons = rj.DesignConstraints(
         a1=(args.amin, args.amax), a2=(args.amin, args.amax), a3=(args.amin, args.amax),
         stability_margin=args.margin, density=args.density,
     )
-    res = design_for_resonance(
+    res = rj.design_for_resonance(
         args.target_hz, init, free=args.free, constraints=cons, n_starts=args.starts, stage=args.stage,
         nonlinear_options=_nonlinear_options(args),
     )
     designs = [("linear", res.body, res.predicted_hz)]
     if res.nonlinear is not None:
         designs.append(("nonlinear", res.nonlinear.body, res.nonlinear.predicted_hz))
-    out = {"target_hz": args.target_hz, "free": list(res.free), "stage": args.stage, "objective": args.objective,
+    out = {"format": "rattlejax.design", "target_hz": args.target_hz, "free": list(res.free), "stage": args.stage, "objective": args.objective,
            "accel_amplitude": args.accel, "linear": {}, "units": {"frequency": "Hz", "spin": "rad/s"}}
     print(f"target {args.target_hz:.6g} Hz, free: {', '.join(res.free)}, {res.report['n_converged']}"
           f"/{res.report['n_starts']} starts converged")
@@ -81,13 +80,15 @@ def run(args) -> int:
         a = np.asarray(body.semi_axes)
         print(f"[{name}] a = ({a[0]*1e3:.4f}, {a[1]*1e3:.4f}, {a[2]*1e3:.4f}) mm, delta = {float(body.delta):.5f} rad, "
               f"h = {float(body.com_offset)*1e3:.4f} mm, M = {float(body.mass)*1e3:.4g} g")
-        print(f"[{name}] predicted resonance 2 f_coupled = {float(predicted_resonance_hz(body)):.6g} Hz")
-        entry = {"body": body_to_dict(body), "predicted_hz": float(pred)}
+        print(f"[{name}] predicted resonance 2 f_coupled = {float(rj.predicted_resonance_hz(body)):.6g} Hz")
+        entry = {"body": rj.body_to_dict(body), "predicted_hz": float(pred)}
         if not args.no_verify:
-            v = verification_sweep(body, grid, accel_amplitude=args.accel, t1=args.verify_t1,
-                                   width_level=args.width_level)
+            v = rj.verification_sweep(body, grid, accel_amplitude=args.accel, t1=args.verify_t1,
+                                      width_level=args.width_level)
+            spin = np.asarray(v.spin, dtype=float)
+            top = f"{np.max(spin[np.isfinite(spin)]):.4g}" if np.isfinite(spin).any() else "nan (every lane failed)"
             print(f"[{name}] simulated spin peak (verification sweep, {v.method}, t1 = {v.t1:.3g} s, "
-                  f"step {v.grid_step_hz:.3g} Hz): {v.peak_hz:.6g} Hz, spin {np.nanmax(v.spin):.4g} rad/s, "
+                  f"step {v.grid_step_hz:.3g} Hz): {v.peak_hz:.6g} Hz, spin {top} rad/s, "
                   f"width at {args.width_level:g} x peak {v.width_hz:.4g} Hz"
                   + (" (at the edge of the grid: the peak may lie outside it)"
                      if v.peak_hz in (v.freqs_hz[0], v.freqs_hz[-1]) else "")
@@ -104,13 +105,12 @@ def run(args) -> int:
         out["nonlinear"]["report"] = _jsonable(res.nonlinear.report)
     # The designed body at top level, so that `--body design.json` reads it.
     final = designs[-1][1]
-    out["body"] = body_to_dict(final)
-    d = os.path.dirname(args.out)
-    if d:
-        os.makedirs(d, exist_ok=True)
-    with open(args.out, "w") as f:
+    out["body"] = rj.body_to_dict(final)
+    out["start_body"] = c.body_label(args)
+    c.make_parent(out_file)
+    with open(out_file, "w") as f:
         json.dump(out, f, indent=1)
-    print(f"wrote {args.out} (read it back with --body {args.out})")
+    print(f"wrote {out_file} (read it back with --body {out_file})")
     return 0
 
 
@@ -124,6 +124,8 @@ def _nonlinear_options(args) -> dict:
 
 
 def _jsonable(x):
+    import numpy as np
+
     if isinstance(x, dict):
         return {str(k): _jsonable(v) for k, v in x.items()}
     if isinstance(x, (list, tuple)):

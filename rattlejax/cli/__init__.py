@@ -1,0 +1,142 @@
+"""The `rattlejax` command line, at the edge of the package: it calls only the public API.
+
+`main(argv)` parses the arguments and runs one subcommand; each subcommand lives in its
+own module (`_simulate`, `_sweep`, ...) exposing `register(subparsers)`, which adds a
+parser whose `func(args) -> int` runs it. Building the parser imports no jax, so
+`--help` and argument errors are immediate. Every user mistake ends in one line
+`rattlejax: error: ...` on stderr and exit status 2 (`--debug` shows the traceback).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import traceback
+import warnings
+
+import rattlejax as rj
+
+from . import (
+    _animate,
+    _demo,
+    _design,
+    _harvest,
+    _identify,
+    _modes,
+    _plot,
+    _sensor,
+    _simulate,
+    _sweep,
+)
+from ._common import Parser
+
+__all__ = ["build_parser", "main"]
+
+# In the order `--help` lists them.
+_COMMANDS = (_simulate, _demo, _modes, _identify, _sweep, _plot, _design, _harvest, _sensor, _animate)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The parser of `rattlejax` and all its subcommands (imports no jax)."""
+    parser = Parser(
+        prog="rattlejax",
+        description="Differentiable rattleback simulator (Nanda, Singla & Karami 2016). SI units, Hz for "
+        "frequencies. Every subcommand shares one grammar: --out PATH is the file it writes (its "
+        "extension picks the format; default out/<command>-<hash of the arguments>.<ext>), --json prints "
+        "the result as JSON, --accel is in m/s^2 (default 3), --drag is one of none,cgs,mixed,si.",
+    )
+    parser.add_argument("--version", action="version", version=f"rattlejax {rj.__version__}")
+    parser.add_argument("--debug", action="store_true", help="show the full traceback of an error")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=Parser)
+    for mod in _COMMANDS:
+        mod.register(sub)
+    for p in sub.choices.values():
+        p.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                       help="show the full traceback of an error")
+    return parser
+
+
+# Mistakes a user can make: bad values, bad or missing files. Anything else is a bug and
+# keeps its traceback.
+_USER_ERRORS = (ValueError, TypeError, OSError)
+
+
+def _describe(e: BaseException) -> str:
+    """One line for a user's mistake, naming the file and what to do where there is one."""
+    if isinstance(e, json.JSONDecodeError):
+        return f"not valid JSON: {e.msg} at line {e.lineno}, column {e.colno}"
+    if isinstance(e, UnicodeDecodeError):
+        return "a file given as text (JSON or CSV) is binary or not UTF-8 text"
+    if isinstance(e, OSError) and e.filename is not None:
+        name = os.fspath(e.filename)
+        if isinstance(e, FileNotFoundError):
+            return f"{name!r} does not exist"
+        if isinstance(e, IsADirectoryError):
+            return f"{name!r} is a folder; give a file"
+        if isinstance(e, NotADirectoryError):
+            return f"{name!r}: a part of this path is a file, not a folder"
+        if isinstance(e, FileExistsError):
+            return f"{name!r} exists and is not a folder; choose another --out"
+        if isinstance(e, PermissionError):
+            return f"{name!r}: permission denied"
+        return f"{name!r}: {e.strerror or e}"
+    if isinstance(e, OSError) and not isinstance(e, ValueError):
+        return (f"a file could not be read or written ({e}); if it is a damaged output of an earlier run, "
+                "delete it and rerun")
+    text = str(e) or type(e).__name__
+    marker = "did not find a match in any of xarray's currently installed IO backends"
+    if marker in text:  # xarray's long message: keep what precedes it, name the problem
+        return text[: text.index(marker)] + "a file is neither NetCDF nor CSV (xarray found no reader for it)"
+    return text
+
+
+def _one_line(text: str) -> str:
+    return " ".join(s.strip() for s in text.splitlines() if s.strip())
+
+
+def _show_warning(message, category, filename, lineno, file=None, line=None):
+    print(f"rattlejax: warning: {_one_line(str(message))}", file=sys.stderr)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the command line `rattlejax ARGV...`; returns the exit status.
+
+    0 on success, 2 for a user's mistake (one line on stderr), 130 when interrupted.
+    """
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as e:  # --help, --version, or an argument error already printed
+        return int(e.code or 0) if not isinstance(e.code, str) else 2
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 2
+    old_show = warnings.showwarning
+    warnings.showwarning = _show_warning
+    try:
+        return int(args.func(args) or 0)
+    except KeyboardInterrupt:
+        kept = getattr(args, "resume_dir", None)
+        if kept and os.path.isdir(kept):
+            msg = f"interrupted; finished chunks are kept in {kept}, rerun the same command to resume"
+        else:
+            msg = "interrupted"
+        if args.debug:
+            traceback.print_exc()
+        print(f"rattlejax: {msg}", file=sys.stderr)
+        return 130
+    except BrokenPipeError:  # output piped into e.g. `head`
+        try:  # nothing more can reach the reader; silence the flush at exit
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        except (OSError, ValueError):
+            pass
+        return 0
+    except _USER_ERRORS as e:
+        if args.debug:
+            traceback.print_exc()
+        print(f"rattlejax: error: {_one_line(_describe(e))}", file=sys.stderr)
+        return 2
+    finally:
+        warnings.showwarning = old_show

@@ -1,0 +1,264 @@
+"""The grammar every subcommand shares: body, platform, drag, outputs, and their checks.
+
+Nothing here imports jax at module level: building the parser and rejecting bad
+arguments must stay fast. Library calls go through `import rattlejax as rj` (public
+names only), which loads jax on first use.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import math
+import os
+import sys
+
+import rattlejax as rj
+
+# The names of `rattlejax.PRESETS`, listed here so that `--help` does not build the bodies
+# (a test checks that the two agree).
+PRESET_NAMES = ("paper-I", "paper-I-table", "paper-II")
+DEFAULT_PRESET = "paper-I"
+DRAG_CHOICES = ("none", "cgs", "mixed", "si")
+DEFAULT_ACCEL = 3.0  # m/s^2, the paper's platform
+DEFAULT_FREQ = 19.0  # Hz, near paper-I's spin resonance
+DEFAULT_TILT = "0.02,0.02"  # the paper's initial u1, u2
+OUT_DIR = "out"
+
+
+class Parser(argparse.ArgumentParser):
+    """An ArgumentParser whose errors are one line, `rattlejax: error: ...`."""
+
+    def error(self, message):  # noqa: D102 - argparse's hook
+        where = f" (see `{self.prog} --help`)"
+        self.exit(2, f"rattlejax: error: {message}{where}\n")
+
+
+class _Deprecated(argparse.Action):
+    """A hidden old spelling of an option: works, and says which spelling replaces it."""
+
+    def __init__(self, option_strings, dest, new: str = "", **kw):
+        self.new = new
+        super().__init__(option_strings, dest, **kw)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        print(f"rattlejax: warning: {option_string} is deprecated; use {self.new}", file=sys.stderr)
+        setattr(namespace, self.dest, values)
+
+
+def deprecated_alias(p, *flags: str, new: str, dest: str, **kw) -> None:
+    """Accept `flags` as a hidden, deprecated spelling of the option `new`."""
+    p.add_argument(*flags, dest=dest, action=_Deprecated, new=new, default=argparse.SUPPRESS,
+                   help=argparse.SUPPRESS, **kw)
+
+
+# ---------------------------------------------------------------- parsing values
+
+
+def parse_floats(text, name: str, n: int | None = None, unit: str = "") -> list[float]:
+    """Parse a comma-separated list of finite numbers given to option `name`.
+
+    **Raises:**
+
+    `ValueError` naming the option, its expected count and unit, if `text` is not `n`
+    (any number when `n` is None) finite comma-separated numbers.
+    """
+    what = f"{n} " if n is not None else ""
+    unit = f" in {unit}" if unit else ""
+    try:
+        vals = [float(x) for x in str(text).split(",")]
+    except ValueError:
+        vals = None
+    if vals is None or (n is not None and len(vals) != n) or not all(math.isfinite(v) for v in vals):
+        raise ValueError(f"{name} must be {what}finite comma-separated numbers{unit}, got {text!r}")
+    return vals
+
+
+def require(ok: bool, message: str) -> None:
+    """Raise `ValueError(message)` unless `ok`."""
+    if not ok:
+        raise ValueError(message)
+
+
+def positive(value, name: str, unit: str = "") -> None:
+    require(value is not None and math.isfinite(value) and value > 0, f"{name} must be > 0 {unit}".rstrip() + f", got {value!r}")
+
+
+def at_least(value, low, name: str) -> None:
+    require(value >= low, f"{name} must be >= {low}, got {value!r}")
+
+
+# ---------------------------------------------------------------- the body
+
+
+def add_body_options(p: argparse.ArgumentParser) -> None:
+    """Add --preset / --body / explicit geometry options to a subparser."""
+    g = p.add_argument_group("body (a preset, a JSON file, or explicit solid-ellipsoid parameters)")
+    g.add_argument("--preset", default=DEFAULT_PRESET,
+                   help=f"named body: {', '.join(PRESET_NAMES)} (default {DEFAULT_PRESET})")
+    g.add_argument("--body", metavar="JSON",
+                   help="body JSON file, as written by `rattlejax design`, `rattlejax identify --out` or "
+                        "rattlejax.save_body (overrides --preset)")
+    g.add_argument("--mass", type=float, help="mass M in kg (solid ellipsoid; overrides the preset's)")
+    g.add_argument("--semi-axes", metavar="A1,A2,A3", help="semi-axes in m, e.g. 0.047,0.0104,0.00997")
+    g.add_argument("--delta", type=float, help="inertia-axis angle delta in rad")
+    g.add_argument("--com-offset", type=float, help="centre-of-mass offset h in m (positive: lower)")
+
+
+def check_body_args(args) -> None:
+    """Reject a bad --preset or --semi-axes before anything is imported."""
+    if not getattr(args, "body", None):
+        require(args.preset in PRESET_NAMES,
+                f"unknown preset {args.preset!r}; valid presets: {', '.join(sorted(PRESET_NAMES))}")
+    if getattr(args, "semi_axes", None) is not None:
+        parse_floats(args.semi_axes, "--semi-axes", 3, "m")
+
+
+def _explicit(args) -> list[str]:
+    return [f"--{k.replace('_', '-')}" for k in ("mass", "semi_axes", "delta", "com_offset")
+            if getattr(args, k, None) is not None]
+
+
+def body_label(args) -> str:
+    """What to call the body in titles and file attributes: the preset or file name it came from."""
+    base = os.path.basename(args.body) if getattr(args, "body", None) else args.preset
+    changed = _explicit(args)
+    return f"{base} with {' '.join(changed)}" if changed else base
+
+
+def body_from_args(args):
+    """Build the body named by the options of `add_body_options`."""
+    check_body_args(args)
+    body = rj.load_body(args.body) if args.body else rj.get_preset(args.preset)
+    if _explicit(args):
+        mass = float(body.mass) if args.mass is None else args.mass
+        axes = parse_floats(args.semi_axes, "--semi-axes", 3, "m") if args.semi_axes is not None else [
+            float(x) for x in body.semi_axes]
+        delta = float(body.delta) if args.delta is None else args.delta
+        h = float(body.com_offset) if args.com_offset is None else args.com_offset
+        body = rj.Rattleback.solid_ellipsoid(mass, axes, delta, h)
+    return body
+
+
+# ---------------------------------------------------------------- platform, state, drag
+
+
+def _drag_choice(text: str) -> str:
+    if text == "paper":  # the old spelling of `rattlejax animate`
+        print("rattlejax: warning: --drag paper is deprecated; use --drag cgs", file=sys.stderr)
+        return "cgs"
+    if text not in DRAG_CHOICES:
+        raise argparse.ArgumentTypeError(f"invalid choice {text!r} (choose from {', '.join(DRAG_CHOICES)})")
+    return text
+
+
+def add_drag_option(g) -> None:
+    g.add_argument("--drag", type=_drag_choice, default="none", metavar="{" + ",".join(DRAG_CHOICES) + "}",
+                   help="the paper's quadratic drag (rattlejax.paper_drag): none (conservative, default), its "
+                        "table read in cgs units, linear part SI + angular part cgs (mixed), or literally in SI "
+                        "(see docs/paper_errata.md)")
+
+
+def drag_from_args(args):
+    return None if args.drag == "none" else rj.paper_drag(args.drag)
+
+
+def add_accel_option(g, *, many: bool = False) -> None:
+    kind = str if many else float
+    extra = " (comma list for a map)" if many else ""
+    g.add_argument("--accel", type=kind, default=kind(DEFAULT_ACCEL) if many else DEFAULT_ACCEL,
+                   help=f"platform acceleration amplitude A in m/s^2, below g{extra} (default {DEFAULT_ACCEL:g}, the "
+                        "paper's; 0 = fixed platform)")
+
+
+def add_freq_option(g, *, many: bool = False) -> None:
+    kind = str if many else float
+    extra = " (comma list for a map)" if many else ""
+    g.add_argument("--freq", type=kind, default=kind(DEFAULT_FREQ) if many else DEFAULT_FREQ,
+                   help=f"platform frequency f in Hz{extra} (default {DEFAULT_FREQ:g})")
+
+
+def add_n_freq_option(p, default: int) -> None:
+    p.add_argument("--n-freq", dest="n_freq", type=int, default=default,
+                   help=f"number of frequencies, evenly spaced over [--fmin, --fmax] (default {default})")
+    deprecated_alias(p, "--nfreq", new="--n-freq", dest="n_freq", type=int)
+
+
+def add_state_options(g) -> None:
+    g.add_argument("--spin", type=float, default=0.0,
+                   help="initial w3 in rad/s (positive = preferred direction of the presets; default 0)")
+    g.add_argument("--omega", metavar="W1,W2,W3", help="full initial angular velocity in rad/s (overrides --spin)")
+    g.add_argument("--tilt", metavar="U1,U2", default=DEFAULT_TILT,
+                   help=f"initial horizontal components of the vertical u (default the paper's {DEFAULT_TILT})")
+
+
+def state_from_args(args) -> tuple[list[float], list[float]]:
+    """(tilt, omega) from --tilt / --omega / --spin, checked."""
+    omega = parse_floats(args.omega, "--omega", 3, "rad/s") if args.omega else [0.0, 0.0, args.spin]
+    require(math.isfinite(omega[2]), f"--spin must be finite (rad/s), got {args.spin!r}")
+    tilt = parse_floats(args.tilt, "--tilt", 2, "(u1,u2: components of the vertical, dimensionless)")
+    return tilt, omega
+
+
+# ---------------------------------------------------------------- outputs
+
+
+def add_out_option(p, what: str, default: str | None) -> None:
+    """`--out PATH`: the one file a command writes, its extension choosing the format."""
+    if default:
+        what += f" (default {default})"
+    p.add_argument("--out", metavar="PATH", help=what)
+
+
+def add_json_option(p) -> None:
+    p.add_argument("--json", action="store_true", help="print the result as JSON on stdout (instead of text)")
+
+
+# Options that change where or how results are shown, not what they are.
+_NOT_RESULT = {"out", "plot", "film_strip", "json", "quiet", "no_resume", "debug", "func", "command"}
+# Options naming input files: their content, not their name, enters the default output name.
+_INPUT_FILES = ("body", "bank", "csv")
+
+
+def default_out(command: str, args, ext: str) -> str:
+    """`out/<command>-<hash of the arguments>.<ext>`: two runs with other arguments never share a file."""
+    d = {k: v for k, v in sorted(vars(args).items()) if k not in _NOT_RESULT}
+    for k in _INPUT_FILES:
+        path = d.get(k)
+        if path and os.path.isfile(path):
+            with open(path, "rb") as f:
+                d[k] = hashlib.sha256(f.read()).hexdigest()
+    h = hashlib.sha256(json.dumps(d, sort_keys=True, default=str).encode()).hexdigest()[:10]
+    return os.path.join(OUT_DIR, f"{command}-{h}{ext}")
+
+
+def out_path(command: str, args, exts: tuple[str, ...]) -> str:
+    """The --out file (or the derived default, with the first extension), checked and its folder made."""
+    path = args.out or default_out(command, args, exts[0])
+    ext = os.path.splitext(path)[1].lower()
+    require(ext in exts, f"--out must end in {' or '.join(exts)}, got {path!r}")
+    return path
+
+
+def make_parent(path: str) -> None:
+    parent = os.path.dirname(path)
+    if parent:
+        if os.path.exists(parent) and not os.path.isdir(parent):
+            raise ValueError(f"cannot write {path!r}: {parent!r} is a file, not a folder")
+        os.makedirs(parent, exist_ok=True)
+
+
+def say(args, text: str) -> None:
+    """Human-readable progress: stdout, or stderr when stdout carries --json."""
+    print(text, file=sys.stderr if getattr(args, "json", False) else sys.stdout)
+
+
+def one_line(e) -> str:
+    """An exception or a text as one line."""
+    return " ".join(s.strip() for s in str(e).splitlines() if s.strip()) or type(e).__name__
+
+
+def finite_or_none(x):
+    x = float(x)
+    return x if math.isfinite(x) else None

@@ -1,0 +1,119 @@
+"""`rattlejax harvest`: microwatts a rattleback harvester delivers on a vibrating machine, and with which load."""
+
+from __future__ import annotations
+
+import rattlejax as rj
+
+from . import _common as c
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "harvest",
+        help="mean electrical power of a rattleback harvester, optimal load, power maps",
+        description=(
+            "Mean power c_e <n^2> (W) delivered to an electromagnetic load on the spin, from the paper's "
+            "initial condition, platform a(t) = A cos(2 pi f t). Without --load, searches the optimal load."
+        ),
+    )
+    c.add_body_options(p)
+    g = p.add_argument_group("platform and load")
+    c.add_freq_option(g, many=True)
+    c.add_accel_option(g, many=True)
+    c.add_drag_option(g)
+    g.add_argument("--load", help="load coefficient c_e in N m s (comma list for a map); default: search the optimum")
+    g.add_argument("--bounds", default="1e-9,1e-4", help="load search bracket lo,hi in N m s (default 1e-9,1e-4)")
+    g.add_argument("--n-grid", type=int, default=13, help="load search: loads per round (default 13)")
+    g.add_argument("--n-refine", type=int, default=2, help="load search: refinement rounds (default 2)")
+    g.add_argument("--load-fraction", type=float, default=1.0,
+                   help="R_L/(R_L+R_coil), share of c_e n^2 reaching the load (default 1)")
+    g.add_argument("--t1", type=float, default=60.0, help="run length in s (default 60)")
+    g.add_argument("--t-avg", type=float, default=40.0, help="averaging window [t1 - t_avg, t1] in s (default 40)")
+    c.add_out_option(p, "write the result grid to this file: .nc (NetCDF) or .csv", None)
+    p.add_argument("--plot", metavar="PNG",
+                   help="also write a heat map (two swept axes) or power-vs-load plot to this PNG")
+    p.set_defaults(func=run)
+
+
+def plot_map(ds, path, var="power"):
+    """Heat map of `var` (W, shown in uW) over the two swept dims of a `harvest_dataset`."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    da = ds[var].squeeze(drop=True) * 1e6
+    fig, ax = plt.subplots(figsize=(6, 4))
+    if da.ndim == 2:
+        y, x = da.dims[1], da.dims[0]
+        m = ax.pcolormesh(ds[x], ds[y], da.transpose(y, x), shading="nearest")
+        if y == "load":
+            ax.set_yscale("log")
+        ax.set_xlabel(f"{x} ({ds[x].attrs.get('units', '')})")
+        ax.set_ylabel(f"{y} ({ds[y].attrs.get('units', '')})")
+        fig.colorbar(m, ax=ax, label="mean power (uW)")
+    else:
+        d = da.dims[0] if da.ndim else "load"
+        ax.plot(ds[d], da, "o-")
+        if d == "load":
+            ax.set_xscale("log")
+        ax.set_xlabel(f"{d} ({ds[d].attrs.get('units', '')})")
+        ax.set_ylabel("mean power (uW)")
+    ax.set_title(f"harvested power, window [{ds.attrs['t1_s'] - ds.attrs['t_avg_s']:g}, {ds.attrs['t1_s']:g}] s")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def run(args) -> int:
+    import numpy as np
+
+    c.check_body_args(args)
+    freqs = np.asarray(c.parse_floats(args.freq, "--freq", unit="Hz"))
+    amps = np.asarray(c.parse_floats(args.accel, "--accel", unit="m/s^2"))
+    loads = np.asarray(c.parse_floats(args.load, "--load", unit="N m s")) if args.load is not None else None
+    lo, hi = c.parse_floats(args.bounds, "--bounds", 2, "N m s (lo,hi)")
+    if loads is None:
+        c.require(freqs.size == 1 and amps.size == 1,
+                  "the optimal-load search takes one --freq and one --accel; give --load for a map")
+    if args.out:
+        c.out_path("harvest", args, (".nc", ".csv"))
+    if args.plot:
+        c.require(args.plot.lower().endswith(".png"), f"--plot must end in .png, got {args.plot!r}")
+    body = c.body_from_args(args)
+    drag = c.drag_from_args(args)
+    print(f"body {c.body_label(args)}: mass {float(body.mass) * 1e3:.4g} g, semi-axes "
+          f"{np.round(np.asarray(body.semi_axes) * 1e3, 3).tolist()} mm")
+    if loads is None:
+        opt = rj.optimal_load(body, float(freqs[0]), accel_amplitude=float(amps[0]), t1=args.t1, t_avg=args.t_avg,
+                              bounds=(lo, hi), load_fraction=args.load_fraction, drag=drag,
+                              n_grid=args.n_grid, n_refine=args.n_refine)
+        print(f"platform {freqs[0]:g} Hz, {amps[0]:g} m/s^2, window [{args.t1 - args.t_avg:g}, {args.t1:g}] s")
+        print(f"optimal load c_e = {opt.load:.3g} N m s -> mean power {opt.power * 1e6:.3g} uW")
+        loads = opt.loads
+    ds = rj.harvest_dataset(body, freqs, amps, loads, t1=args.t1, t_avg=args.t_avg,
+                            load_fraction=args.load_fraction, drag=drag, progress=False)
+    if args.load is not None:
+        print(f"{'f (Hz)':>8} {'A (m/s^2)':>10} {'c_e (N m s)':>12} {'P (uW)':>10} {'n_rms (rad/s)':>14} {'eff':>6} ok")
+        for f in ds.freq.values:
+            for a in ds.accel_amplitude.values:
+                for ce in ds["load"].values:
+                    r = ds.sel(freq=f, accel_amplitude=a, load=ce)
+                    print(f"{f:8.3g} {a:10.3g} {ce:12.3g} {float(r.power) * 1e6:10.4g} {float(r.mean_spin):14.4g} "
+                          f"{float(r.efficiency):6.3f} {not bool(r.failed)}")
+    bad = int(ds.failed.sum())
+    if bad:
+        print(f"warning: {bad} of {ds.failed.size} lanes failed, marked NaN")
+    ds.attrs["body"] = c.body_label(args)
+    if args.out:
+        c.make_parent(args.out)
+        if args.out.lower().endswith(".csv"):
+            ds.to_dataframe().to_csv(args.out)
+        else:
+            ds.to_netcdf(args.out)
+        print(f"wrote {args.out}")
+    if args.plot:
+        c.make_parent(args.plot)
+        plot_map(ds, args.plot)
+        print(f"wrote {args.plot}")
+    return 0
