@@ -292,7 +292,7 @@ def animate(
     anim.save(path, writer=writer, dpi=dpi)
     return {
         "path": path,
-        "n_frames": int(len(idx)),
+        "n_frames": len(idx),
         "frame_times": ts[idx],
         "video_duration": len(idx) / fps,
     }

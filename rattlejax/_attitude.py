@@ -64,9 +64,10 @@ import optimistix as optx
 from jaxtyping import Array, ArrayLike, Float
 
 from ._body import Rattleback
-from ._dynamics import Model, _cross, contact_vector, vector_field
-from ._simulate import _default_dtmax, _solve
-from ._validate import check_model, check_state, check_times
+from ._dynamics import Model, contact_vector, vector_field
+from ._integrate import Adaptive, default_dtmax
+from ._simulate import check_solver_options, prepare_times, raise_on_failure, solve_trajectory, solver_stats
+from ._validate import check_model, check_state
 
 #: Number of components of the extended state.
 N_ATTITUDE_STATE = 15
@@ -95,12 +96,12 @@ def attitude_vector_field(t: Float[ArrayLike, ""], z: Float[Array, "15"], model:
     x1, y1 = z[6:9], z[9:12]
     dy = vector_field(t, y, model)
     r = contact_vector(u, model.body)
-    v = _cross(r, w)  # centre-of-mass velocity, body axes
+    v = jnp.cross(r, w)  # centre-of-mass velocity, body axes
     return jnp.concatenate(
         [
             dy,
-            _cross(x1, w),
-            _cross(y1, w),
+            jnp.cross(x1, w),
+            jnp.cross(y1, w),
             jnp.stack([jnp.dot(x1, v), jnp.dot(y1, v), -jnp.dot(w, u)]),
         ]
     )
@@ -340,51 +341,32 @@ def simulate_attitude(
     """
     check_model(model)
     check_state(y0)
-    check_times(t0, t1)
+    check_solver_options(rtol, atol, max_steps)
     if error_control not in ("core", "all"):
         raise ValueError(f"error_control must be 'core' or 'all', got {error_control!r}")
-    if not (isinstance(max_steps, int) and max_steps > 0):
-        raise ValueError(f"max_steps must be a positive int, got {max_steps!r}")
-    if not (np.all(np.asarray(rtol) > 0) and np.all(np.asarray(atol) > 0)):
-        raise ValueError(f"rtol and atol must be > 0, got rtol={rtol!r}, atol={atol!r}")
     if np.ndim(model.body.mass) != 0:
         raise ValueError("simulate_attitude takes a single body (scalar mass); use simulate for batches")
-    if ts is None:
-        if not (isinstance(n_save, int) and n_save >= 2):
-            raise ValueError(f"n_save must be an int >= 2, got {n_save!r}")
-        ts = jnp.linspace(t0, t1, n_save)
-    ts = jnp.asarray(ts, dtype=jnp.float64)
-    tsn = np.asarray(ts)
-    if tsn.ndim != 1 or tsn.size < 2 or np.any(np.diff(tsn) < 0) or tsn[0] < float(t0) or tsn[-1] > float(t1):
-        raise ValueError("ts must be a non-decreasing 1-D array of >= 2 times inside [t0, t1]")
+    ts = prepare_times(t0, t1, ts, n_save)
+    if ts.shape[0] < 2:
+        raise ValueError("ts must hold at least 2 times")
     z0 = attitude_state(y0, model.body, heading=heading0, contact=contact0)
     if dtmax is None:
-        dtmax = _default_dtmax(model.base)
-    sol = _solve(
+        dtmax = default_dtmax(model.base)
+    out = solve_trajectory(
+        attitude_vector_field,
         model,
         z0,
         jnp.asarray(t0, dtype=jnp.float64),
         jnp.asarray(t1, dtype=jnp.float64),
         ts,
-        jnp.asarray(rtol, dtype=jnp.float64),
-        jnp.asarray(atol, dtype=jnp.float64),
-        jnp.asarray(dtmax, dtype=jnp.float64),
-        diffrax.Dopri8() if solver is None else solver,
+        Adaptive(rtol, atol, dtmax, diffrax.Dopri8() if solver is None else solver,
+                 _core_norm if error_control == "core" else optx.rms_norm),
         max_steps,
-        diffrax.RecursiveCheckpointAdjoint(),
-        vf=attitude_vector_field,
-        norm=_core_norm if error_control == "core" else optx.rms_norm,
+        None,
     )
-    out = AttitudeSolution(sol.ts, sol.ys, dict(sol.stats), sol.result)
     if throw:
-        if sol.result != diffrax.RESULTS.successful:
-            raise RuntimeError(
-                f"simulation failed: {sol.result} after {int(sol.stats['num_steps'])} steps "
-                f"(max_steps={max_steps}); try a larger max_steps or looser rtol"
-            )
-        if not bool(jnp.all(jnp.isfinite(sol.ys))):
-            raise RuntimeError("simulation produced a non-finite state")
-    return out
+        raise_on_failure(out, max_steps)
+    return AttitudeSolution(out.ts, out.ys, solver_stats(out, max_steps), out.result)
 
 
 # ----------------------------------------------------------------------------------

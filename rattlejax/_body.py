@@ -4,11 +4,32 @@ from __future__ import annotations
 
 import equinox as eqx
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
+from ._validate import as_real, check_finite, check_trailing_shape, to_float64
 
-def _as_float(x) -> Array:
-    return jnp.asarray(x, dtype=jnp.float64)
+_UNITS = {"mass": "kg", "semi_axes": "m", "principal_inertia": "kg m^2", "delta": "rad", "com_offset": "m"}
+
+
+def _as_float(name: str, x) -> Array:
+    return to_float64(name, x, _UNITS.get(name, ""))
+
+
+def _batch_shape(fields: dict) -> tuple:
+    """The common batch shape of the fields (scalars: their shape; (3,)-vectors: all but the last axis)."""
+    for k, v in fields.items():
+        if v.size == 0:
+            raise ValueError(f"{k} must not be empty, got shape {tuple(v.shape)} ({_UNITS[k]})")
+    shapes = {k: (v.shape[:-1] if k in ("semi_axes", "principal_inertia") else v.shape) for k, v in fields.items()}
+    try:
+        return tuple(np.broadcast_shapes(*shapes.values()))
+    except ValueError:
+        desc = ", ".join(f"{k} {tuple(v.shape)}" for k, v in fields.items())
+        raise ValueError(
+            f"the body's fields must describe one body (mass, delta, com_offset scalars; semi_axes, "
+            f"principal_inertia of shape (3,)) or batches of the same shape, got shapes {desc}"
+        ) from None
 
 
 class Rattleback(eqx.Module):
@@ -29,7 +50,14 @@ class Rattleback(eqx.Module):
     i.e. the principal axis of $I_{11}$ is $(\cos\delta, \sin\delta, 0)$ in body axes.
 
     All leaves are float64 arrays, so a batch of bodies is a `Rattleback` whose leaves
-    carry a leading batch axis (use `jax.vmap` over it).
+    carry a leading batch axis (use `jax.vmap` over it). Give the batched fields their
+    batch axes; fields given once (e.g. a scalar `com_offset`) are broadcast to the batch.
+
+    Construction checks types and shapes only (a `TypeError` for non-numbers, a
+    `ValueError` for wrong or incompatible shapes or empty fields), so bodies can be
+    built under `jit` and `vmap`; the physical checks (positive mass, axes and
+    moments, the triangle inequalities, the centre of mass inside the body) run where
+    a body is used, in `rattlejax.check_body`.
 
     **Fields:**
 
@@ -58,11 +86,20 @@ class Rattleback(eqx.Module):
         delta: ArrayLike,
         com_offset: ArrayLike = 0.0,
     ):
-        self.mass = _as_float(mass)
-        self.semi_axes = _as_float(semi_axes)
-        self.principal_inertia = _as_float(principal_inertia)
-        self.delta = _as_float(delta)
-        self.com_offset = _as_float(com_offset)
+        self.mass = _as_float("mass", mass)
+        self.semi_axes = _as_float("semi_axes", semi_axes)
+        self.principal_inertia = _as_float("principal_inertia", principal_inertia)
+        self.delta = _as_float("delta", delta)
+        self.com_offset = _as_float("com_offset", com_offset)
+        check_trailing_shape("semi_axes", self.semi_axes, (3,), "(a1, a2, a3) in m")
+        check_trailing_shape("principal_inertia", self.principal_inertia, (3,), "(I11, I22, I33) in kg m^2")
+        fields = {k: getattr(self, k) for k in _UNITS}
+        batch = _batch_shape(fields)
+        if batch:  # a batch: every leaf carries the batch axes (shared values are broadcast), so it vmaps
+            for k, v in fields.items():
+                tail = (3,) if k in ("semi_axes", "principal_inertia") else ()
+                if v.shape != batch + tail:
+                    setattr(self, k, jnp.broadcast_to(v, batch + tail))
 
     @classmethod
     def solid_ellipsoid(
@@ -89,9 +126,17 @@ class Rattleback(eqx.Module):
         **Returns:**
 
         A `Rattleback`.
+
+        **Raises:**
+
+        `TypeError` for non-numeric arguments, `ValueError` if `semi_axes` does not
+        have shape (3,) (or (..., 3) for a batch). The physical checks (positive
+        values, centre of mass inside the body) run where the body is used
+        (`rattlejax.check_body`).
         """
-        a = _as_float(semi_axes)
-        m = _as_float(mass)
+        a = _as_float("semi_axes", semi_axes)
+        m = _as_float("mass", mass)
+        check_trailing_shape("semi_axes", a, (3,), "(a1, a2, a3) in m")
         a2 = a**2
         moments = jnp.stack(
             [a2[..., 1] + a2[..., 2], a2[..., 0] + a2[..., 2], a2[..., 0] + a2[..., 1]],
@@ -129,13 +174,15 @@ class Rattleback(eqx.Module):
 
         **Raises:**
 
-        `ValueError` if `inertia` is not a symmetric (3, 3) matrix with $I_{13} = I_{23} = 0$.
+        `TypeError` for a non-numeric `inertia`; `ValueError` if it is not a finite,
+        symmetric (3, 3) matrix with $I_{13} = I_{23} = 0$.
         """
-        import numpy as np
-
-        J = np.asarray(inertia, dtype=np.float64)
+        J = as_real("inertia", inertia, "kg m^2")
+        if J is None:
+            raise TypeError("inertia must be a concrete (3, 3) array: from_inertia_tensor cannot run under jit/vmap")
         if J.shape != (3, 3):
-            raise ValueError(f"inertia must have shape (3, 3), got {J.shape}")
+            raise ValueError(f"inertia must have shape (3, 3) (kg m^2), got shape {J.shape}")
+        check_finite("inertia", J, "kg m^2")
         scale = np.max(np.abs(J))
         if not np.allclose(J, J.T, rtol=0, atol=1e-12 * scale):
             raise ValueError("inertia must be symmetric")

@@ -16,8 +16,13 @@ Two stages.
    `jax.jacfwd`) and driven to the target with `optax.clip_by_global_norm`.
 
 Every design is checked by `verification_sweep`, an independent sweep
-(`rattlejax.simulate`, Dopri8 at tight tolerances, a longer horizon and its own
+(`rattlejax.sweep`, Dopri8 at tight tolerances, a longer horizon and its own
 frequency grid).
+
+A design call returns a `DesignResult`: `.body` is the design of the stage asked for,
+`.stages["linear"]` (a `LinearDesign`) and `.stages["nonlinear"]` (a `PeakDesign`, when
+stage two ran) hold each stage's body, predicted resonance and simulated peak, and
+`print(result)` says which stage `.body` is. Results are frozen.
 
 Parameters (decode order): `a1, a2, h, a3, delta, mass, k1, k2, k3`. `h` is the
 centre-of-mass offset `com_offset` (m); when free it is parametrised as the fraction
@@ -32,7 +37,8 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
-from typing import Sequence
+import types
+from typing import Mapping, Sequence
 
 import diffrax
 import equinox as eqx
@@ -42,12 +48,16 @@ import numpy as np
 import optax
 
 from ._body import Rattleback
+from ._constants import G
 from ._dissipation import QuadraticDrag
 from ._dynamics import Model, spin_rate
 from ._excitation import Sinusoid
 from ._linear import mode_frequencies, predicted_resonance_hz, rest_eigenvalues
-from ._simulate import _solve, simulate, upright_state
-from ._validate import check_body
+from ._presets import PRESETS
+from ._integrate import SUCCESSFUL, Adaptive, integrate
+from ._simulate import upright_state
+from ._sweep import sweep
+from ._validate import check_body, check_model
 
 PARAMS = ("a1", "a2", "h", "a3", "delta", "mass", "k1", "k2", "k3")
 _IDX = {n: i for i, n in enumerate(PARAMS)}
@@ -159,8 +169,8 @@ def _times(r, v):
     return jnp.where(fin, jnp.where(fin, r, 0.0) * v, jnp.inf)
 
 
-def _pick(cands, labels, mode):
-    """Tightest candidate (max for lower bounds, min for upper) and the index of its label."""
+def _pick(cands, mode):
+    """Tightest candidate (max for lower bounds, min for upper) and its index."""
     c = jnp.stack([jnp.asarray(x, jnp.float64) for x in cands])
     i = jnp.argmax(c) if mode == "max" else jnp.argmin(c)
     return c[i], i
@@ -261,12 +271,10 @@ def _decode(z, base, free: tuple, cons: dict, density_mode: bool):
             ucands = [hi[i], _times(r32[1], vals["a2"]), stab]
             llab = [0, 2, 4]
             ulab = [1, 2, 3]
-        elif n == "mass":
+        else:  # delta, mass, k1, k2, k3
             lcands, ucands, llab, ulab = [lo[i]], [hi[i]], [0], [1]
-        else:  # delta, k1, k2, k3
-            lcands, ucands, llab, ulab = [lo[i]], [hi[i]], [0], [1]
-        l, li = _pick(lcands, llab, "max")
-        u, ui = _pick(ucands, ulab, "min")
+        l, li = _pick(lcands, "max")
+        u, ui = _pick(ucands, "min")
         L[n], U[n] = l, u
         Li[n] = jnp.asarray(llab)[li]
         Ui[n] = jnp.asarray(ulab)[ui]
@@ -394,31 +402,53 @@ def check_design(x, constraints: DesignConstraints, free: Sequence[str] = PARAMS
 # ----------------------------------------------------------------------------------------
 
 
-@dataclasses.dataclass
-class DesignResult:
-    """Result of `design_for_resonance`.
+def _readonly(a) -> np.ndarray:
+    """A float64 copy of `a` that cannot be written to (results are immutable)."""
+    a = np.array(a, dtype=np.float64)
+    a.setflags(write=False)
+    return a
+
+
+def _describe_peak(peak_hz: float | None) -> str:
+    return "not simulated" if peak_hz is None else f"simulated peak {peak_hz:.6g} Hz"
+
+
+def _describe_body(body: Rattleback) -> str:
+    a = np.asarray(body.semi_axes) * 1e3
+    return f"a = ({a[0]:.4g}, {a[1]:.4g}, {a[2]:.4g}) mm, delta = {float(body.delta):.4g} rad"
+
+
+@dataclasses.dataclass(frozen=True, repr=False)
+class LinearDesign:
+    r"""Stage one of a design: the body whose *predicted* resonance is at the target.
+
+    Found in a `DesignResult` as `stages["linear"]` (also `.linear`).
 
     **Fields:**
 
     - `body`: the designed `Rattleback` (best feasible start).
     - `target_hz`: the target (Hz).
     - `predicted_hz`: its `predicted_resonance_hz` (Hz).
-    - `history`: loss $(\\log f/f_T)^2$ per iteration of the chosen start (adam steps,
+    - `peak_hz`: its simulated spin peak (Hz), from the coarse design sweep (0.7 to 1.1
+        of the target) with which stage two starts; `None` when stage two did not run.
+    - `history`: loss $(\log f/f_T)^2$ per iteration of the chosen start (adam steps,
         then the Gauss-Newton polish), shape (steps + 20,).
     - `histories`: the same for every start, shape (n_starts, steps + 20).
-    - `report`: dict with `achieved_hz`, `relative_error`, `active_constraints`,
-        `violated_constraints`, `n_starts`, `n_converged`, `spread` (min/max of every
-        free parameter over the converged starts), `params`.
+    - `report`: dict with `target_hz`, `achieved_hz`, `relative_error`,
+        `active_constraints`, `violated_constraints`, `n_starts`, `n_converged`, `spread`
+        (min/max of every free parameter over the converged starts), `params`, `free`,
+        `inertia`.
     - `starts_hz`: predicted resonance of every start at the end (Hz), shape (n_starts,).
     - `starts_params`: parameters of every start (order of `PARAMS`), shape (n_starts, 9).
     - `z`: the unconstrained vector of the best start (input of stage two).
-    - `free`, `constraints`, `base`: the problem, for `refine_simulated_peak`.
-    - `nonlinear`: a `PeakDesign` when stage two ran, else `None`.
+    - `free`, `constraints`, `base`, `g`: the problem (`g` in m/s^2), for
+        `refine_simulated_peak`.
     """
 
     body: Rattleback
     target_hz: float
     predicted_hz: float
+    peak_hz: float | None
     history: np.ndarray
     histories: np.ndarray
     report: dict
@@ -428,8 +458,11 @@ class DesignResult:
     free: tuple
     constraints: DesignConstraints
     base: np.ndarray
-    g: float = 9.81
-    nonlinear: "PeakDesign | None" = None
+    g: float
+
+    def __repr__(self) -> str:
+        return (f"LinearDesign(target {self.target_hz:.6g} Hz: predicted resonance {self.predicted_hz:.6g} Hz, "
+                f"{_describe_peak(self.peak_hz)}; {_describe_body(self.body)})")
 
 
 def _normalise_names(names, what):
@@ -450,7 +483,7 @@ def _normalise_names(names, what):
     return tuple(out)
 
 
-def _prepare(target_hz, init, free, fixed, constraints, g):
+def _prepare(target_hz, init, free, fixed, constraints):
     if not (isinstance(target_hz, (int, float, np.floating, np.integer)) or np.ndim(target_hz) == 0):
         raise ValueError(f"target_hz must be a positive number in Hz, got {target_hz!r}")
     target = float(target_hz)
@@ -468,8 +501,6 @@ def _prepare(target_hz, init, free, fixed, constraints, g):
     if cons.density is not None and "mass" in free:
         raise ValueError("mass cannot be free when constraints.density is given (mass follows the geometry)")
     if init is None:
-        from ._presets import PRESETS
-
         init = PRESETS["paper-I"]
     if not isinstance(init, Rattleback):
         raise ValueError(f"init must be a Rattleback, got {type(init).__name__}")
@@ -492,7 +523,6 @@ def _prepare(target_hz, init, free, fixed, constraints, g):
                 base[_IDX[n]] = v
     if cons.density is not None:
         base[5] = cons.density * 4.0 / 3.0 * math.pi * base[0] * base[1] * base[3]
-    fixed_names = tuple(n for n in PARAMS if n not in free)
     # Fixed values must themselves be admissible.
     for n in ("a1", "a2", "a3"):
         if not base[_IDX[n]] > 0:
@@ -501,10 +531,10 @@ def _prepare(target_hz, init, free, fixed, constraints, g):
         raise ValueError(f"fixed delta must lie in (0, pi/4) rad, got {base[4]!r}")
     if not base[5] > 0:
         raise ValueError(f"mass must be > 0 kg, got {base[5]!r}")
-    return target, cons, free, fixed_names, base
+    return target, cons, free, base
 
 
-def resonance_closed_form(body: Rattleback, coupled_is_slow, g: float = 9.81):
+def resonance_closed_form(body: Rattleback, coupled_is_slow, g: float = G):
     r"""$2 f$ of one labelled mode from the closed-form rest eigenvalues (Hz).
 
     `rest_eigenvalues` orders the modes fast first; `coupled_is_slow` (bool) picks the
@@ -522,62 +552,60 @@ def resonance_closed_form(body: Rattleback, coupled_is_slow, g: float = 9.81):
     return 2.0 * jnp.where(coupled_is_slow, f_slow, f_fast)
 
 
-def _coupled_label(body: Rattleback, g):
-    """True where `mode_frequencies` calls the slow mode the coupled one."""
-    fc, fu = mode_frequencies(body, g)
-    return fc < fu
-
-
-_LINEAR_CACHE: dict = {}
 _N_POLISH = 20
 
 
-def _linear_runner(free, inertia, density_mode, g, steps, n_polish):
-    key = (free, inertia, density_mode, float(g), steps, n_polish)
-    if key in _LINEAR_CACHE:
-        return _LINEAR_CACHE[key]
+def _linear_residual(z, base, cons, label, log_target, g, free, inertia, density_mode):
+    x, *_ = _decode(z, base, free, cons, density_mode)
+    return jnp.log(resonance_closed_form(body_from_params(x, inertia), label, g)) - log_target
+
+
+def _one_start(z0, base, cons, label, log_target, lr, *, g, free, inertia, density_mode, steps, n_polish):
+    """Adam from `z0`, then a Gauss-Newton polish; one start of the linear stage."""
 
     def rfun(z, base, cons, label, log_target):
-        x, *_ = _decode(z, base, free, cons, density_mode)
-        return jnp.log(resonance_closed_form(body_from_params(x, inertia), label, g)) - log_target
+        return _linear_residual(z, base, cons, label, log_target, g, free, inertia, density_mode)
 
-    def one_start(z0, base, cons, label, log_target, lr):
-        sched = optax.exponential_decay(lr, transition_steps=steps, decay_rate=1e-2)
-        opt = optax.adam(sched)
-        state = opt.init(z0)
-        vg = jax.value_and_grad(lambda z: rfun(z, base, cons, label, log_target) ** 2)
+    sched = optax.exponential_decay(lr, transition_steps=steps, decay_rate=1e-2)
+    opt = optax.adam(sched)
+    state = opt.init(z0)
+    vg = jax.value_and_grad(lambda z: rfun(z, base, cons, label, log_target) ** 2)
 
-        def step(carry, _):
-            z, st = carry
-            l, gz = vg(z)
-            gz = jnp.where(jnp.isfinite(gz), gz, 0.0)
-            upd, st = opt.update(gz, st, z)
-            return (optax.apply_updates(z, upd), st), l
+    def step(carry, _):
+        z, st = carry
+        l, gz = vg(z)
+        gz = jnp.where(jnp.isfinite(gz), gz, 0.0)
+        upd, st = opt.update(gz, st, z)
+        return (optax.apply_updates(z, upd), st), l
 
-        (z, _), hist = jax.lax.scan(step, (z0, state), None, length=steps)
+    (z, _), hist = jax.lax.scan(step, (z0, state), None, length=steps)
 
-        # Gauss-Newton polish on the scalar residual r = log f - log f_T (min-norm step,
-        # clipped): quadratic convergence to the 1e-4 tolerance once adam is close.
-        vgr = jax.value_and_grad(lambda z: rfun(z, base, cons, label, log_target))
+    # Gauss-Newton polish on the scalar residual r = log f - log f_T (min-norm step,
+    # clipped): quadratic convergence to the 1e-4 tolerance once adam is close.
+    vgr = jax.value_and_grad(lambda z: rfun(z, base, cons, label, log_target))
 
-        def polish(z, _):
-            r, gr = vgr(z)
-            dz = -r * gr / (gr @ gr + 1e-30)
-            n = jnp.sqrt(dz @ dz)
-            dz = jnp.where(n > 0.5, dz * 0.5 / n, dz)
-            dz = jnp.where(jnp.all(jnp.isfinite(dz)), dz, 0.0)
-            return z + dz, r**2
-
-        z, hist2 = jax.lax.scan(polish, z, None, length=n_polish)
-        x, L, U, Li, Ui = _decode(z, base, free, cons, density_mode)
-        # sigma(z) per parameter, signed by the direction that lowers the loss (+1: up)
+    def polish(z, _):
         r, gr = vgr(z)
-        sig = jnp.stack([jax.nn.sigmoid(z), -jnp.sign(r * gr)])
-        return z, x, jnp.concatenate([hist, hist2]), sig, jnp.stack([Li[n] for n in free]), jnp.stack([Ui[n] for n in free])
+        dz = -r * gr / (gr @ gr + 1e-30)
+        n = jnp.sqrt(dz @ dz)
+        dz = jnp.where(n > 0.5, dz * 0.5 / n, dz)
+        dz = jnp.where(jnp.all(jnp.isfinite(dz)), dz, 0.0)
+        return z + dz, r**2
 
-    fn = jax.jit(jax.vmap(one_start, in_axes=(0, None, None, 0, None, 0)))
-    _LINEAR_CACHE[key] = fn
-    return fn
+    z, hist2 = jax.lax.scan(polish, z, None, length=n_polish)
+    x, L, U, Li, Ui = _decode(z, base, free, cons, density_mode)
+    # sigma(z) per parameter, signed by the direction that lowers the loss (+1: up)
+    r, gr = vgr(z)
+    sig = jnp.stack([jax.nn.sigmoid(z), -jnp.sign(r * gr)])
+    return z, x, jnp.concatenate([hist, hist2]), sig, jnp.stack([Li[n] for n in free]), jnp.stack([Ui[n] for n in free])
+
+
+@functools.partial(jax.jit, static_argnames=("g", "free", "inertia", "density_mode", "steps", "n_polish"))
+def _linear_run(z0, base, cons, labels, log_target, lrs, *, g, free, inertia, density_mode, steps, n_polish):
+    """Every start of the linear stage at once (vmapped); one compile per static configuration."""
+    one = functools.partial(_one_start, g=g, free=free, inertia=inertia, density_mode=density_mode, steps=steps,
+                            n_polish=n_polish)
+    return jax.vmap(one, in_axes=(0, None, None, 0, None, 0))(z0, base, cons, labels, log_target, lrs)
 
 
 @functools.partial(jax.jit, static_argnames=("inertia",))
@@ -624,7 +652,7 @@ def design_for_resonance(
     learning_rate: float = 0.1,
     tol: float = 1e-4,
     seed: int = 0,
-    g: float = 9.81,
+    g: float = G,
     stage: str = "linear",
     nonlinear_options: dict | None = None,
 ) -> DesignResult:
@@ -654,14 +682,16 @@ def design_for_resonance(
 
     **Returns:**
 
-    A `DesignResult`.
+    A `DesignResult` whose `.body` is the design of the stage asked for;
+    `.stages["linear"]` (a `LinearDesign`) and, for `stage="nonlinear"`,
+    `.stages["nonlinear"]` (a `PeakDesign`) hold each stage's body and numbers.
 
     **Raises:**
 
     `ValueError` for invalid input (before compiling), and when no start reaches `tol`:
     the message gives the closest predicted resonance and names the bounds that bind.
     """
-    target, cons, free, _, base = _prepare(target_hz, init, free, fixed, constraints, g)
+    target, cons, free, base = _prepare(target_hz, init, free, fixed, constraints)
     if not (isinstance(n_starts, int) and n_starts >= 1):
         raise ValueError(f"n_starts must be an int >= 1, got {n_starts!r}")
     if not (isinstance(steps, int) and steps >= 1):
@@ -670,13 +700,12 @@ def design_for_resonance(
         raise ValueError(f"stage must be 'linear' or 'nonlinear', got {stage!r}")
     density_mode = cons.density is not None
     ca = cons.arrays()
-    fixed_viol = [v for v in check_design(base, cons, free=())[0]]
     # A fixed-only violation cannot be repaired by the optimiser when it involves no free parameter.
-    run = _linear_runner(free, cons.inertia, density_mode, float(g), steps, _N_POLISH)
+    fixed_viol = check_design(base, cons, free=())[0]
     rng = np.random.default_rng(seed)
     z0 = rng.normal(0.0, 1.5, size=(n_starts, len(free)))
     z0[0] = _z_from_x(base, base, free, ca, density_mode)
-    z, xs, fs, labels, hists, sig, Li, Ui = _run_linear(run, z0, base, ca, target, learning_rate, free, cons, g)
+    z, xs, fs, hists, sig, Li, Ui = _run_linear(z0, base, ca, target, learning_rate, free, cons, float(g), steps)
     rel = np.abs(fs - target) / target
     checks = [check_design(x, cons, free=free) for x in xs]
     feasible = np.array([not v for v, _ in checks]) & np.isfinite(fs)
@@ -705,43 +734,47 @@ def design_for_resonance(
         free=list(free),
         inertia=cons.inertia,
     )
-    res = DesignResult(
+    linear = LinearDesign(
         body=body,
         target_hz=target,
         predicted_hz=float(fs[best]),
-        history=hists[best],
-        histories=hists,
+        peak_hz=None,
+        history=_readonly(hists[best]),
+        histories=_readonly(hists),
         report=report,
-        starts_hz=fs,
-        starts_params=xs,
-        z=z[best],
+        starts_hz=_readonly(fs),
+        starts_params=_readonly(xs),
+        z=_readonly(z[best]),
         free=free,
         constraints=cons,
-        base=xs[best].copy(),
+        base=_readonly(xs[best]),
         g=float(g),
     )
+    res = DesignResult(linear=linear)
     if stage == "nonlinear":
-        res.nonlinear = refine_simulated_peak(res, **(nonlinear_options or {}))
+        return refine_simulated_peak(res, **(nonlinear_options or {}))
     return res
 
 
-def _run_linear(run, z0, base, ca, target, lr, free, cons, g):
+def _run_linear(z0, base, ca, target, lr, free, cons, g: float, steps: int):
     """Label the coupled mode of every start, optimise, and re-evaluate with `predicted_resonance_hz`."""
     density_mode = cons.density is not None
     jbase = jnp.asarray(base)
-    g = jnp.asarray(g, jnp.float64)
+    gj = jnp.asarray(g, jnp.float64)
     x0 = _decode_batch(jnp.asarray(z0), jbase, free, ca, density_mode)
-    _, labels = _true_resonance_batch(x0, g, cons.inertia)
+    _, labels = _true_resonance_batch(x0, gj, cons.inertia)
+    run = functools.partial(_linear_run, g=g, free=free, inertia=cons.inertia, density_mode=density_mode,
+                            steps=steps, n_polish=_N_POLISH)
     # Start 0 (the initial body) takes only Gauss-Newton steps, a minimum-norm path from
     # `init`; the random starts run adam first.
     lrs = jnp.full((z0.shape[0],), lr, dtype=jnp.float64).at[0].set(0.0)
     z, xs, hists, sig, Li, Ui = run(jnp.asarray(z0), jbase, ca, labels, jnp.asarray(math.log(target)), lrs)
-    fs, labels_end = _true_resonance_batch(xs, g, cons.inertia)
+    fs, labels_end = _true_resonance_batch(xs, gj, cons.inertia)
     # A start whose coupled-mode label changed on the way is re-labelled once and rerun.
     if bool(jnp.any(labels_end != labels)):
         z, xs, hists, sig, Li, Ui = run(z, jbase, ca, labels_end, jnp.asarray(math.log(target)), lrs * 0.1)
-        fs, _ = _true_resonance_batch(xs, g, cons.inertia)
-    return tuple(np.asarray(a) for a in (z, xs, fs, labels_end, hists, sig, Li, Ui))
+        fs, _ = _true_resonance_batch(xs, gj, cons.inertia)
+    return tuple(np.asarray(a) for a in (z, xs, fs, hists, sig, Li, Ui))
 
 
 def _active_from_sigmoid(free, sig, Li, Ui, eps=1e-4, pushing=False):
@@ -788,11 +821,15 @@ def _raise_infeasible(target, free, cons, xs, fs, rel, feasible, sig, Li, Ui, fi
 def _lane_spin(body, freq_hz, accel, drag, t1, n_avg, rtol, adjoint):
     """Mean spin rate (rad/s) over the last quarter of [0, t1] for one forcing frequency."""
     model = Model(body, base=Sinusoid(accel, freq_hz), drag=drag)
-    y0 = jnp.array([0.0, 0.0, 0.0, 0.02, 0.02, -jnp.sqrt(1.0 - 8e-4)])
+    y0 = upright_state()
     ts = jnp.linspace(0.75 * t1, t1, n_avg)
-    sol = _solve(model, y0, 0.0, t1, ts, rtol, rtol * 1e-2, 0.1 / freq_hz, diffrax.Tsit5(), 50_000, adjoint)
-    spin = jax.vmap(spin_rate)(sol.ys)
-    return jnp.mean(spin), sol.result == diffrax.RESULTS.successful
+    out = integrate(y0, t1=t1, args=model, stepping=Adaptive(rtol, rtol * 1e-2, 0.1 / freq_hz, diffrax.Tsit5()),
+                    ts=ts, save_fn=_spin, max_steps=50_000, adjoint=adjoint)
+    return jnp.mean(out.ys), out.status == SUCCESSFUL
+
+
+def _spin(t, y, model):
+    return spin_rate(y)
 
 
 def peak_estimate(spins, freqs_hz, temperature: float = 0.03):
@@ -889,9 +926,11 @@ def resonance_width(freqs_hz, spins, level: float = 0.5):
     return float(fh - fl)
 
 
-@dataclasses.dataclass
+@dataclasses.dataclass(frozen=True, repr=False)
 class PeakDesign:
-    """Result of `refine_simulated_peak`.
+    """Stage two of a design: the body whose *simulated* spin peak is at the target.
+
+    Found in a `DesignResult` as `stages["nonlinear"]` (also `.nonlinear`).
 
     **Fields:**
 
@@ -899,24 +938,128 @@ class PeakDesign:
     - `target_hz`: target (Hz).
     - `predicted_hz`: its linear `predicted_resonance_hz` (Hz).
     - `peak_hz`: smooth peak estimate of the design sweep at the end (Hz).
-    - `history`: dicts per evaluated iterate: `peak_hz`, `loss`, `grad_norm`,
-        `peak_spin` (softmax-weighted, rad/s), `accepted` (a rejected spin-climb step is
-        recorded with `False`).
+    - `history`: a tuple of dicts, one per evaluated iterate: `peak_hz`, `loss`,
+        `grad_norm`, `peak_spin` (softmax-weighted, rad/s), `width_hz`, `accepted` (a
+        rejected climb step is recorded with `False`).
     - `initial_peak_hz`: the simulated peak of the linear design (coarse wide sweep, Hz).
-    - `report`: settings and the final constraint check.
+    - `report`: settings (`objective`, `accel_amplitude`, `horizon_s`, `grid_hz`,
+        `retarget_hz`, `drag`), `width_hz`, `width_saturated`, `params` and the final
+        constraint check (`violated_constraints`, `active_constraints`).
     """
 
     body: Rattleback
     target_hz: float
     predicted_hz: float
     peak_hz: float
-    history: list
+    history: tuple
     initial_peak_hz: float
     report: dict
 
+    def __repr__(self) -> str:
+        return (f"PeakDesign(target {self.target_hz:.6g} Hz: predicted resonance {self.predicted_hz:.6g} Hz, "
+                f"{_describe_peak(self.peak_hz)}, objective {self.report['objective']!r}; "
+                f"{_describe_body(self.body)})")
+
+
+@dataclasses.dataclass(frozen=True, repr=False)
+class DesignResult:
+    r"""Result of `design_for_resonance` and `refine_simulated_peak`: every stage of one design.
+
+    `.body` is the design of the last stage that ran (the stage asked for);
+    `.stages` maps each stage's name to its result. `print(res)` (or `res.summary()`)
+    says which stage `.body` is, with each stage's predicted resonance and simulated peak.
+
+    **Fields:**
+
+    - `linear`: the `LinearDesign` of stage one (also `stages["linear"]`).
+    - `nonlinear`: the `PeakDesign` of stage two (also `stages["nonlinear"]`), or `None`
+        when only stage one ran.
+
+    **Properties** (those of the final stage):
+
+    - `stage`: `"linear"` or `"nonlinear"`, the stage `.body` comes from.
+    - `stages`: read-only mapping from stage name to its result, in the order they ran.
+    - `body`: the designed `Rattleback`.
+    - `predicted_hz`: its `predicted_resonance_hz` ($2 f_{coupled}$, Hz).
+    - `peak_hz`: its simulated spin peak in the design sweep (Hz); `None` for a
+        stage-one result (no simulation ran).
+    - `report`, `history`: the final stage's (see `LinearDesign` and `PeakDesign`).
+    - `target_hz`, `free`, `constraints`, `g`: the problem (Hz, names, bounds, m/s^2).
+    """
+
+    linear: LinearDesign
+    nonlinear: PeakDesign | None = None
+
+    @property
+    def stage(self) -> str:
+        return "linear" if self.nonlinear is None else "nonlinear"
+
+    @property
+    def stages(self) -> Mapping[str, LinearDesign | PeakDesign]:
+        out = {"linear": self.linear}
+        if self.nonlinear is not None:
+            out["nonlinear"] = self.nonlinear
+        return types.MappingProxyType(out)
+
+    @property
+    def _final(self) -> LinearDesign | PeakDesign:
+        return self.linear if self.nonlinear is None else self.nonlinear
+
+    @property
+    def body(self) -> Rattleback:
+        return self._final.body
+
+    @property
+    def predicted_hz(self) -> float:
+        return self._final.predicted_hz
+
+    @property
+    def peak_hz(self) -> float | None:
+        return self._final.peak_hz
+
+    @property
+    def report(self) -> dict:
+        return self._final.report
+
+    @property
+    def history(self):
+        return self._final.history
+
+    @property
+    def target_hz(self) -> float:
+        return self.linear.target_hz
+
+    @property
+    def free(self) -> tuple:
+        return self.linear.free
+
+    @property
+    def constraints(self) -> DesignConstraints:
+        return self.linear.constraints
+
+    @property
+    def g(self) -> float:
+        return self.linear.g
+
+    def summary(self) -> str:
+        """Which stage `.body` is, and every stage's predicted resonance and simulated peak (Hz)."""
+        lines = [
+            f"DesignResult: target {self.target_hz:.6g} Hz, free {', '.join(self.free)}; "
+            f".body is stages[{self.stage!r}]: predicted resonance {self.predicted_hz:.6g} Hz, "
+            f"{_describe_peak(self.peak_hz)}"
+        ]
+        for name, d in self.stages.items():
+            mark = "*" if name == self.stage else " "
+            lines.append(f"{mark} {name:9s}  predicted resonance {d.predicted_hz:.6g} Hz, {_describe_peak(d.peak_hz)}; "
+                         f"{_describe_body(d.body)}")
+        return "\n".join(lines)
+
+    def __repr__(self) -> str:
+        return self.summary()
+
 
 def refine_simulated_peak(
-    linear: DesignResult,
+    linear: DesignResult | LinearDesign,
     *,
     accel_amplitude: float = 3.0,
     drag=None,
@@ -930,7 +1073,7 @@ def refine_simulated_peak(
     objective: str = "peak",
     spin_weight: float = 0.05,
     width_level: float = 0.5,
-) -> PeakDesign:
+) -> DesignResult:
     r"""Stage two: place the *simulated* spin-resonance peak at the target.
 
     1. A coarse wide sweep (0.7 to 1.1 of the target) of the linear design locates its
@@ -954,7 +1097,9 @@ def refine_simulated_peak(
 
     **Arguments:**
 
-    - `linear`: a `DesignResult` of `design_for_resonance`.
+    - `linear`: a `DesignResult` of `design_for_resonance` (its stage one is refined; a
+        result that already has a stage two is refined again from stage one), or its
+        `LinearDesign`.
     - `accel_amplitude`: platform acceleration amplitude in m/s^2 (paper: 3).
     - `drag`: an `AbstractDissipation` or `None` (conservative, as the paper's sweeps).
     - `window`, `n_lanes`: the refinement grid, relative half-width and number of lanes.
@@ -971,13 +1116,20 @@ def refine_simulated_peak(
 
     **Returns:**
 
-    A `PeakDesign`.
+    A `DesignResult` with both stages: `.body` is the stage-two design,
+    `.stages["nonlinear"]` its `PeakDesign`, `.stages["linear"]` the stage-one design with
+    its simulated peak from the coarse sweep.
 
     **Raises:**
 
-    `ValueError` for invalid settings, or when no simulated peak is found in the coarse
-    sweep (the body does not spin up at this amplitude).
+    `TypeError` when `linear` is not a design result; `ValueError` for invalid settings,
+    or when no simulated peak is found in the coarse sweep (the body does not spin up at
+    this amplitude).
     """
+    if isinstance(linear, DesignResult):
+        linear = linear.linear
+    if not isinstance(linear, LinearDesign):
+        raise TypeError(f"linear must be a DesignResult (or its LinearDesign), got {type(linear).__name__}")
     if not (0 < accel_amplitude < linear.g):
         raise ValueError(f"accel_amplitude must be in (0, g={linear.g}) m/s^2, got {accel_amplitude!r}")
     if not (0 < window < 0.5):
@@ -1065,12 +1217,12 @@ def refine_simulated_peak(
     x, *_ = _decode_jit(z, base, free, ca, density_mode)
     body = body_from_params(x, cons.inertia)
     viol, act = check_design(np.asarray(x), cons, free=free)
-    return PeakDesign(
+    nonlinear = PeakDesign(
         body=body,
         target_hz=target,
         predicted_hz=float(predicted_resonance_hz(body, linear.g)),
         peak_hz=history_acc[-1]["peak_hz"],
-        history=history,
+        history=tuple(history),
         initial_peak_hz=f0,
         report=dict(
             accel_amplitude=accel_amplitude,
@@ -1086,9 +1238,10 @@ def refine_simulated_peak(
             params={n: float(x[_IDX[n]]) for n in PARAMS if cons.inertia == "free" or not n.startswith("k")},
         ),
     )
+    return DesignResult(linear=dataclasses.replace(linear, peak_hz=f0), nonlinear=nonlinear)
 
 
-def _retarget(linear: DesignResult, new_target_hz: float):
+def _retarget(linear: LinearDesign, new_target_hz: float):
     """Move the linear design, from its own z, onto predicted resonance `new_target_hz`.
 
     Reuses the compiled linear runner (same shapes: every start is the current z, with a
@@ -1097,10 +1250,9 @@ def _retarget(linear: DesignResult, new_target_hz: float):
     """
     cons = linear.constraints
     steps = linear.histories.shape[1] - _N_POLISH
-    run = _linear_runner(linear.free, cons.inertia, cons.density is not None, linear.g, steps, _N_POLISH)
     n = linear.histories.shape[0]
     z0 = np.tile(linear.z, (n, 1))
-    z, xs, fs, *_ = _run_linear(run, z0, linear.base, cons.arrays(), new_target_hz, 1e-4, linear.free, cons, linear.g)
+    z, xs, fs, *_ = _run_linear(z0, linear.base, cons.arrays(), new_target_hz, 1e-4, linear.free, cons, linear.g, steps)
     if not abs(float(fs[0]) - new_target_hz) <= 1e-6 * new_target_hz:
         raise ValueError(
             f"cannot move the design's predicted resonance to {new_target_hz:.6g} Hz (reached {float(fs[0]):.6g} Hz): "
@@ -1109,31 +1261,32 @@ def _retarget(linear: DesignResult, new_target_hz: float):
     return z[0]
 
 
-_PEAK_CACHE: dict = {}
-
-
 def _peak_fn(free, inertia, density_mode, objective):
-    key = (free, inertia, density_mode)
-    if key in _PEAK_CACHE:
-        return _PEAK_CACHE[key]
+    """The compiled stage-two evaluation `fn(z, *args) -> (val, jac, ok, spins)` for one static configuration.
 
-    def values(z, base, ca, grid, accel, drag, t1, temp, rtol, level):
-        x, *_ = _decode(z, base, free, ca, density_mode)
-        body = body_from_params(x, inertia)
-        spins, ok = jax.vmap(_lane_spin, in_axes=(None, 0, None, None, None, None, None, None))(
-            body, grid, accel, drag, t1, 8, rtol, diffrax.ForwardMode()
-        )
-        f_hat, s_hat = peak_estimate(spins, grid, temp)
-        width = width_estimate(spins, grid, temp, level=level)
-        return jnp.stack([f_hat, jnp.log(jnp.abs(s_hat)), jnp.log(width)]), (ok, spins)
+    Every objective shares one program (the rows of `val` are the peak estimate, the log
+    peak spin and the log width, whichever is climbed)."""
+    return functools.partial(_peak_values_and_jacobian, free=free, inertia=inertia, density_mode=density_mode)
 
-    @eqx.filter_jit
-    def fn(z, *args):
-        jac, (val, (ok, spins)) = jax.jacfwd(lambda zz: (lambda v, aux: (v, (v, aux)))(*values(zz, *args)), has_aux=True)(z)
-        return val, jac, ok, spins
 
-    _PEAK_CACHE[key] = fn
-    return fn
+def _peak_values(z, base, ca, grid, accel, drag, t1, temp, rtol, level, *, free, inertia, density_mode):
+    x, *_ = _decode(z, base, free, ca, density_mode)
+    body = body_from_params(x, inertia)
+    spins, ok = jax.vmap(_lane_spin, in_axes=(None, 0, None, None, None, None, None, None))(
+        body, grid, accel, drag, t1, 8, rtol, diffrax.ForwardMode()
+    )
+    f_hat, s_hat = peak_estimate(spins, grid, temp)
+    width = width_estimate(spins, grid, temp, level=level)
+    return jnp.stack([f_hat, jnp.log(jnp.abs(s_hat)), jnp.log(width)]), (ok, spins)
+
+
+@eqx.filter_jit
+def _peak_values_and_jacobian(z, *args, free, inertia, density_mode):
+    def values(zz):
+        return _peak_values(zz, *args, free=free, inertia=inertia, density_mode=density_mode)
+
+    jac, (val, (ok, spins)) = jax.jacfwd(lambda zz: (lambda v, aux: (v, (v, aux)))(*values(zz)), has_aux=True)(z)
+    return val, jac, ok, spins
 
 
 @eqx.filter_jit
@@ -1148,7 +1301,7 @@ def _design_sweep(body, freqs, accel, drag, t1, rtol):
     return np.asarray(s), np.asarray(ok)
 
 
-@dataclasses.dataclass
+@dataclasses.dataclass(frozen=True)
 class Verification:
     """An independent verification sweep.
 
@@ -1181,12 +1334,11 @@ def verification_sweep(
     rtol: float = 1e-9,
     width_level: float = 0.5,
 ) -> Verification:
-    """Spin at `t1` against forcing frequency, by an independent route (Dopri8 `simulate`).
+    """Spin at `t1` against forcing frequency, by an independent route (`rattlejax.sweep`, Dopri8).
 
-    Uses `rattlejax.sweep` (or, without it, `rattlejax.simulate` vmapped; both Dopri8,
-    adaptive, `rtol`): a different solver, tolerance and observable (spin at `t1`, not a window mean) from
-    the design sweep of `refine_simulated_peak`. Failed lanes are kept, with `ok=False`
-    and NaN spin.
+    Uses `rattlejax.sweep` (Dopri8, adaptive, `rtol`): a different solver, tolerance and
+    observable (spin at `t1`, not a window mean) from the design sweep of
+    `refine_simulated_peak`. Failed lanes are kept, with `ok=False` and NaN spin.
 
     **Arguments:**
 
@@ -1208,41 +1360,23 @@ def verification_sweep(
 
     `ValueError` for a bad grid or amplitude.
     """
-    from ._validate import check_model
-
     f = np.asarray(freqs_hz, dtype=np.float64)
     if f.ndim != 1 or f.size < 2 or not np.all(f > 0) or not np.all(np.diff(f) > 0):
         raise ValueError("freqs_hz must be an increasing 1-D grid of positive frequencies (Hz), 2 points or more")
     if t1 is None:
         t1 = 100.0 / float(f.max())
     check_model(Model(body, base=Sinusoid(accel_amplitude, float(f.max())), drag=drag))
-    import rattlejax
-
     # drag=None as a zero QuadraticDrag: the same vector field, and one compiled sweep for
     # the conservative and the paper-drag verifications.
     drag = QuadraticDrag(0.0, 0.0) if drag is None else drag
-    if hasattr(rattlejax, "sweep"):  # the sweep layer (issue 4): Dopri8, chunked, lane status
-        ds = rattlejax.sweep(
-            body, f, accel_amplitude=accel_amplitude, t1=float(t1), drag=drag, rtol=rtol, atol=rtol * 1e-2,
-            chunk_size=int(f.size), progress=False,
-        )
-        s = np.asarray(ds["spin"].values, dtype=np.float64)
-        ok = ~np.asarray(ds["failed"].values, dtype=bool)
-        s = np.where(ok, s, np.nan)
-        peak = float(f[np.nanargmax(s)]) if np.any(ok) else float("nan")
-        return Verification(f, s, ok, peak, float(f[1] - f[0]), float(t1), f"rattlejax.sweep dopri8 rtol={rtol:g}",
-                            resonance_width(f, s, width_level))
-    y0 = upright_state()
-
-    def lane(fr):
-        m = Model(body, base=Sinusoid(accel_amplitude, fr), drag=drag)
-        sol = simulate(m, y0, t1, ts=jnp.array([t1]), rtol=rtol, atol=rtol * 1e-2, dtmax=0.1 / fr,
-                       max_steps=200_000, throw=False, validate=False)
-        return spin_rate(sol.ys[-1]), sol.result == diffrax.RESULTS.successful
-
-    s, ok = jax.jit(jax.vmap(lane))(jnp.asarray(f))
-    s, ok = np.asarray(s), np.asarray(ok)
+    ds = sweep(
+        body, f, accel_amplitude=accel_amplitude, t1=float(t1), drag=drag, rtol=rtol, atol=rtol * 1e-2,
+        chunk_size=int(f.size), progress=False,
+    )
+    s = np.asarray(ds["spin"].values, dtype=np.float64)
+    ok = ~np.asarray(ds["failed"].values, dtype=bool)
     s = np.where(ok, s, np.nan)
     peak = float(f[np.nanargmax(s)]) if np.any(ok) else float("nan")
-    return Verification(f, s, ok, peak, float(f[1] - f[0]), float(t1), f"rattlejax.simulate Dopri8 rtol={rtol:g}",
-                        resonance_width(f, s, width_level))
+    ok.setflags(write=False)
+    return Verification(_readonly(f), _readonly(s), ok, peak, float(f[1] - f[0]), float(t1),
+                        f"rattlejax.sweep dopri8 rtol={rtol:g}", resonance_width(f, s, width_level))

@@ -192,7 +192,9 @@ def _contact_force_vector(t, y, model, accelerations):
     return M * dvdt + M * model.g_app(t) * u - f_d
 
 
-def contact_force(t: Float[ArrayLike, ""], y: Float[Array, "6"], model: Model) -> ContactForce:
+def contact_force(
+    t: Float[ArrayLike, ""], y: Float[Array, "6"], model: Model, ydot: Float[Array, "6"] | None = None
+) -> ContactForce:
     r"""Contact force from Newton's law, $f = M\,dv/dt + M g_{app}\hat u - f_d$ (paper eq. newton).
 
     **Arguments:**
@@ -200,12 +202,20 @@ def contact_force(t: Float[ArrayLike, ""], y: Float[Array, "6"], model: Model) -
     - `t`: time in s.
     - `y`: state, shape (6,).
     - `model`: a `Model`.
+    - `ydot`: `vector_field(t, y, model)` when the caller has it already (an
+        integrator's first stage); saves solving for the accelerations again.
 
     **Returns:**
 
     A `ContactForce`.
     """
-    f = _contact_force_vector(t, y, model, _accelerations(t, y, model))
+    if ydot is None:
+        acc = _accelerations(t, y, model)
+    else:
+        w, u, r, rdot, udot, v = _kinematics(y, model.body)
+        f_d = jnp.zeros(3) if model.drag is None else model.drag(w, u, v)[0]
+        acc = (ydot[:3], udot, r, rdot, v, f_d)
+    f = _contact_force_vector(t, y, model, acc)
     u = y[3:]
     fn = jnp.dot(f, u)
     ft = jnp.linalg.norm(f - fn * u)

@@ -8,6 +8,8 @@ import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
+from ._validate import to_float64
+
 
 class AbstractExcitation(eqx.Module):
     """Vertical acceleration of the platform, upward positive, in m/s^2.
@@ -38,6 +40,11 @@ class Sinusoid(AbstractExcitation):
     - `accel_amplitude`: $A$ in m/s^2.
     - `freq_hz`: $f$ in Hz.
     - `phase`: $\phi$ in rad (default 0, the paper's choice).
+
+    Construction only converts the fields (a `TypeError` for non-numbers, so that a
+    batch of sinusoids can be built under `vmap`); the frequency (> 0 Hz, finite) and
+    the amplitude (below g) are checked where the excitation is used, by `simulate`
+    and every other entry point (`rattlejax._validate.check_excitation`).
     """
 
     accel_amplitude: Float[Array, ""]
@@ -45,9 +52,9 @@ class Sinusoid(AbstractExcitation):
     phase: Float[Array, ""]
 
     def __init__(self, accel_amplitude: ArrayLike, freq_hz: ArrayLike, phase: ArrayLike = 0.0):
-        self.accel_amplitude = jnp.asarray(accel_amplitude, dtype=jnp.float64)
-        self.freq_hz = jnp.asarray(freq_hz, dtype=jnp.float64)
-        self.phase = jnp.asarray(phase, dtype=jnp.float64)
+        self.accel_amplitude = to_float64("accel_amplitude", accel_amplitude, "m/s^2")
+        self.freq_hz = to_float64("freq_hz", freq_hz, "Hz")
+        self.phase = to_float64("phase", phase, "rad")
 
     @classmethod
     def from_displacement(
@@ -59,8 +66,9 @@ class Sinusoid(AbstractExcitation):
         $-A_0\cos(2\pi f t + \phi)$, so that its acceleration is the paper's
         $+A_0\omega_0^2\cos(\omega_0 t)$.
         """
-        f = jnp.asarray(freq_hz, dtype=jnp.float64)
-        return cls(jnp.asarray(displacement_amplitude) * (2 * jnp.pi * f) ** 2, f, phase)
+        f = to_float64("freq_hz", freq_hz, "Hz")
+        A0 = to_float64("displacement_amplitude", displacement_amplitude, "m")
+        return cls(A0 * (2 * jnp.pi * f) ** 2, f, phase)
 
     def accel(self, t):
         return self.accel_amplitude * jnp.cos(2 * jnp.pi * self.freq_hz * t + self.phase)

@@ -15,7 +15,9 @@ $W_{inj} = W_{load} + W_{other} + \Delta E$, closed to solver tolerance.
 
 from __future__ import annotations
 
-import diffrax
+import json
+import typing
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -23,19 +25,21 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
 from ._body import Rattleback
+from ._constants import G
 from ._dissipation import AbstractDissipation, Dissipations, SpinLoad
 from ._dynamics import Model, dissipated_power, energy, injected_power, spin_rate, vector_field
 from ._excitation import AbstractExcitation, Sinusoid
+from ._integrate import ADAPTIVE_SOLVERS, SUCCESSFUL, UNROLL, Adaptive, Fixed, integrate, lane_dtmax
+from ._runner import run_lanes
 from ._simulate import upright_state
+from ._sweep import DEFAULT_STEPS_PER_PERIOD, body_mode_hz, lane_step_estimate, parse_method
 from ._validate import check_body, check_finite, check_state
 
 
-def _energy_scale(body):
-    return body.mass * 9.81 * body.semi_axes[2]
-
-
 def _harvest_field(t, z, args):
-    model, load, e0 = args
+    """The 6-state field plus the works: injected and dissipated (in units of e0) and the
+    integral of n^2."""
+    model, e0 = args
     y = z[:6]
     dy = vector_field(t, y, model)
     n = spin_rate(y)
@@ -60,6 +64,7 @@ class HarvestResult(eqx.Module):
     - `work_injected`, `work_load`, `work_dissipated`, `energy_change`: over $[0, t_1]$ (J).
     - `bookkeeping_residual`: $W_{inj} - W_{diss} - \Delta E$ over $[0, t_1]$ (J).
     - `ok`: the solve succeeded and stayed finite.
+    - `status`: the `LaneStatus` code (`STATUS_MEANINGS`).
     - `num_steps`: solver steps taken.
     """
 
@@ -76,46 +81,70 @@ class HarvestResult(eqx.Module):
     energy_change: Array
     bookkeeping_residual: Array
     ok: Array
+    status: Array
     num_steps: Array
 
 
-def _run_one(body, base, drag, load, load_fraction, y0, t1, t_avg, rtol, atol, dtmax, max_steps):
-    """One harvesting run; pure and traceable (vmap it)."""
-    spin = SpinLoad(load)
-    diss = spin if drag is None else Dissipations((drag, spin))
-    model = Model(body, base, diss)
-    e0 = _energy_scale(body)
-    z0 = jnp.concatenate([y0, jnp.zeros(3)])
-    ts = jnp.stack([t1 - t_avg, t1])
-    sol = diffrax.diffeqsolve(
-        diffrax.ODETerm(_harvest_field),
-        diffrax.Dopri8(),
-        0.0,
-        t1,
-        None,
-        z0,
-        args=(model, load, e0),
-        saveat=diffrax.SaveAt(ts=ts),
-        stepsize_controller=diffrax.PIDController(rtol=rtol, atol=atol, dtmax=dtmax),
-        max_steps=max_steps,
-        throw=False,
-    )
-    za, zb = sol.ys[0], sol.ys[1]
-    ok = (sol.result == diffrax.RESULTS.successful) & jnp.all(jnp.isfinite(sol.ys))
-    scale = jnp.stack([e0, load, e0])  # extra states: W_inj/e0, int n^2 dt, W_diss/e0
-    w_win = (zb[6:] - za[6:]) * scale / t_avg  # mean powers over the window
-    mean_n2 = (zb[7] - za[7]) / t_avg
+class _Cfg(typing.NamedTuple):
+    """Static part of a harvesting batch."""
+
+    method: str  # an adaptive solver name, or "fixed-<tableau>"
+    max_steps: int
+    has_drag: bool
+
+
+class _Lane(eqx.Module):
+    """One harvesting run's own inputs (leading axis = lanes in a batch)."""
+
+    base: AbstractExcitation
+    load: jax.Array
+    load_fraction: jax.Array
+    dtmax: jax.Array  # adaptive largest step (s)
+    n_steps: jax.Array  # fixed-step paths: steps over [0, t1]
+
+
+class _Shared(eqx.Module):
+    body: Rattleback
+    drag: typing.Any
+    y0: jax.Array
+    t1: jax.Array
+    t_avg: jax.Array
+    rtol: jax.Array
+    atol: jax.Array
+    g: jax.Array
+
+
+def _lane(cfg: _Cfg, lane: _Lane, shared: _Shared, n_loop=None) -> dict:
+    """One harvesting run; pure and traceable. Returns the `HarvestResult` fields."""
+    spin = SpinLoad(lane.load)
+    diss = spin if not cfg.has_drag else Dissipations((shared.drag, spin))
+    model = Model(shared.body, lane.base, diss, shared.g)
+    body = shared.body
+    e0 = body.mass * model.g * body.semi_axes[2]  # energy scale M g a3
+    z0 = jnp.concatenate([shared.y0, jnp.zeros(3)])
+    t1, t_avg = shared.t1, shared.t_avg
+    if cfg.method.startswith("fixed-"):
+        stepping = Fixed(lane.n_steps, cfg.method.removeprefix("fixed-"), n_loop)
+    else:
+        stepping = Adaptive(shared.rtol, shared.atol, lane.dtmax, ADAPTIVE_SOLVERS[cfg.method]())
+    out = integrate(z0, t1=t1, args=(model, e0), stepping=stepping, field=_harvest_field,
+                    ts=jnp.stack([t1 - t_avg, t1]), max_steps=cfg.max_steps)
+    za, zb = out.ys[0], out.ys[1]
+    window = out.ts[1] - out.ts[0]  # the fixed path starts the window at a grid point
+    ok = out.status == SUCCESSFUL
+    scale = jnp.stack([e0, lane.load, e0])  # extra states: W_inj/e0, int n^2 dt, W_diss/e0
+    w_win = (zb[6:] - za[6:]) * scale / window  # mean powers over the window
+    mean_n2 = (zb[7] - za[7]) / window
     p_abs = w_win[1]
-    p_el = load_fraction * p_abs
-    nan = jnp.nan
-    dE = energy(zb[:6], model) - energy(y0, model)
+    p_el = lane.load_fraction * p_abs
+    dE = energy(zb[:6], model) - energy(shared.y0, model)
     w_tot = zb[6:] * scale
     resid = w_tot[0] - w_tot[2] - dE
 
     def mark(x):
-        return jnp.where(ok, x, nan)
+        return jnp.where(ok, x, jnp.nan)
 
-    return HarvestResult(
+    return dict(
         power=mark(p_el),
         absorbed_power=mark(p_abs),
         injected_power=mark(w_win[0]),
@@ -129,17 +158,14 @@ def _run_one(body, base, drag, load, load_fraction, y0, t1, t_avg, rtol, atol, d
         energy_change=mark(dE),
         bookkeeping_residual=mark(resid),
         ok=ok,
-        num_steps=sol.stats["num_steps"],
+        status=out.status,
+        num_steps=out.num_steps,
     )
 
 
 @eqx.filter_jit
-def _run_batch(body, base, drag, load, load_fraction, y0, t1, t_avg, rtol, atol, dtmax, max_steps):
-    # lanes: base, load, load_fraction, dtmax carry a leading axis; the rest is shared.
-    def one(b, c, phi, dt):
-        return _run_one(body, b, drag, c, phi, y0, t1, t_avg, rtol, atol, dt, max_steps)
-
-    return jax.vmap(one)(base, load, load_fraction, dtmax)
+def _run_batch(cfg, lanes, shared, n_loop):
+    return jax.vmap(lambda ln: _lane(cfg, ln, shared, n_loop))(lanes)
 
 
 def _is_traced(*xs):
@@ -181,6 +207,9 @@ def harvest(
     dtmax: float | None = None,
     max_steps: int = 200_000,
     batched_base: bool = False,
+    method: str = "dopri8",
+    steps_per_period: float | None = None,
+    g: float = G,
 ) -> HarvestResult:
     r"""Run a harvester: the body on `base`, with load $c_e$, and its energy budget.
 
@@ -202,6 +231,12 @@ def harvest(
         (`max_freq_hz` or `freq_hz`), per lane.
     - `max_steps`: step limit per lane.
     - `batched_base`: whether `base` carries a batch axis.
+    - `method`: `"dopri8"` (default, adaptive), `"tsit5"`, `"dopri5"`, or a fixed-step
+        method `"fixed-dopri8"`, `"fixed-tsit5"`, `"fixed-dopri5"`, `"rk4"` as in `sweep`
+        (the window then starts at the first step at or after $t_1 - t_{avg}$ and the
+        means are over the window actually covered).
+    - `steps_per_period`: fixed-step density, as in `sweep`.
+    - `g`: gravity (m/s^2).
 
     **Returns:**
 
@@ -216,6 +251,7 @@ def harvest(
     if y0 is None:
         y0 = upright_state()
     traced = _is_traced(body, base, load, load_fraction, y0, t1, t_avg)
+    core, adaptive, spp = parse_method(method, steps_per_period)
     if not traced:
         check_body(body)
         check_state(y0)
@@ -224,9 +260,10 @@ def harvest(
         if not (isinstance(max_steps, int) and max_steps > 0):
             raise ValueError(f"max_steps must be a positive int, got {max_steps!r}")
         peak = np.asarray(base.peak_accel())
-        if np.any(~(peak < 9.81)):
+        if np.any(~(peak < float(g))):
             raise ValueError(
-                f"base acceleration peak must be below g (9.81 m/s^2), otherwise the body leaves the platform; got {float(peak.max())!r} m/s^2"
+                f"base acceleration peak must be below g ({float(g)} m/s^2), otherwise the body leaves the platform; "
+                f"got {float(peak.max())!r} m/s^2"
             )
     load = jnp.asarray(load, jnp.float64)
     load_fraction = jnp.asarray(load_fraction, jnp.float64)
@@ -242,32 +279,29 @@ def harvest(
     n = int(np.prod(shape)) if shape else 1
     if not batched_base:
         bases = jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, (n,) + jnp.shape(x)), base)
-    if dtmax is None:
-        f = getattr(bases, "max_freq_hz", None)
-        if f is None:
-            f = getattr(bases, "freq_hz", None)
-        if f is None:
-            dt = jnp.full((n,), jnp.inf)
-        else:
-            f = jnp.abs(jnp.asarray(f)).reshape(n, -1).max(axis=1)
-            dt = jnp.where(f > 0, 0.1 / jnp.where(f > 0, f, 1.0), jnp.inf)
+    dt = lane_dtmax(bases, n) if dtmax is None else jnp.full((n,), dtmax, dtype=jnp.float64)
+    if adaptive:
+        n_steps = jnp.zeros(n, jnp.int64)
     else:
-        dt = jnp.full((n,), dtmax, dtype=jnp.float64)
-    out = _run_batch(
-        body,
-        bases,
-        drag,
-        jnp.broadcast_to(load, shape).reshape(n),
-        jnp.broadcast_to(load_fraction, shape).reshape(n),
-        jnp.asarray(y0, jnp.float64),
-        jnp.asarray(t1, jnp.float64),
-        jnp.asarray(t_avg, jnp.float64),
-        jnp.asarray(rtol, jnp.float64),
-        jnp.asarray(atol, jnp.float64),
-        dt,
-        max_steps,
-    )
-    return jax.tree_util.tree_map(lambda x: x.reshape(shape), out)
+        if traced:
+            raise ValueError("the fixed-step harvester needs concrete inputs (its step counts are chosen on the host)")
+        f_lane = np.where(np.isfinite(np.asarray(dt)), 0.1 / np.asarray(dt), 0.0)
+        f_body = body_mode_hz({k: np.asarray(getattr(body, k))[None] for k in _BODY_FIELDS}, float(g))
+        n_steps = jnp.asarray(lane_step_estimate(f_lane, f_body, t1=float(t1), steps_per_period=spp, dt_max=None,
+                                                 multiple=UNROLL[core]))
+    lanes = _Lane(bases, jnp.broadcast_to(load, shape).reshape(n), jnp.broadcast_to(load_fraction, shape).reshape(n),
+                  dt, n_steps)
+    cfg = _Cfg(core if adaptive else f"fixed-{core}", max_steps, drag is not None)
+    out = _run_batch(cfg, lanes, _shared(body, drag, y0, t1, t_avg, rtol, atol, g), jnp.max(n_steps))
+    return jax.tree_util.tree_map(lambda x: x.reshape(shape), HarvestResult(**out))
+
+
+_BODY_FIELDS = ("mass", "semi_axes", "principal_inertia", "delta", "com_offset")
+
+
+def _shared(body, drag, y0, t1, t_avg, rtol, atol, g) -> _Shared:
+    f = lambda x: jnp.asarray(x, jnp.float64)  # noqa: E731
+    return _Shared(body, drag, f(y0), f(t1), f(t_avg), f(rtol), f(atol), f(g))
 
 
 def harvested_power(
@@ -283,6 +317,8 @@ def harvested_power(
     rtol: float = 1e-8,
     atol: float = 1e-10,
     max_steps: int = 200_000,
+    method: str = "dopri8",
+    g: float = G,
 ) -> Float[Array, "*batch"]:
     r"""Mean electrical power of a rattleback harvester on a sinusoidally vibrating platform (W).
 
@@ -304,7 +340,8 @@ def harvested_power(
     - `t_avg`: averaging window (s), $0 < t_{avg} \le t_1$.
     - `load_fraction`: $\phi = R_L/(R_L+R_c)$, in [0, 1] (default 1).
     - `drag`: other dissipation, default none.
-    - `rtol`, `atol`, `max_steps`: solver settings.
+    - `rtol`, `atol`, `max_steps`, `method`: solver settings (as in `harvest`).
+    - `g`: gravity (m/s^2).
 
     **Returns:**
 
@@ -339,6 +376,8 @@ def harvested_power(
         atol=atol,
         max_steps=max_steps,
         batched_base=True,
+        method=method,
+        g=g,
     )
     return res.power.reshape(shape)
 
@@ -477,17 +516,23 @@ def harvest_dataset(
     t_avg: float,
     load_fraction: float = 1.0,
     drag: AbstractDissipation | None = None,
+    y0: ArrayLike | None = None,
     rtol: float = 1e-8,
     atol: float = 1e-10,
-    chunk: int = 64,
+    max_steps: int = 200_000,
+    method: str = "dopri8",
+    steps_per_period: float | None = None,
+    g: float = G,
+    chunk_size: int = 64,
+    devices: int | None = None,
+    executor=None,
     progress: bool = False,
 ):
     """Harvester outcomes over the grid frequency x amplitude x load, as an `xarray.Dataset`.
 
-    Runs every grid point (in vmapped chunks of `chunk` lanes, sorted by frequency so
-    lanes of a chunk cost alike) and returns all `HarvestResult` fields as variables on
-    dims `(freq_hz, accel_amplitude, load)`. Failed lanes keep `ok = False` and NaN.
-    For a frequency x amplitude map give one load; for frequency x load, one amplitude.
+    Every grid point is a lane of the package's lane runner (sorted by frequency, fixed-size
+    chunks, one compile). For a frequency x amplitude map give one load; for frequency x
+    load, one amplitude.
 
     **Arguments:**
 
@@ -495,22 +540,23 @@ def harvest_dataset(
     - `freq_hz`: base frequencies (Hz), 1-D.
     - `accel_amplitude`: base amplitudes (m/s^2), 1-D.
     - `load`: load coefficients $c_e$ (N m s), 1-D.
-    - `t1`, `t_avg`, `load_fraction`, `drag`, `rtol`, `atol`: as in `harvest`.
-    - `chunk`: lanes per compiled solve (the last chunk is padded, so one compile; a
-        grid smaller than `chunk` runs as one chunk of its own size).
-    - `progress`: show a tqdm bar.
+    - `t1`, `t_avg`, `load_fraction`, `drag`, `y0`, `rtol`, `atol`, `max_steps`, `method`,
+        `steps_per_period`, `g`: as in `harvest`.
+    - `chunk_size`, `devices`, `executor`, `progress`: as in `sweep`.
 
     **Returns:**
 
-    An `xarray.Dataset` with variables `power` (W), `absorbed_power`, `injected_power`,
-    `dissipated_power` (W), `efficiency`, `mean_spin`, `final_spin` (rad/s),
-    `bookkeeping_residual` (J), `ok`.
+    An `xarray.Dataset` on dims `(freq, accel_amplitude, load)` (Hz, m/s^2, N m s) with
+    every `HarvestResult` field as a variable (`power` in W, ...), `status` (a
+    `LaneStatus` code) and `failed`; failed lanes hold NaN.
 
     **Raises:**
 
     `ValueError` for bad inputs (see `harvest`).
     """
     import xarray as xr
+
+    from . import _io
 
     f = np.atleast_1d(np.asarray(freq_hz, dtype=np.float64))
     A = np.atleast_1d(np.asarray(accel_amplitude, dtype=np.float64))
@@ -519,48 +565,78 @@ def harvest_dataset(
         if x.ndim != 1 or x.size == 0:
             raise ValueError(f"{name} must be a non-empty 1-D array")
     if not np.all(np.isfinite(f) & (f > 0)):
-        raise ValueError("freq_hz must be > 0 Hz")
-    if not (isinstance(chunk, int) and chunk >= 1):
-        raise ValueError(f"chunk must be an int >= 1, got {chunk!r}")
+        raise ValueError(f"freq_hz must be finite and > 0 Hz, got {f[~(np.isfinite(f) & (f > 0))][0]!r}")
+    if not (isinstance(chunk_size, int) and chunk_size >= 1):
+        raise ValueError(f"chunk_size must be an int >= 1, got {chunk_size!r}")
     _check_load(c, load_fraction)
     _check_times(t1, t_avg)
-    if np.any(~(np.abs(A) < 9.81)):
-        raise ValueError(f"accel_amplitude must be below g (9.81 m/s^2), got {A[~(np.abs(A) < 9.81)][0]!r}")
+    check_body(body)
+    y0 = upright_state() if y0 is None else y0
+    check_state(y0)
+    if not (isinstance(max_steps, int) and max_steps > 0):
+        raise ValueError(f"max_steps must be a positive int, got {max_steps!r}")
+    if np.any(~(np.abs(A) < float(g))):
+        raise ValueError(f"accel_amplitude must be below g ({float(g)} m/s^2), got {A[~(np.abs(A) < float(g))][0]!r}")
+    core, adaptive, spp = parse_method(method, steps_per_period)
     F, AA, C = np.meshgrid(f, A, c, indexing="ij")
     ff, aa, cc = F.ravel(), AA.ravel(), C.ravel()
-    order = np.argsort(ff, kind="stable")
-    chunk = min(chunk, ff.size)  # a small grid is one unpadded chunk
-    fields = [k for k in HarvestResult.__dataclass_fields__]
-    out = {k: np.full(ff.size, np.nan) for k in fields}
-    out["ok"] = np.zeros(ff.size, bool)
-    starts = range(0, ff.size, chunk)
-    if progress:
-        from tqdm.auto import tqdm
-
-        starts = tqdm(starts, desc="harvest", unit="chunk")
-    for s in starts:
-        idx = order[s : s + chunk]
-        pad = np.concatenate([idx, np.full(chunk - idx.size, idx[-1])])
-        base = Sinusoid(jnp.asarray(aa[pad]), jnp.asarray(ff[pad]))
-        res = harvest(body, base, load=cc[pad], t1=t1, t_avg=t_avg, load_fraction=load_fraction, drag=drag,
-                      rtol=rtol, atol=atol, batched_base=True)
-        for k in fields:
-            out[k][idx] = np.asarray(getattr(res, k))[: idx.size]
-    dims = ("freq_hz", "accel_amplitude", "load")
+    n = ff.size
+    if adaptive:
+        n_steps = np.zeros(n, np.int64)
+    else:
+        f_body = body_mode_hz({k: np.asarray(getattr(body, k))[None] for k in _BODY_FIELDS}, float(g))
+        n_steps = lane_step_estimate(ff, f_body, t1=float(t1), steps_per_period=spp, dt_max=None, multiple=UNROLL[core])
+    lanes = _Lane(Sinusoid(aa, ff, np.zeros(n)), cc, np.full(n, float(load_fraction)), 0.1 / ff, n_steps)
+    cfg = _Cfg(core if adaptive else f"fixed-{core}", max_steps, drag is not None)
+    flat, computed = run_lanes(
+        _lane, cfg, lanes, _shared(body, drag, y0, t1, t_avg, rtol, atol, g), n_lanes=n,
+        cost=ff if adaptive else n_steps, per_chunk=lambda idx: np.asarray(n_steps[idx].max()),
+        chunk_size=chunk_size, devices=devices, progress=progress, desc="harvest", executor=executor,
+    )
+    dims = ("freq", "accel_amplitude", "load")
+    flat.pop("ok")
+    data = {k: (dims, v.reshape(F.shape)) for k, v in flat.items()}
+    data["failed"] = (dims, (flat["status"] != SUCCESSFUL).reshape(F.shape))
     ds = xr.Dataset(
-        {k: (dims, v.reshape(F.shape)) for k, v in out.items()},
-        coords={"freq_hz": f, "accel_amplitude": A, "load": c},
+        data,
+        coords={"freq": f, "accel_amplitude": A, "load": c},
         attrs={
-            "t1_s": float(t1), "t_avg_s": float(t_avg), "load_fraction": float(load_fraction),
-            "body_mass_kg": float(body.mass), "initial_condition": "upright_state() (paper)",
+            "t1": float(t1), "t_avg": float(t_avg), "load_fraction": float(load_fraction), "g": float(g),
+            "method": method, "rtol": float(rtol), "atol": float(atol),
+            "initial_state": json.dumps(np.asarray(y0, float).tolist()),
+            "drag": "none" if drag is None else repr(drag),
+            "body": json.dumps({k: np.asarray(getattr(body, k), float).tolist() for k in _BODY_FIELDS}),
+            "computed_with": _io.provenance(executor),
         },
     )
     units = {"power": "W", "absorbed_power": "W", "injected_power": "W", "dissipated_power": "W",
              "mean_spin": "rad/s", "final_spin": "rad/s", "work_injected": "J", "work_load": "J",
-             "work_dissipated": "J", "energy_change": "J", "bookkeeping_residual": "J", "efficiency": "1"}
-    for k, u in units.items():
-        ds[k].attrs["units"] = u
-    ds["freq_hz"].attrs["units"] = "Hz"
-    ds["accel_amplitude"].attrs["units"] = "m/s^2"
-    ds["load"].attrs["units"] = "N m s"
+             "work_dissipated": "J", "energy_change": "J", "bookkeeping_residual": "J", "efficiency": "1",
+             "num_steps": "1", "freq": "Hz", "accel_amplitude": "m/s^2", "load": "N m s"}
+    for k, doc in _LONG_NAMES.items():
+        ds[k].attrs["long_name"] = doc
+        if k in units:
+            ds[k].attrs["units"] = units[k]
+    ds["status"].attrs.update(_io.status_attrs())
     return ds
+
+
+_LONG_NAMES = {
+    "power": "mean electrical power delivered to the load over the window",
+    "absorbed_power": "mean power absorbed by the electromagnetic load c_e <n^2>",
+    "injected_power": "mean power injected by the platform over the window",
+    "dissipated_power": "mean power dissipated (load included) over the window",
+    "efficiency": "power / injected_power",
+    "mean_spin": "RMS spin rate over the window",
+    "final_spin": "spin rate at t1",
+    "work_injected": "work injected by the platform over [0, t1]",
+    "work_load": "work absorbed by the load over [0, t1]",
+    "work_dissipated": "work dissipated over [0, t1]",
+    "energy_change": "change of the body's energy over [0, t1]",
+    "bookkeeping_residual": "work_injected - work_dissipated - energy_change (solver error)",
+    "num_steps": "solver steps taken",
+    "failed": "lane failed (status != successful); its values are NaN",
+    "freq": "base frequency",
+    "accel_amplitude": "platform acceleration amplitude",
+    "load": "load coefficient c_e",
+}

@@ -20,6 +20,8 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
+import numbers
+from collections.abc import Mapping
 from decimal import Decimal, InvalidOperation
 
 import jax
@@ -28,14 +30,31 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from ._body import Rattleback
+from ._constants import G
 from ._dynamics import Model
 from ._linear import _lambda_squared, _spin_sensitivity, jacobian, upright_spin_state
+from ._validate import check_body, check_int, check_positive
 
 PARAMETER_NAMES = ("mass", "a1", "a2", "a3", "delta", "com_offset", "I11", "I22", "I33")
 INERTIA_MODELS = ("solid_ellipsoid", "semi_ellipsoid", "principal")
 _MODES = ("coupled", "uncoupled", "fast", "slow")
 _PARTS = ("imag", "real", "freq_hz")
 _POSITIVE = ("mass", "a1", "a2", "a3", "I11", "I22", "I33")
+_UNITS = {"mass": "kg", "a1": "m", "a2": "m", "a3": "m", "delta": "rad", "com_offset": "m",
+          "I11": "kg m^2", "I22": "kg m^2", "I33": "kg m^2"}
+
+
+def _is_real(x) -> bool:
+    return isinstance(x, numbers.Real) and not isinstance(x, (bool, np.bool_))
+
+
+def _model_parameters(inertia: str) -> tuple:
+    """The parameters that the inertia model uses (the others are ignored by it)."""
+    if inertia == "principal":
+        return PARAMETER_NAMES
+    if inertia == "semi_ellipsoid":  # h = 3 a3 / 8 is fixed by the shape
+        return ("mass", "a1", "a2", "a3", "delta")
+    return ("mass", "a1", "a2", "a3", "delta", "com_offset")
 
 
 def printed(text: str | float) -> tuple[float, float]:
@@ -46,8 +65,11 @@ def printed(text: str | float) -> tuple[float, float]:
 
     **Raises:**
 
-    `ValueError` if `text` is not a finite number.
+    - `ValueError` if `text` is not a finite number.
+    - `TypeError` if `text` is neither a string nor a real number.
     """
+    if not (isinstance(text, str) or _is_real(text)):
+        raise TypeError(f"printed number must be a string such as '63.225' or a real number, got {text!r}")
     s = text if isinstance(text, str) else repr(float(text))
     try:
         d = Decimal(s.strip())
@@ -84,6 +106,12 @@ class Observation:
     label: str = ""
 
     def __post_init__(self):
+        for name in ("value", "half_width", "spin"):
+            if not _is_real(getattr(self, name)):
+                raise TypeError(f"Observation {name} must be a real number, got {getattr(self, name)!r}")
+        for name in ("kind", "mode", "part", "label"):
+            if not isinstance(getattr(self, name), str):
+                raise TypeError(f"Observation {name} must be a string, got {getattr(self, name)!r}")
         if not (math.isfinite(self.value) and math.isfinite(self.half_width) and self.half_width > 0):
             raise ValueError(f"Observation needs a finite value and half_width > 0, got {self.value!r}, {self.half_width!r}")
         if self.kind != "eigenvalue" and self.kind not in PARAMETER_NAMES:
@@ -106,6 +134,8 @@ class Observation:
 def eigenvalue(text: str | float, mode: str, part: str = "imag", spin: float = 0.0, label: str = "") -> Observation:
     """An eigenvalue observation from its printed value, e.g. `eigenvalue("-.4558", "coupled", "real", 0.5)`."""
     v, hw = printed(text)
+    if not _is_real(spin):
+        raise TypeError(f"spin must be a real number in rad/s, got {spin!r}")
     return Observation(v, hw, "eigenvalue", mode, part, float(spin), label)
 
 
@@ -132,7 +162,21 @@ def body_from_parameters(p: dict, inertia: str = "solid_ellipsoid") -> Rattlebac
     **Returns:**
 
     A `Rattleback`.
+
+    **Raises:**
+
+    `ValueError` for an unknown `inertia` or a missing parameter, `TypeError` if `p`
+    is not a dict. The body's physics is not checked here (this runs inside the fit);
+    use `rattlejax.check_body` on the result.
     """
+    if inertia not in INERTIA_MODELS:
+        raise ValueError(f"inertia must be one of {INERTIA_MODELS}, got {inertia!r}")
+    if not isinstance(p, Mapping):
+        raise TypeError(f"p must be a dict of body parameters, got {type(p).__name__}")
+    need = ("mass", "a1", "a2", "a3", "delta") + (("I11", "I22", "I33") if inertia == "principal" else ())
+    missing = [k for k in need if k not in p]
+    if missing:
+        raise ValueError(f"p lacks the parameters {missing} (inertia model {inertia!r})")
     a = jnp.stack([jnp.asarray(p[k], jnp.float64) for k in ("a1", "a2", "a3")])
     M = jnp.asarray(p["mass"], jnp.float64)
     h = jnp.asarray(p.get("com_offset", 0.0), jnp.float64)
@@ -143,9 +187,7 @@ def body_from_parameters(p: dict, inertia: str = "solid_ellipsoid") -> Rattlebac
         a2 = a**2
         I = M / 5.0 * jnp.stack([a2[1] + a2[2], a2[0] + a2[2], a2[0] + a2[1]]) - M * h**2 * jnp.array([1.0, 1.0, 0.0])
         return Rattleback(M, a, I, p["delta"], h)
-    if inertia == "principal":
-        return Rattleback(M, a, jnp.stack([jnp.asarray(p[k], jnp.float64) for k in ("I11", "I22", "I33")]), p["delta"], h)
-    raise ValueError(f"inertia must be one of {INERTIA_MODELS}, got {inertia!r}")
+    return Rattleback(M, a, jnp.stack([jnp.asarray(p[k], jnp.float64) for k in ("I11", "I22", "I33")]), p["delta"], h)
 
 
 def _spin_block_eigs(body, g, spin):
@@ -273,6 +315,9 @@ class Identification:
     - `label_consistent`: whether the paper's coupled/uncoupled labelling of the
         identified body agrees with the one the fit assumed.
     - `coupled_is_fast`: the labelling used (coupled mode = faster mode).
+    - `admissible`: whether the identified body is physically possible
+        (`rattlejax.check_body`: positive moments obeying the triangle inequalities, the
+        centre of mass inside the body); `admissibility` says why not, else "".
     - `n_fitted`, `n_free`: counts; `n_fitted - n_free` is the number of
         over-determining (checking) observations inside the fit.
     """
@@ -289,6 +334,8 @@ class Identification:
     converged: bool
     label_consistent: bool = True
     coupled_is_fast: bool = True
+    admissible: bool = True
+    admissibility: str = ""
 
     @property
     def n_fitted(self) -> int:
@@ -303,6 +350,8 @@ class Identification:
         lines = [f"inertia model {self.inertia}; free {', '.join(self.free)}; "
                  f"{self.n_fitted} fitted numbers, {len(self.predicted)} predictions; "
                  f"consistent={self.consistent}, converged={self.converged}"]
+        if not self.admissible:
+            lines.append(f"  WARNING: the identified body is not physically possible: {self.admissibility}")
         for k in self.free:
             lo, hi = self.interval[k]
             lines.append(f"  {k:>10s} = {self.parameters[k]:.8g}  in [{lo:.8g}, {hi:.8g}]")
@@ -319,7 +368,7 @@ def identify(
     *,
     predict=(),
     inertia: str = "solid_ellipsoid",
-    g: float = 9.81,
+    g: float = G,
     rtol: float = 1e-9,
     atol: float = 1e-9,
     max_steps: int = 256,
@@ -353,21 +402,60 @@ def identify(
 
     **Raises:**
 
-    `ValueError` for unknown or missing parameter names, no observations, or a
-    non-finite starting residual.
+    - `TypeError` for observations that are not `Observation`s, an `initial` that is
+        not a dict of real numbers, or a non-integer `max_steps`.
+    - `ValueError` for unknown, repeated or missing parameter names, a free parameter
+        or table entry the inertia model does not use, no observations, a rest
+        frequency that is not > 0, a starting body that is not physically possible
+        (`rattlejax.check_body`), non-positive `g`, `rtol` or `atol`, or a non-finite
+        starting residual.
     """
+    if isinstance(observations, Observation):
+        observations = (observations,)
+    if isinstance(predict, Observation):
+        predict = (predict,)
     observations = tuple(observations)
     predict = tuple(predict)
-    free = tuple(free)
+    free = (free,) if isinstance(free, str) else tuple(free)
     if not observations:
         raise ValueError("observations must not be empty")
+    for what, obs_list in (("observations", observations), ("predict", predict)):
+        for o in obs_list:
+            if not isinstance(o, Observation):
+                raise TypeError(
+                    f"{what} must hold Observation objects (rattlejax.eigenvalue_observation, "
+                    f"rattlejax.table_observation), got {type(o).__name__}: {o!r}"
+                )
+    if inertia not in INERTIA_MODELS:
+        raise ValueError(f"inertia must be one of {INERTIA_MODELS}, got {inertia!r}")
     if not free:
         raise ValueError("free must name at least one parameter")
+    used = _model_parameters(inertia)
     for k in free:
         if k not in PARAMETER_NAMES:
             raise ValueError(f"unknown free parameter {k!r}; valid: {PARAMETER_NAMES}")
-    if inertia not in INERTIA_MODELS:
-        raise ValueError(f"inertia must be one of {INERTIA_MODELS}, got {inertia!r}")
+        if k not in used:
+            raise ValueError(
+                f"free parameter {k!r} is not used by the inertia model {inertia!r} (it uses {', '.join(used)}); "
+                "fitting it would leave it undetermined"
+            )
+    if len(set(free)) != len(free):
+        raise ValueError(f"free names a parameter twice: {free}")
+    for o in observations + predict:
+        if o.kind != "eigenvalue" and o.kind not in used and not (o.kind == "com_offset" and inertia == "semi_ellipsoid"):
+            raise ValueError(
+                f"the table entry {o.kind!r} is not a parameter of the inertia model {inertia!r} "
+                f"(it uses {', '.join(used)})"
+            )
+        if o.kind == "eigenvalue" and o.spin == 0.0 and o.part != "real" and not o.value > 0:
+            raise ValueError(
+                f"a rest frequency ({o.describe()}) must be > 0 (the upper root of a conjugate pair), got {o.value!r}"
+            )
+    if not isinstance(initial, Mapping):
+        raise TypeError(f"initial must be a dict of starting values, got {type(initial).__name__}")
+    unknown = sorted(k for k in initial if k not in PARAMETER_NAMES)
+    if unknown:
+        raise ValueError(f"initial has unknown parameters {unknown}; valid: {PARAMETER_NAMES}")
     need = {"mass", "a1", "a2", "a3", "delta"} | ({"I11", "I22", "I33"} if inertia == "principal" else set())
     missing = sorted(need - set(initial))
     if missing:
@@ -375,11 +463,25 @@ def identify(
     for k in free:
         if k not in initial and k != "com_offset":
             raise ValueError(f"initial has no starting guess for free parameter {k!r}")
-    base = {k: float(v) for k, v in initial.items()}
+    base = {}
+    for k, v in initial.items():
+        if not (_is_real(v) or (np.ndim(v) == 0 and np.asarray(v).dtype.kind in "iuf")):
+            raise TypeError(f"initial[{k!r}] must be a real number in {_UNITS[k]}, got {v!r}")
+        base[k] = float(v)
+        if not math.isfinite(base[k]):
+            raise ValueError(f"initial[{k!r}] must be finite, got {base[k]!r} {_UNITS[k]}")
     base.setdefault("com_offset", 0.0)
     for k in free:
         if k in _POSITIVE and not base[k] > 0:
             raise ValueError(f"starting guess of {k} must be > 0, got {base[k]!r}")
+    try:
+        check_body(body_from_parameters(base, inertia), warn_unstable=False)
+    except ValueError as e:
+        raise ValueError(f"the starting values in initial do not describe a possible body: {e}") from None
+    check_positive("g", g, "m/s^2")
+    check_positive("rtol", rtol)
+    check_positive("atol", atol)
+    check_int("max_steps", max_steps, 1)
     # Unknowns: log(p / p0) for positive parameters, (p - p0) / a3 for delta and h, so
     # that a step cannot flip a sign and all unknowns are of order one.
     pos = tuple(k in _POSITIVE for k in free)
@@ -459,6 +561,12 @@ def identify(
             (o, float(v), (float(v) - o.value) / o.half_width) for o, v in zip(obs_list, vals[offset : offset + len(obs_list)])
         )
 
+    body = body_from_parameters(p, inertia)
+    try:
+        check_body(body, warn_unstable=False)
+        admissibility = ""
+    except ValueError as e:
+        admissibility = str(e)
     return Identification(
         parameters=p,
         free=free,
@@ -467,11 +575,13 @@ def identify(
         consistent=bool(np.max(np.abs(r)) <= 1.0),
         fitted=rows(observations, 0),
         predicted=rows(predict, n_fit),
-        body=body_from_parameters(p, inertia),
+        body=body,
         inertia=inertia,
         converged=converged,
         label_consistent=bool(label_consistent),
         coupled_is_fast=bool(coupled_fast),
+        admissible=not admissibility,
+        admissibility=admissibility,
     )
 
 

@@ -6,10 +6,13 @@ import hashlib
 import json
 import os
 import shutil
+import warnings
 
 import jax
 import numpy as np
 import xarray as xr
+
+from ._integrate import NOT_COMPUTED, STATUS_CODES
 
 _UNITS = {
     "spin": "rad/s",
@@ -37,8 +40,7 @@ _UNITS = {
 _LONG = {
     "spin": "spin rate n = -w.u (at t1, or averaged over the window)",
     "spin_t1": "spin rate at t1",
-    "status": "solver status (0 successful, 1 max_steps_reached, 2 dt_min_reached, 3 other diffrax failure, "
-    "10 non-finite state, -1 not computed)",
+    "status": "lane status (flag_values / flag_meanings; rattlejax.LaneStatus)",
     "failed": "lane failed (status != 0); its spin is NaN",
     "num_steps": "solver steps taken",
     "num_rejected_steps": "rejected adaptive steps",
@@ -50,6 +52,30 @@ _LONG = {
     "invalid": "lift_off, or friction demand above friction_limit",
     "accel_amplitude": "platform acceleration amplitude",
 }
+
+
+def status_attrs() -> dict:
+    """CF-style flag attributes of an integer `status` variable (`LaneStatus` codes)."""
+    return {
+        "long_name": _LONG["status"],
+        "flag_values": np.array(sorted(STATUS_CODES), np.int32),
+        "flag_meanings": " ".join(STATUS_CODES[c][0] for c in sorted(STATUS_CODES)),
+    }
+
+
+def provenance(executor) -> str:
+    """How a batch was computed (kept in the attributes, outside the variables): JSON."""
+    if executor is None:
+        info = {"executor": "local", "devices": len(jax.local_devices()), "platform": jax.default_backend()}
+    else:
+        info = {"executor": f"{type(executor).__module__}.{type(executor).__name__}"}
+        try:
+            info["workers"] = len(executor.scheduler_info()["workers"])  # dask.distributed.Client
+        except Exception:
+            n = getattr(executor, "_max_workers", None)
+            if n is not None:
+                info["workers"] = int(n)
+    return json.dumps(info, sort_keys=True)
 
 
 def sweep_key(meta: dict, leaves: dict, freqs, amp, y0, drag) -> str:
@@ -68,23 +94,30 @@ def sweep_key(meta: dict, leaves: dict, freqs, amp, y0, drag) -> str:
 
 
 class ChunkStore:
-    """Finished chunks of one sweep, one small NetCDF file each, beside the final output.
+    """Finished chunks of one batched run, one small NetCDF file each, beside the final output.
 
-    `out.nc` is written at the end; while the sweep runs its chunks live in
-    `out.nc.parts/` with a manifest holding the sweep's key. A rerun with the same key
-    loads them and computes only the missing chunks; a rerun with other arguments raises
-    unless `resume=False`.
+    `out.nc` is written at the end; while the run goes on its chunks live in
+    `out.nc.parts/` with a manifest holding the run's key and chunk layout. A rerun with
+    the same key loads them and computes only the missing chunks; a rerun with other
+    arguments raises unless `resume=False`. A chunk file that cannot be read (a crash
+    while it was written elsewhere, a truncated copy) is deleted and recomputed, with a
+    warning; a corrupt manifest or final file is named in the error.
     """
 
-    def __init__(self, path, key: str, n_chunks: int, *, resume: bool = True):
+    def __init__(self, path, key: str, *, resume: bool = True):
         path = os.fspath(path)
         if not path.endswith((".nc", ".csv")):
             raise ValueError(f"output must end in .nc (resumable NetCDF) or .csv, got {path!r}")
+        parent = os.path.dirname(os.path.abspath(path))
+        if os.path.exists(parent) and not os.path.isdir(parent):
+            raise ValueError(f"output {path!r}: {parent!r} is a file, not a directory")
+        if os.path.isdir(path):
+            raise ValueError(f"output {path!r} is a directory; give a file name ending in .nc or .csv")
         self.path = path
         self.csv = path.endswith(".csv")
         self.key = key
         self.parts = path + ".parts"
-        self.n_chunks = n_chunks
+        self.n_chunks = 0
         self._final = False
         if self.csv:
             return
@@ -92,39 +125,59 @@ class ChunkStore:
             shutil.rmtree(self.parts, ignore_errors=True)
             if os.path.exists(path):
                 os.remove(path)
-        manifest = os.path.join(self.parts, "manifest.json")
-        self._final = False
         if os.path.exists(path) and not os.path.exists(self.parts):
-            with xr.open_dataset(path) as old:
-                old_key = old.attrs.get("sweep_key")
+            old_key = self._read_final_key()
             if old_key != key:
                 raise ValueError(
-                    f"output {path!r} holds a sweep with other arguments (key {old_key}); "
+                    f"output {path!r} holds a result computed with other arguments (key {old_key}); "
                     "remove it, choose another path, or pass resume=False to overwrite"
                 )
             self._final = True
+
+    def _read_final_key(self):
+        try:
+            with xr.open_dataset(self.path, engine="h5netcdf") as old:
+                return old.attrs.get("sweep_key")
+        except Exception as e:  # truncated, foreign or not NetCDF at all
+            raise ValueError(
+                f"output {self.path!r} exists but cannot be read as NetCDF ({type(e).__name__}: {e}); "
+                "it may be truncated or another file: remove it, or choose another path"
+            ) from None
+
+    def open(self, n_chunks: int, chunk: int) -> None:
+        """Create (or check) the parts directory and manifest for `n_chunks` chunks of `chunk` lanes."""
+        self.n_chunks = n_chunks
+        if self.csv or self._final:
             return
+        manifest = os.path.join(self.parts, "manifest.json")
         if os.path.exists(manifest):
-            with open(manifest) as f:
-                m = json.load(f)
-            if m.get("key") != key:
+            try:
+                with open(manifest) as f:
+                    m = json.load(f)
+                if not isinstance(m, dict):
+                    raise ValueError("not a JSON object")
+            except (ValueError, OSError) as e:
                 raise ValueError(
-                    f"{self.parts!r} holds chunks of a sweep with other arguments; "
+                    f"the chunk-store manifest {manifest!r} is corrupt ({e}); remove {self.parts!r} to start over"
+                ) from None
+            if m.get("key") != self.key or m.get("n_chunks") != n_chunks or m.get("chunk") != chunk:
+                raise ValueError(
+                    f"{self.parts!r} holds chunks of a run with other arguments; "
                     "remove it or pass resume=False to start over"
                 )
         else:
             os.makedirs(self.parts, exist_ok=True)
-            tmp = manifest + ".tmp"
+            tmp = manifest + f".{os.getpid()}.tmp"
             with open(tmp, "w") as f:
-                json.dump({"key": key, "n_chunks": n_chunks}, f)
+                json.dump({"key": self.key, "n_chunks": n_chunks, "chunk": chunk}, f)
             os.replace(tmp, manifest)
 
     def final_ready(self) -> bool:
-        """True when the final NetCDF of this sweep already exists (nothing to compute)."""
+        """True when the final NetCDF of this run already exists (nothing to compute)."""
         return self._final
 
     def load_final(self) -> xr.Dataset:
-        with xr.open_dataset(self.path) as ds:
+        with xr.open_dataset(self.path, engine="h5netcdf") as ds:
             return ds.load()
 
     def _chunk_path(self, c: int) -> str:
@@ -136,15 +189,21 @@ class ChunkStore:
         done = {}
         for c in range(self.n_chunks):
             p = self._chunk_path(c)
-            if os.path.exists(p):
-                with xr.open_dataset(p) as ds:
+            if not os.path.exists(p):
+                continue
+            try:
+                with xr.open_dataset(p, engine="h5netcdf") as ds:
                     done[c] = {k: ds[k].values for k in ds.data_vars}
+            except Exception as e:
+                warnings.warn(f"chunk file {p!r} cannot be read ({type(e).__name__}); it is recomputed", stacklevel=2)
+                os.remove(p)
         return done
 
     def write(self, c: int, out: dict) -> None:
         if self.csv:
             return
-        ds = xr.Dataset({k: ("lane_in_chunk", np.asarray(v)) for k, v in out.items()})
+        ds = xr.Dataset({k: (("lane_in_chunk",) + tuple(f"d{i}" for i in range(1, np.ndim(v))), np.asarray(v))
+                         for k, v in out.items()})
         p = self._chunk_path(c)
         tmp = f"{p}.{os.getpid()}.tmp"
         ds.to_netcdf(tmp, engine="h5netcdf")
@@ -171,7 +230,7 @@ def build_dataset(flat, computed, batched, B, F, freqs, amp, leaves, meta, frict
     def grid(a):
         return np.asarray(a).reshape(shape)
 
-    status = np.where(computed, flat["status"], -1).astype(np.int32)
+    status = np.where(computed, flat["status"], NOT_COMPUTED).astype(np.int32)
     failed = status != 0
     spin_t1 = np.where(failed, np.nan, flat["spin_t1"])
     spin = np.where(failed, np.nan, flat["spin_window"]) if has_window else spin_t1
@@ -215,7 +274,10 @@ def build_dataset(flat, computed, batched, B, F, freqs, amp, leaves, meta, frict
         for k, v in (body_coords or {}).items():
             coords[k] = (body_dim, np.asarray(v))
     ds = ds.assign_coords(coords)
+    ds["status"].attrs.update(status_attrs())
     for k in list(ds.variables):
+        if k == "status":
+            continue
         if k in _UNITS:
             ds[k].attrs["units"] = _UNITS[k]
         if k in _LONG:

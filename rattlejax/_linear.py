@@ -22,7 +22,33 @@ import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Bool, Complex, Float
 
 from ._body import Rattleback
+from ._constants import G
 from ._dynamics import Model, vector_field
+from ._validate import check_body, check_finite, check_model, check_positive, check_scalar, check_state, check_trailing_shape
+
+
+def _check_body_g(body, g):
+    """Eager checks of a body and gravity (tracers skipped: the functions stay traceable).
+
+    An unstable upright body is a valid input here (its frequencies are NaN, its
+    eigenvalues real), so no `UnstableUprightWarning`.
+    """
+    check_body(body, warn_unstable=False)
+    check_positive("g", g, "m/s^2")
+
+
+def _check_single(body, fn: str):
+    """`fn` takes one body: refuse a batched one (shapes are static, so this also runs under tracing)."""
+    batched = [
+        name
+        for name, nd in (("mass", 0), ("semi_axes", 1), ("principal_inertia", 1), ("delta", 0), ("com_offset", 0))
+        if jnp.ndim(getattr(body, name)) > nd
+    ]
+    if batched:
+        raise ValueError(
+            f"{fn} takes a single body, got a batch ({', '.join(batched)} carry a batch axis); "
+            f"use jax.vmap({fn})(bodies) for a batch"
+        )
 
 
 def jacobian(model: Model, y: Float[Array, "6"], t: float = 0.0) -> Float[Array, "6 6"]:
@@ -37,8 +63,19 @@ def jacobian(model: Model, y: Float[Array, "6"], t: float = 0.0) -> Float[Array,
     **Returns:**
 
     Shape (6, 6).
+
+    **Raises:**
+
+    `TypeError` / `ValueError` for an invalid model (`rattlejax._validate.check_model`),
+    a state that is not shape (6,), finite and with a unit vertical, or a non-finite `t`
+    (concrete inputs only: under `jit`/`vmap`/`grad` nothing is checked).
     """
-    return jax.jacfwd(vector_field, argnums=1)(jnp.asarray(t, jnp.float64), jnp.asarray(y), model)
+    check_model(model, warn_unstable=False)
+    _check_single(model.body, "jacobian")
+    check_state(y, name="y")
+    check_scalar("t", t, "s")
+    check_finite("t", t, "s")
+    return jax.jacfwd(vector_field, argnums=1)(jnp.asarray(t, jnp.float64), jnp.asarray(y, jnp.float64), model)
 
 
 def _restoring_block(body: Rattleback, g):
@@ -59,7 +96,7 @@ def _restoring_block(body: Rattleback, g):
     )
 
 
-def jacobian_analytic(body: Rattleback, g: float = 9.81) -> Float[Array, "6 6"]:
+def jacobian_analytic(body: Rattleback, g: float = G) -> Float[Array, "6 6"]:
     r"""Closed-form Jacobian at upright rest $y_0 = (0, 0, 0, 0, 0, -1)$ (paper eq. jacobian).
 
     Conservative model on a fixed platform; entries $J_{u_i}^{(j)}$ from the corrected
@@ -73,7 +110,14 @@ def jacobian_analytic(body: Rattleback, g: float = 9.81) -> Float[Array, "6 6"]:
     **Returns:**
 
     Shape (6, 6).
+
+    **Raises:**
+
+    `TypeError` / `ValueError` for an invalid body (`rattlejax.check_body`) or `g <= 0`
+    (concrete inputs only); `ValueError` for a batch of bodies (use `jax.vmap`).
     """
+    _check_body_g(body, g)
+    _check_single(body, "jacobian_analytic")
     Ju = _restoring_block(body, jnp.asarray(g, jnp.float64))
     J = jnp.zeros((6, 6), dtype=jnp.float64)
     J = J.at[0:2, 3:5].set(Ju)
@@ -92,12 +136,19 @@ def _lambda_squared(body: Rattleback, g):
     return 0.5 * (tr + disc), 0.5 * (tr - disc), det
 
 
-def rest_eigenvalues(body: Rattleback, g: float = 9.81) -> Float[Array, "6"]:
+def rest_eigenvalues(body: Rattleback, g: float = G) -> Float[Array, "6"]:
     """The six eigenvalues at upright rest from the closed form (paper eq. eigenequation).
 
     Ordered $(0, +\\lambda_a, -\\lambda_a, +\\lambda_b, -\\lambda_b, 0)$ with $|\\lambda_a| \\ge |\\lambda_b|$;
     purely imaginary for a stable upright body. Complex, shape (6,).
+
+    **Raises:**
+
+    `TypeError` / `ValueError` for an invalid body (`rattlejax.check_body`) or `g <= 0`
+    (concrete inputs only); `ValueError` for a batch of bodies (use `jax.vmap`).
     """
+    _check_body_g(body, g)
+    _check_single(body, "rest_eigenvalues")
     l2a, l2b, _ = _lambda_squared(body, jnp.asarray(g, jnp.float64))
     # l2b = (tr - disc)/2 is the more negative root: the faster mode comes first.
     la, lb = jnp.sqrt(l2b + 0j), jnp.sqrt(l2a + 0j)
@@ -150,7 +201,7 @@ def _adjugate4(B):
 
 
 def mode_frequencies(
-    body: Rattleback, g: float = 9.81, *, method: str = "closed_form"
+    body: Rattleback, g: float = G, *, method: str = "closed_form"
 ) -> tuple[Float[Array, ""], Float[Array, ""]]:
     r"""Frequencies (Hz) of the coupled and uncoupled modes at upright rest.
 
@@ -165,7 +216,7 @@ def mode_frequencies(
 
     **Arguments:**
 
-    - `body`: a `Rattleback` (single, unbatched).
+    - `body`: a `Rattleback` (single, unbatched: a batch raises `ValueError`).
     - `g`: gravitational acceleration in m/s^2.
     - `method`: `"closed_form"` (default, paper eq. eigenequation) or `"autodiff"`
         (eigenvalues of the `jax.jacfwd` Jacobian, via `modes`; CPU only, as
@@ -178,13 +229,19 @@ def mode_frequencies(
 
     **Raises:**
 
-    `ValueError` for an unknown `method`.
+    - `ValueError` for an unknown `method`.
+    - `TypeError` / `ValueError` for an invalid body (`rattlejax.check_body`: negative
+        mass or semi-axes, moments violating the triangle inequalities, a centre of mass
+        outside the body, wrong shapes) or `g <= 0`. Checked on concrete inputs only:
+        under `jit`/`vmap`/`grad` nothing is checked and the function stays traceable.
     """
+    if method not in ("closed_form", "autodiff"):
+        raise ValueError(f"method must be 'closed_form' or 'autodiff', got {method!r}")
+    _check_body_g(body, g)
+    _check_single(body, "mode_frequencies")
     if method == "autodiff":
         m = modes(body, 0.0, g=g)
         return m.freq_coupled_hz, m.freq_uncoupled_hz
-    if method != "closed_form":
-        raise ValueError(f"method must be 'closed_form' or 'autodiff', got {method!r}")
     g = jnp.asarray(g, jnp.float64)
     l2a, l2b, _ = _lambda_squared(body, g)
     fa = jnp.sqrt(-jnp.real(l2a)) / (2 * jnp.pi)
@@ -195,8 +252,16 @@ def mode_frequencies(
     return jnp.where(a_coupled, fa, fb), jnp.where(a_coupled, fb, fa)
 
 
-def predicted_resonance_hz(body: Rattleback, g: float = 9.81) -> Float[Array, ""]:
-    """Predicted spin-resonance base frequency $2 f_{coupled}$ in Hz (paper eq. resonant)."""
+def predicted_resonance_hz(body: Rattleback, g: float = G) -> Float[Array, ""]:
+    """Predicted spin-resonance base frequency $2 f_{coupled}$ in Hz (paper eq. resonant).
+
+    NaN when the coupled mode is not oscillatory (unstable upright rest).
+
+    **Raises:**
+
+    As `mode_frequencies`: `TypeError` / `ValueError` for an invalid body or `g <= 0`
+    (concrete inputs only).
+    """
     return 2.0 * mode_frequencies(body, g)[0]
 
 
@@ -251,7 +316,12 @@ def upright_spin_state(spin: Float[ArrayLike, ""] = 0.0) -> Float[Array, "6"]:
     """The upright state spinning steadily at `spin` rad/s: $(0, 0, n, 0, 0, -1)$.
 
     Upright steady spin is an equilibrium of the conservative model for any `spin`.
+
+    **Raises:**
+
+    `ValueError` for a non-finite `spin` (concrete inputs only).
     """
+    check_finite("spin", spin, "rad/s")
     n = jnp.asarray(spin, jnp.float64)
     return jnp.stack([0.0 * n, 0.0 * n, n, 0.0 * n, 0.0 * n, -1.0 + 0.0 * n])
 
@@ -261,7 +331,7 @@ def modes(
     spin: Float[ArrayLike, ""] = 0.0,
     *,
     state: Float[ArrayLike, "6"] | None = None,
-    g: float = 9.81,
+    g: float = G,
     t: float = 0.0,
 ) -> Modes:
     r"""Eigenvalues, eigenvectors and the coupled/uncoupled modes about a state.
@@ -289,14 +359,32 @@ def modes(
     **Returns:**
 
     A `Modes`.
+
+    **Raises:**
+
+    - `TypeError` if `model_or_body` is neither a `Model` nor a `Rattleback`.
+    - `TypeError` / `ValueError` for an invalid body or model (`rattlejax.check_body`,
+        `rattlejax._validate.check_model`), a non-finite `spin` or `t`, `g <= 0`, or a
+        `state` that is not shape (6,), finite and with a unit vertical. Checked on
+        concrete inputs only (under `jit`/`vmap`/`grad` nothing is checked).
     """
     if isinstance(model_or_body, Rattleback):
+        _check_body_g(model_or_body, g)
         model = Model(model_or_body, g=g)
     elif isinstance(model_or_body, Model):
+        check_model(model_or_body, warn_unstable=False)
         model = model_or_body
     else:
         raise TypeError(f"model_or_body must be a Model or a Rattleback, got {type(model_or_body).__name__}")
-    y = upright_spin_state(spin) if state is None else jnp.asarray(state, jnp.float64)
+    _check_single(model.body, "modes")
+    check_scalar("spin", spin, "rad/s")
+    check_scalar("t", t, "s")
+    check_finite("t", t, "s")
+    if state is None:
+        y = upright_spin_state(spin)
+    else:
+        check_state(state, name="state")
+        y = jnp.asarray(state, jnp.float64)
     return _modes_impl(model, y, jnp.asarray(t, jnp.float64))
 
 
@@ -369,7 +457,13 @@ def characteristic_eigenvalues(J: Float[Array, "6 6"]) -> Complex[Array, "4"]:
     **Returns:**
 
     $(+\lambda_a, -\lambda_a, +\lambda_b, -\lambda_b)$, complex, shape (4,).
+
+    **Raises:**
+
+    `ValueError` if `J` is not shape (6, 6) or (concrete `J`) not finite.
     """
+    check_trailing_shape("J", J, (6, 6), "(a Jacobian)", batched=False)
+    check_finite("J", J)
     j11, j12, j21, j22 = J[0, 3], J[0, 4], J[1, 3], J[1, 4]
     tr = j21 - j12
     disc = jnp.sqrt(tr**2 - 4 * (j11 * j22 - j12 * j21) + 0j)

@@ -27,7 +27,9 @@ PRESETS: dict[str, Rattleback] = {
 
 
 def get_preset(name: str) -> Rattleback:
-    """Return the preset `name`; raise `ValueError` listing the valid names otherwise."""
+    """Return the preset `name`; raise `ValueError` listing the valid names otherwise (`TypeError` for a non-string)."""
+    if not isinstance(name, str):
+        raise TypeError(f"preset name must be a string, one of {', '.join(sorted(PRESETS))}; got {name!r}")
     try:
         return PRESETS[name]
     except KeyError:

@@ -15,7 +15,8 @@ the estimator compares the dimensionless spins $n_k/f_k$.
 
 from __future__ import annotations
 
-import diffrax
+import typing
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -23,12 +24,15 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
 from ._body import Rattleback
+from ._constants import G, PAPER_TILT
 from ._dissipation import AbstractDissipation
 from ._dynamics import Model, spin_rate
 from ._excitation import AbstractExcitation, Sinusoid
+from ._integrate import SUCCESSFUL, Adaptive, default_dtmax, integrate
 from ._linear import predicted_resonance_hz
 from ._presets import PRESETS
-from ._simulate import _solve, upright_state
+from ._runner import run_lanes
+from ._simulate import upright_state
 from ._validate import check_body
 
 
@@ -39,10 +43,13 @@ class SensorArray(eqx.Module):
 
     - `bodies`: a batched `Rattleback` (leading axis K).
     - `resonances_hz`: predicted spin resonance of each (Hz), increasing, shape (K,).
+    - `g`: gravity (m/s^2) the resonances were placed with; every simulation of the bank
+        uses it.
     """
 
     bodies: Rattleback
     resonances_hz: Float[Array, " K"]
+    g: float = G
 
     @property
     def size(self) -> int:
@@ -72,7 +79,7 @@ def design_array(
     K: int,
     *,
     reference: Rattleback | None = None,
-    g: float = 9.81,
+    g: float = G,
     method: str = "scaled",
     design_options: dict | None = None,
 ) -> SensorArray:
@@ -128,17 +135,17 @@ def design_array(
         opts.setdefault("g", g)
         res = [design_for_resonance(float(t), ref, **opts) for t in targets]
         stacked = jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *[r.body for r in res])
-        return SensorArray(stacked, jnp.asarray([r.predicted_hz for r in res]))
+        return SensorArray(stacked, jnp.asarray([r.predicted_hz for r in res]), float(g))
     f_ref = float(predicted_resonance_hz(ref, g))
     scales = (f_ref / targets) ** 2
     bodies = [scaled_body(ref, s) for s in scales]
     stacked = jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *bodies)
     # the similarity law f ~ s^(-1/2) is exact (tests/test_sensor.py checks it against
     # predicted_resonance_hz), so the scaled bodies' resonances need no new eigen-solve
-    return SensorArray(stacked, jnp.asarray(f_ref / np.sqrt(scales)))
+    return SensorArray(stacked, jnp.asarray(f_ref / np.sqrt(scales)), float(g))
 
 
-def from_bodies(bodies, *, g: float = 9.81) -> SensorArray:
+def from_bodies(bodies, *, g: float = G) -> SensorArray:
     """A `SensorArray` from a list of single `Rattleback`s (any designs), sorted by resonance.
 
     **Raises:**
@@ -155,21 +162,71 @@ def from_bodies(bodies, *, g: float = 9.81) -> SensorArray:
         raise ValueError(f"every body needs a finite predicted resonance (stable upright rest), got {f.tolist()}")
     order = np.argsort(f)
     stacked = jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *[bodies[i] for i in order])
-    return SensorArray(stacked, jnp.asarray(f[order]))
+    return SensorArray(stacked, jnp.asarray(f[order]), float(g))
 
 
-def _solve_lane(body, base, drag, y0, ts, rtol, atol, dtmax, max_steps):
-    model = Model(body, base, drag)
-    sol = _solve(model, y0, 0.0, ts[-1], ts, rtol, atol, dtmax, diffrax.Dopri8(), max_steps,
-                 diffrax.RecursiveCheckpointAdjoint())
-    ok = (sol.result == diffrax.RESULTS.successful) & jnp.all(jnp.isfinite(sol.ys))
-    n = jax.vmap(spin_rate)(sol.ys)
-    return jnp.where(ok, n, jnp.nan), ok
+class _Cfg(typing.NamedTuple):
+    max_steps: int
+    has_drag: bool
 
 
-@eqx.filter_jit
-def _solve_lanes(bodies, bases, drag, y0, ts, rtol, atol, dtmax, max_steps):
-    return jax.vmap(lambda b, e, d: _solve_lane(b, e, drag, y0, ts, rtol, atol, d, max_steps))(bodies, bases, dtmax)
+class _Lane(eqx.Module):
+    body: Rattleback
+    base: AbstractExcitation
+    dtmax: jax.Array
+
+
+class _Shared(eqx.Module):
+    drag: typing.Any
+    y0: jax.Array
+    ts: jax.Array
+    rtol: jax.Array
+    atol: jax.Array
+    g: jax.Array
+
+
+def _spin(t, y, model):
+    return spin_rate(y)
+
+
+def _lane(cfg: _Cfg, lane: _Lane, shared: _Shared, _=None) -> dict:
+    """One body of the bank on one base: its spin at the read-out times."""
+    model = Model(lane.body, lane.base, shared.drag if cfg.has_drag else None, shared.g)
+    out = integrate(shared.y0, t1=shared.ts[-1], args=model, stepping=Adaptive(shared.rtol, shared.atol, lane.dtmax),
+                    ts=shared.ts, save_fn=_spin, max_steps=cfg.max_steps)
+    ok = out.status == SUCCESSFUL
+    return dict(spin=jnp.where(ok, out.ys, jnp.nan), status=out.status)
+
+
+def _run(array, bodies, bases, dtmax, dims, coords, *, drag, tilt, ts, rtol, atol, max_steps):
+    """Every (base, body) lane on the lane runner, as a Dataset on `dims` + (t_read,)."""
+    import xarray as xr
+
+    from . import _io
+
+    n = int(np.shape(dtmax)[0])
+    f = lambda x: jnp.asarray(x, jnp.float64)  # noqa: E731
+    shared = _Shared(drag, upright_state(tilt), f(ts), f(rtol), f(atol), f(array.g))
+    flat, _ = run_lanes(_lane, _Cfg(int(max_steps), drag is not None), _Lane(bodies, bases, np.asarray(dtmax)), shared,
+                        n_lanes=n, cost=-np.asarray(dtmax), progress=False, desc="sensor")
+    shape = tuple(len(coords[d]) for d in dims)
+    status = flat["status"].reshape(shape)
+    ds = xr.Dataset(
+        {
+            "spin": (dims + ("t_read",), flat["spin"].reshape(shape + (ts.size,)),
+                     {"units": "rad/s", "long_name": "spin rate n = -w.u at the read-out time"}),
+            "status": (dims, status, _io.status_attrs()),
+            "failed": (dims, status != SUCCESSFUL, {"long_name": "lane failed; its spin is NaN"}),
+        },
+        coords={**coords, "t_read": ("t_read", ts, {"units": "s", "long_name": "read-out time"}),
+                "resonance_hz": ("body", np.asarray(array.resonances_hz),
+                                 {"units": "Hz", "long_name": "predicted spin resonance of the body"})},
+        attrs={"g": float(array.g), "tilt": list(map(float, tilt)), "rtol": float(rtol), "atol": float(atol),
+               "drag": "none" if drag is None else repr(drag), "computed_with": _io.provenance(None)},
+    )
+    if "freq" in ds.coords:
+        ds["freq"].attrs.update(units="Hz", long_name="base frequency")
+    return ds
 
 
 def _check_times(t_read):
@@ -186,7 +243,7 @@ def array_response(
     accel_amplitude: float,
     t_read: ArrayLike,
     drag: AbstractDissipation | None = None,
-    tilt=(0.02, 0.02),
+    tilt=PAPER_TILT,
     rtol: float = 1e-8,
     atol: float = 1e-10,
     max_steps: int = 200_000,
@@ -210,8 +267,9 @@ def array_response(
 
     **Returns:**
 
-    `(spins, ok)`: spin rates (rad/s) of shape (n_freq, K, n_times), NaN on a failed
-    lane, and the (n_freq, K) success flags.
+    An `xarray.Dataset` with `spin` (rad/s) on dims `(freq, body, t_read)` (NaN on a
+    failed lane), `status` and `failed` on `(freq, body)`, and each body's
+    `resonance_hz`.
 
     **Raises:**
 
@@ -221,19 +279,16 @@ def array_response(
     if f.ndim != 1 or not np.all(np.isfinite(f) & (f > 0)):
         raise ValueError(f"freq_hz must be > 0 Hz, got {freq_hz!r}")
     A = float(accel_amplitude)
-    if not (np.isfinite(A) and abs(A) < 9.81):
-        raise ValueError(f"accel_amplitude must be finite and below g (9.81 m/s^2), got {accel_amplitude!r}")
+    if not (np.isfinite(A) and abs(A) < array.g):
+        raise ValueError(f"accel_amplitude must be finite and below g ({array.g} m/s^2), got {accel_amplitude!r}")
     ts = _check_times(t_read)
     K = array.size
     nf = f.size
-    bodies = jax.tree_util.tree_map(lambda x: jnp.tile(x, (nf,) + (1,) * (x.ndim - 1)), array.bodies)
+    bodies = jax.tree_util.tree_map(lambda x: np.tile(np.asarray(x), (nf,) + (1,) * (np.ndim(x) - 1)), array.bodies)
     ff = np.repeat(f, K)
-    bases = Sinusoid(jnp.full(nf * K, A), jnp.asarray(ff), jnp.zeros(nf * K))
-    n, ok = _solve_lanes(
-        bodies, bases, drag, upright_state(tilt), jnp.asarray(ts), jnp.asarray(rtol), jnp.asarray(atol),
-        jnp.asarray(0.1 / ff), max_steps,
-    )
-    return np.asarray(n).reshape(nf, K, ts.size), np.asarray(ok).reshape(nf, K)
+    bases = Sinusoid(np.full(nf * K, A), ff, np.zeros(nf * K))
+    return _run(array, bodies, bases, 0.1 / ff, ("freq", "body"), {"freq": f, "body": np.arange(K)}, drag=drag,
+                tilt=tilt, ts=ts, rtol=rtol, atol=atol, max_steps=max_steps)
 
 
 def read_array(
@@ -243,7 +298,7 @@ def read_array(
     t_read: ArrayLike,
     drag: AbstractDissipation | None = None,
     dtmax: float | None = None,
-    tilt=(0.02, 0.02),
+    tilt=PAPER_TILT,
     rtol: float = 1e-8,
     atol: float = 1e-10,
     max_steps: int = 200_000,
@@ -260,23 +315,20 @@ def read_array(
 
     **Returns:**
 
-    `(spins, ok)` of shapes (K, n_times) and (K,).
+    An `xarray.Dataset` with `spin` (rad/s) on `(body, t_read)`, `status` and `failed`
+    on `body`.
     """
     ts = _check_times(t_read)
     peak = float(np.max(np.asarray(base.peak_accel())))
-    if not peak < 9.81:
-        raise ValueError(f"base acceleration peak must be below g (9.81 m/s^2), got {peak!r}")
+    if not peak < array.g:
+        raise ValueError(f"base acceleration peak must be below g ({array.g} m/s^2), got {peak!r}")
     if dtmax is None:
-        fm = getattr(base, "max_freq_hz", None)
-        fm = getattr(base, "freq_hz", None) if fm is None else fm
-        dtmax = np.inf if fm is None else 0.1 / float(np.max(np.asarray(fm)))
+        dtmax = default_dtmax(base)
     K = array.size
-    bases = jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, (K,) + jnp.shape(x)), base)
-    n, ok = _solve_lanes(
-        array.bodies, bases, drag, upright_state(tilt), jnp.asarray(ts), jnp.asarray(rtol), jnp.asarray(atol),
-        jnp.full(K, dtmax), max_steps,
-    )
-    return np.asarray(n), np.asarray(ok)
+    bases = jax.tree_util.tree_map(lambda x: np.broadcast_to(np.asarray(x), (K,) + np.shape(x)), base)
+    bodies = jax.tree_util.tree_map(np.asarray, array.bodies)
+    return _run(array, bodies, bases, np.full(K, dtmax), ("body",), {"body": np.arange(K)}, drag=drag, tilt=tilt,
+                ts=ts, rtol=rtol, atol=atol, max_steps=max_steps)
 
 
 class FrequencyEstimate(eqx.Module):
@@ -366,7 +418,7 @@ def baseline_spins(
     array: SensorArray,
     *,
     t_read: ArrayLike,
-    tilt=(0.02, 0.02),
+    tilt=PAPER_TILT,
     drag: AbstractDissipation | None = None,
     rtol: float = 1e-8,
     atol: float = 1e-10,
@@ -385,9 +437,9 @@ def baseline_spins(
     Spin rates (rad/s), shape (K, n_times), NaN on a failed lane.
     """
     fmax = float(np.max(np.asarray(array.resonances_hz)))
-    n, _ = read_array(array, Sinusoid(0.0, fmax), t_read=t_read, drag=drag, tilt=tilt, rtol=rtol, atol=atol,
-                      max_steps=max_steps)
-    return n
+    ds = read_array(array, Sinusoid(0.0, fmax), t_read=t_read, drag=drag, tilt=tilt, rtol=rtol, atol=atol,
+                    max_steps=max_steps)
+    return ds["spin"].values
 
 
 def calibrate_bias(
@@ -413,10 +465,11 @@ def calibrate_bias(
     if not (isinstance(n_scan, int) and n_scan >= 3):
         raise ValueError(f"n_scan must be an int >= 3, got {n_scan!r}")
     k = array.size // 2
-    mid = SensorArray(jax.tree_util.tree_map(lambda x: x[k : k + 1], array.bodies), array.resonances_hz[k : k + 1])
+    mid = SensorArray(jax.tree_util.tree_map(lambda x: x[k : k + 1], array.bodies), array.resonances_hz[k : k + 1],
+                      array.g)
     f0 = float(array.resonances_hz[k])
     fs = f0 * np.linspace(span[0], span[1], n_scan)
-    n, _ = array_response(mid, fs, accel_amplitude=accel_amplitude, t_read=[t_read], drag=drag)
+    n = array_response(mid, fs, accel_amplitude=accel_amplitude, t_read=[t_read], drag=drag)["spin"].values
     y = np.abs(n[:, 0, 0])
     j = int(np.clip(np.nanargmax(y), 1, n_scan - 2))
     c2, c1, _ = np.polyfit(fs[j - 1 : j + 2], y[j - 1 : j + 2], 2)
@@ -447,7 +500,7 @@ def characterise(
     threshold: float = 1.0,
     reference: Rattleback | None = None,
     drag: AbstractDissipation | None = None,
-    tilt=(0.02, 0.02),
+    tilt=PAPER_TILT,
     rtol: float = 1e-8,
     bias: float = 1.0,
     method: str = "scaled",
@@ -492,8 +545,8 @@ def characterise(
     for k in Ks:
         _check_k(k)
     amps = np.atleast_1d(np.asarray(accel_amplitudes, dtype=np.float64))
-    if amps.ndim != 1 or not np.all(np.isfinite(amps) & (amps > 0) & (amps < 9.81)):
-        raise ValueError(f"accel_amplitudes must be in (0, 9.81) m/s^2, got {accel_amplitudes!r}")
+    if amps.ndim != 1 or not np.all(np.isfinite(amps) & (amps > 0) & (amps < G)):
+        raise ValueError(f"accel_amplitudes must be in (0, {G}) m/s^2, got {accel_amplitudes!r}")
     ts = _check_times(t_read)
     if not (isinstance(n_test, int) and n_test >= 1):
         raise ValueError(f"n_test must be an int >= 1, got {n_test!r}")
@@ -508,7 +561,7 @@ def characterise(
         n0 = baseline_spins(arr, t_read=ts, drag=drag, tilt=tilt, rtol=rtol)
         base_max[i] = np.nanmax(np.abs(n0), axis=0)
         for j, A in enumerate(amps):
-            n, _ = array_response(arr, ftest, accel_amplitude=A, t_read=ts, drag=drag, tilt=tilt, rtol=rtol)
+            n = array_response(arr, ftest, accel_amplitude=A, t_read=ts, drag=drag, tilt=tilt, rtol=rtol)["spin"].values
             for it in range(ts.size):
                 for q in range(n_test):
                     e = estimate_frequency(arr, n[q, :, it], threshold=threshold, bias=bias, baseline=n0[:, it])

@@ -9,12 +9,14 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
-from ._dynamics import Model, vector_field
+from ._constants import PAPER_TILT
+from ._dynamics import Model, spin_rate, vector_field
+from ._integrate import STATUS_MEANINGS, SUCCESSFUL, Adaptive, Outcome, default_dtmax, integrate
 from ._validate import check_model, check_state, check_times
 
 
 def upright_state(
-    tilt: tuple[float, float] | ArrayLike = (0.02, 0.02),
+    tilt: tuple[float, float] | ArrayLike = PAPER_TILT,
     omega: tuple[float, float, float] | ArrayLike = (0.0, 0.0, 0.0),
 ) -> Float[Array, "6"]:
     r"""The paper's initial condition: a slightly tilted upright body.
@@ -58,7 +60,7 @@ class Solution(eqx.Module):
     - `ys`: states, shape (n, 6).
     - `stats`: dict of solver statistics (`num_steps`, `num_accepted_steps`,
         `num_rejected_steps`, `max_steps`).
-    - `result`: the diffrax `RESULTS` value.
+    - `result`: the diffrax `RESULTS` value (`rattlejax.LaneStatus` codes in sweeps).
     """
 
     ts: Float[Array, " n"]
@@ -69,42 +71,55 @@ class Solution(eqx.Module):
     @property
     def spin(self) -> Float[Array, " n"]:
         """Spin rate $n = -\\omega\\cdot\\hat u$ at the save times (rad/s)."""
-        return -jnp.sum(self.ys[:, :3] * self.ys[:, 3:], axis=-1)
-
-
-def _default_dtmax(base) -> float:
-    freq = getattr(base, "max_freq_hz", None)  # multi-frequency waveforms (rattlejax._waveforms)
-    if freq is None:
-        freq = getattr(base, "freq_hz", None)
-    if freq is None:
-        return float("inf")
-    f = np.max(np.abs(np.asarray(freq, dtype=np.float64)))
-    return float("inf") if f == 0 else 0.1 / f
+        return jax.vmap(spin_rate)(self.ys)
 
 
 @eqx.filter_jit
 @eqx.debug.assert_max_traces(max_traces=None)  # counts traces; tests assert one per structure
-def _solve(model, y0, t0, t1, ts, rtol, atol, dtmax, solver, max_steps, adjoint, vf=vector_field, norm=None):
-    """One diffrax solve of `vf` (default the 6-state `vector_field`; `rattlejax._attitude`
-    passes its extended field and error norm)."""
-    term = diffrax.ODETerm(vf)
-    controller = diffrax.PIDController(
-        rtol=rtol, atol=atol, dtmax=dtmax, **({} if norm is None else {"norm": norm})
-    )
-    return diffrax.diffeqsolve(
-        term,
-        solver,
-        t0,
-        t1,
-        None,
-        y0,
-        args=model,
-        saveat=diffrax.SaveAt(ts=ts),
-        stepsize_controller=controller,
-        max_steps=max_steps,
-        adjoint=adjoint,
-        throw=False,
-    )
+def solve_trajectory(field, args, y0, t0, t1, ts, stepping, max_steps, adjoint):
+    """The jitted trajectory solve behind `simulate` and `simulate_attitude`."""
+    return integrate(y0, t0=t0, t1=t1, args=args, stepping=stepping, field=field, ts=ts, max_steps=max_steps,
+                     adjoint=adjoint)
+
+
+def prepare_times(t0, t1, ts, n_save, validate: bool = True):
+    """Save times for a trajectory: `ts` checked, or `n_save` points over $[t_0, t_1]$."""
+    if validate:
+        check_times(t0, t1)
+    if ts is None:
+        if not (isinstance(n_save, int) and n_save >= 2):
+            raise ValueError(f"n_save must be an int >= 2, got {n_save!r}")
+        ts = jnp.linspace(t0, t1, n_save)
+    ts = jnp.asarray(ts, dtype=jnp.float64)
+    if validate and not isinstance(ts, jax.core.Tracer):
+        tsn = np.asarray(ts)
+        if tsn.ndim != 1 or tsn.size < 1:
+            raise ValueError(f"ts must be a non-empty 1-D array of times in s, got shape {tsn.shape}")
+        if not np.all(np.isfinite(tsn)):
+            raise ValueError(f"ts must be finite, got {tsn[~np.isfinite(tsn)][0]!r}")
+        if np.any(np.diff(tsn) < 0) or tsn[0] < float(t0) or tsn[-1] > float(t1):
+            raise ValueError(f"ts must be non-decreasing inside [t0, t1] = [{float(t0)}, {float(t1)}] s")
+    return ts
+
+
+def check_solver_options(rtol, atol, max_steps) -> None:
+    """Tolerances > 0 and a positive integer step limit."""
+    if not (isinstance(max_steps, (int, np.integer)) and not isinstance(max_steps, bool) and max_steps > 0):
+        raise ValueError(f"max_steps must be a positive int, got {max_steps!r}")
+    r, a = np.asarray(rtol, dtype=np.float64), np.asarray(atol, dtype=np.float64)
+    if not (np.all(np.isfinite(r)) and np.all(r > 0) and np.all(np.isfinite(a)) and np.all(a > 0)):
+        raise ValueError(f"rtol and atol must be finite and > 0, got rtol={rtol!r}, atol={atol!r}")
+
+
+def raise_on_failure(out: Outcome, max_steps: int) -> None:
+    """`RuntimeError` with the lane status's message when a concrete solve failed."""
+    if isinstance(out.status, jax.core.Tracer):
+        return
+    code = int(out.status)
+    if code != SUCCESSFUL:
+        raise RuntimeError(
+            f"simulation failed: {STATUS_MEANINGS[code]} (after {int(out.num_steps)} steps, max_steps={max_steps})"
+        )
 
 
 def simulate(
@@ -159,49 +174,36 @@ def simulate(
     **Raises:**
 
     - `ValueError` for invalid inputs (see `rattlejax._validate`), before compilation.
-    - `RuntimeError` if the solver fails (step limit, non-finite state) and `throw`.
+    - `RuntimeError` if the solver fails (step limit, non-finite state) and `throw`, with
+        the `LaneStatus` message.
     """
     if validate:
         check_model(model)
         check_state(y0)
-        check_times(t0, t1)
-        if not (isinstance(max_steps, int) and max_steps > 0):
-            raise ValueError(f"max_steps must be a positive int, got {max_steps!r}")
-        check_rtol = np.asarray(rtol), np.asarray(atol)
-        if not (np.all(check_rtol[0] > 0) and np.all(check_rtol[1] > 0)):
-            raise ValueError(f"rtol and atol must be > 0, got rtol={rtol!r}, atol={atol!r}")
-    if ts is None:
-        if not (isinstance(n_save, int) and n_save >= 2):
-            raise ValueError(f"n_save must be an int >= 2, got {n_save!r}")
-        ts = jnp.linspace(t0, t1, n_save)
-    ts = jnp.asarray(ts, dtype=jnp.float64)
-    if validate:
-        tsn = np.asarray(ts)
-        if tsn.ndim != 1 or np.any(np.diff(tsn) < 0) or tsn[0] < float(t0) or tsn[-1] > float(t1):
-            raise ValueError("ts must be a non-decreasing 1-D array inside [t0, t1]")
+        check_solver_options(rtol, atol, max_steps)
+    ts = prepare_times(t0, t1, ts, n_save, validate)
     if dtmax is None:
-        dtmax = _default_dtmax(model.base)
-    sol = _solve(
+        dtmax = default_dtmax(model.base)
+    out = solve_trajectory(
+        vector_field,
         model,
         jnp.asarray(y0, dtype=jnp.float64),
         jnp.asarray(t0, dtype=jnp.float64),
         jnp.asarray(t1, dtype=jnp.float64),
         ts,
-        jnp.asarray(rtol, dtype=jnp.float64),
-        jnp.asarray(atol, dtype=jnp.float64),
-        jnp.asarray(dtmax, dtype=jnp.float64),
-        diffrax.Dopri8() if solver is None else solver,
+        Adaptive(rtol, atol, dtmax, diffrax.Dopri8() if solver is None else solver),
         max_steps,
-        diffrax.RecursiveCheckpointAdjoint() if adjoint is None else adjoint,
+        adjoint,
     )
-    stats = dict(sol.stats)
-    out = Solution(sol.ts, sol.ys, stats, sol.result)
-    if throw and not isinstance(sol.ys, jax.core.Tracer):
-        if sol.result != diffrax.RESULTS.successful:
-            raise RuntimeError(
-                f"simulation failed: {sol.result} after {int(stats['num_steps'])} steps "
-                f"(max_steps={max_steps}); try a larger max_steps or looser rtol"
-            )
-        if not bool(jnp.all(jnp.isfinite(sol.ys))):
-            raise RuntimeError("simulation produced a non-finite state")
-    return out
+    if throw:
+        raise_on_failure(out, max_steps)
+    return Solution(out.ts, out.ys, solver_stats(out, max_steps), out.result)
+
+
+def solver_stats(out: Outcome, max_steps: int) -> dict:
+    return {
+        "num_steps": out.num_steps,
+        "num_accepted_steps": out.num_steps - out.num_rejected_steps,
+        "num_rejected_steps": out.num_rejected_steps,
+        "max_steps": max_steps,
+    }

@@ -18,6 +18,8 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
+from ._validate import as_real, check_choice, check_finite, check_int, check_nonnegative
+
 _WINDOWS = ("hann", "hamming", "blackman", "rect")
 
 
@@ -72,23 +74,28 @@ def amplitude_spectrum(
 
     **Raises:**
 
-    `ValueError` if `ts` is not 1-D, uniformly spaced and increasing with at least 8
-    samples, if `x` does not end in that many samples, or for an unknown `window`.
+    - `ValueError` if `ts` is not 1-D, finite, uniformly spaced and increasing with at
+        least 8 samples, if `x` does not end in that many samples or (concrete `x`) is
+        not finite, or for an unknown `window`.
+    - `TypeError` for non-numeric `ts` or `x`, or a `pad_factor` that is not an int.
     """
-    tsn = np.asarray(ts, dtype=np.float64)
+    tsn = as_real("ts", ts, "s")
+    if tsn is None:
+        raise TypeError("ts must be concrete sample times: amplitude_spectrum reads them outside jit")
     if tsn.ndim != 1 or tsn.size < 8:
         raise ValueError(f"ts must be 1-D with at least 8 samples, got shape {tsn.shape}")
+    check_finite("ts", tsn, "s")
     dt = np.diff(tsn)
     if not (np.all(dt > 0) and np.allclose(dt, dt[0], rtol=1e-6, atol=0)):
         raise ValueError("ts must be uniformly spaced and increasing (resample first)")
-    if window not in _WINDOWS:
-        raise ValueError(f"window must be one of {_WINDOWS}, got {window!r}")
-    if not (isinstance(pad_factor, int) and pad_factor >= 1):
-        raise ValueError(f"pad_factor must be an int >= 1, got {pad_factor!r}")
+    check_choice("window", window, _WINDOWS)
+    check_int("pad_factor", pad_factor, 1)
+    as_real("x", x)
     x = jnp.asarray(x, dtype=jnp.float64)
     n = tsn.size
-    if x.shape[-1] != n:
+    if x.ndim == 0 or x.shape[-1] != n:
         raise ValueError(f"x must end in {n} samples (len(ts)), got shape {x.shape}")
+    check_finite("x", x)
     w = _window(window, n)
     xw = (x - jnp.mean(x, axis=-1, keepdims=True)) * w
     nfft = pad_factor * n
@@ -139,15 +146,20 @@ def find_peaks(
 
     **Raises:**
 
-    `ValueError` for a batched spectrum or bad arguments.
+    `ValueError` for a batched spectrum or bad arguments, `TypeError` if `spectrum` is
+    not a `Spectrum` or `n_peaks` not an int.
     """
+    if not isinstance(spectrum, Spectrum):
+        raise TypeError(f"spectrum must be a Spectrum (from amplitude_spectrum), got {type(spectrum).__name__}")
+    check_int("n_peaks", n_peaks, 1)
+    check_nonnegative("fmin_hz", fmin_hz, "Hz")
+    if min_separation_hz is not None:
+        check_nonnegative("min_separation_hz", min_separation_hz, "Hz")
     amp = np.asarray(spectrum.amplitude, dtype=np.float64)
     f = np.asarray(spectrum.freqs_hz, dtype=np.float64)
     if amp.ndim != 1:
         raise ValueError(f"find_peaks takes one spectrum (1-D amplitude), got shape {amp.shape}")
-    if not (isinstance(n_peaks, int) and n_peaks >= 1):
-        raise ValueError(f"n_peaks must be an int >= 1, got {n_peaks!r}")
-    if not (0.0 <= min_rel_height < 1.0):
+    if not (0.0 <= as_real("min_rel_height", min_rel_height) < 1.0):
         raise ValueError(f"min_rel_height must be in [0, 1), got {min_rel_height!r}")
     df = f[1] - f[0]
     sep = 3.0 * float(spectrum.bin_hz) if min_separation_hz is None else float(min_separation_hz)
@@ -184,7 +196,13 @@ def rate_spectra(sol, *, window: str = "hann", t_min: float = 0.0, pad_factor: i
 
     A `Spectrum` with `amplitude` of shape (2, n_bins): row 0 roll rate $\omega_1$,
     row 1 pitch rate $\omega_2$ (rad/s).
+
+    **Raises:**
+
+    As `amplitude_spectrum`; `ValueError` also for a non-finite `t_min` or one that
+    leaves fewer than 8 samples.
     """
+    check_finite("t_min", t_min, "s")
     ts = np.asarray(sol.ts)
     keep = ts >= t_min
     return amplitude_spectrum(ts[keep], jnp.asarray(sol.ys)[keep][:, :2].T, window=window, pad_factor=pad_factor)

@@ -9,34 +9,31 @@ one-axis mesh with `jax.shard_map`, so that each device runs its own adaptive lo
 
 from __future__ import annotations
 
-import functools
-import time
 import typing
 
-import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from ._body import Rattleback
-from ._dynamics import Model, contact_force, vector_field
+from ._constants import G
+from ._dynamics import Model, contact_force, spin_rate
 from ._excitation import Sinusoid
-from ._fastpath import FIXED_METHODS, UNROLL, fixed_step_solve
+from ._integrate import (
+    ADAPTIVE_SOLVERS as ADAPTIVE_METHODS,
+    FIXED_METHODS,
+    STATUS_MEANINGS as STATUS_MEANINGS,
+    UNROLL,
+    Adaptive,
+    Extrema,
+    Fixed,
+    WindowMean,
+    integrate,
+)
+from ._runner import run_lanes
 from ._simulate import upright_state
 from ._validate import check_body, check_finite, check_nonnegative, check_state
-
-#: Adaptive (diffrax) methods accepted by `sweep(method=...)`.
-ADAPTIVE_METHODS = {"dopri8": diffrax.Dopri8, "tsit5": diffrax.Tsit5, "dopri5": diffrax.Dopri5}
-
-#: Meaning of the integer `status` variable of a sweep.
-STATUS_MEANINGS = {
-    0: "successful",
-    1: "max_steps_reached",
-    2: "dt_min_reached",
-    3: "other diffrax failure",
-    10: "non-finite state",
-}
 
 #: Default fixed-step density (steps per period of max(base frequency, fastest body mode)),
 #: chosen for a spin error at t = 10 s of about 1e-4 (rk4), 6e-5 (tsit5), 1e-7 (dopri8)
@@ -55,7 +52,7 @@ class _Cfg(typing.NamedTuple):
     n_window: int
     max_steps: int
     has_drag: bool
-    ndev: int
+    has_window: bool
 
 
 class _Lanes(eqx.Module):
@@ -66,6 +63,8 @@ class _Lanes(eqx.Module):
     amp: jax.Array
     y0: jax.Array
     n_steps: jax.Array  # fixed-step paths only (ignored by the adaptive path)
+    n_stats: jax.Array  # adaptive path: sample points of the diagnostics, from the lane's own frequency
+    n_window: jax.Array  # adaptive path: sample points of the window mean
 
 
 class _Shared(eqx.Module):
@@ -80,71 +79,40 @@ class _Shared(eqx.Module):
     dtmax_periods: jax.Array
 
 
-def _stats_fn(t, y, model):
-    cf = contact_force(t, y, model)
+def _contact_stats(t, y, model, ydot):
+    """Peak roll and pitch rates, normal contact force and friction demand at one state."""
+    cf = contact_force(t, y, model, ydot)
     return jnp.stack([jnp.abs(y[0]), jnp.abs(y[1]), cf.normal, cf.friction_demand])
 
 
-def _spin_fn(t, y, model):
-    return -jnp.dot(y[:3], y[3:])
+def _spin(t, y, model):
+    return spin_rate(y)
 
 
-def _lane_solve(cfg: _Cfg, lane: _Lanes, shared: _Shared, n_loop):
-    """Solve one lane; returns a dict of scalars. Traced once per sweep (see tests)."""
+def _lane(cfg: _Cfg, lane: _Lanes, shared: _Shared, n_loop):
+    """One sweep lane: a dict of scalars. Traced once per static configuration (see tests)."""
     model = Model(lane.body, Sinusoid(lane.amp, lane.freq), shared.drag if cfg.has_drag else None, shared.g)
     if cfg.adaptive:
-        solver = ADAPTIVE_METHODS[cfg.method]()
-        dtmax = shared.dtmax_periods / lane.freq
-        controller = diffrax.PIDController(rtol=shared.rtol, atol=shared.atol, dtmax=dtmax)
-        ts_stats = jnp.linspace(0.0, shared.t1, cfg.n_stats)
-        subs = [diffrax.SubSaveAt(t1=True), diffrax.SubSaveAt(ts=ts_stats, fn=_stats_fn)]
-        if cfg.n_window:
-            ts_win = jnp.linspace(shared.window[0], shared.window[1], cfg.n_window)
-            subs.append(diffrax.SubSaveAt(ts=ts_win, fn=_spin_fn))
-        sol = diffrax.diffeqsolve(
-            diffrax.ODETerm(vector_field),
-            solver,
-            0.0,
-            shared.t1,
-            None,
-            lane.y0,
-            args=model,
-            saveat=diffrax.SaveAt(subs=subs),
-            stepsize_controller=controller,
-            max_steps=cfg.max_steps,
-            throw=False,
-        )
-        y1 = sol.ys[0][-1]
-        st = sol.ys[1]
-        stats = jnp.stack([jnp.max(st[:, 0]), jnp.max(st[:, 1]), jnp.min(st[:, 2]), jnp.max(st[:, 3])])
-        win_mean = jnp.mean(sol.ys[2]) if cfg.n_window else jnp.nan
-        res = sol.result
-        status = jnp.where(
-            res == diffrax.RESULTS.successful,
-            0,
-            jnp.where(
-                res == diffrax.RESULTS.max_steps_reached,
-                1,
-                jnp.where(res == diffrax.RESULTS.dt_min_reached, 2, 3),
-            ),
-        )
-        num_steps = sol.stats["num_steps"]
-        num_rejected = sol.stats["num_rejected_steps"]
+        stepping = Adaptive(shared.rtol, shared.atol, shared.dtmax_periods / lane.freq, ADAPTIVE_METHODS[cfg.method]())
     else:
-        out = fixed_step_solve(cfg.method, model, lane.y0, shared.t1, lane.n_steps, shared.window, n_loop)
-        y1, stats, win_mean = out["y1"], out["stats"], out["win_mean"]
-        status = jnp.zeros((), jnp.int32)
-        num_steps = lane.n_steps
-        num_rejected = jnp.zeros((), lane.n_steps.dtype)
-    finite = jnp.all(jnp.isfinite(y1)) & jnp.all(~jnp.isnan(stats))
-    status = jnp.where((status == 0) & ~finite, 10, status).astype(jnp.int32)
-    spin_t1 = -jnp.dot(y1[:3], y1[3:])
+        stepping = Fixed(lane.n_steps, cfg.method, n_loop)
+    has_window = cfg.has_window
+    out = integrate(
+        lane.y0,
+        t1=shared.t1,
+        args=model,
+        stepping=stepping,
+        extrema=Extrema(_contact_stats, ("max", "max", "min", "max"), lane.n_stats, cfg.n_stats),
+        window_mean=WindowMean(_spin, shared.window, lane.n_window, cfg.n_window) if has_window else None,
+        max_steps=cfg.max_steps,
+    )
+    stats = out.extrema
     return dict(
-        spin_t1=spin_t1,
-        spin_window=win_mean,
-        status=status,
-        num_steps=num_steps.astype(jnp.int64),
-        num_rejected_steps=num_rejected.astype(jnp.int64),
+        spin_t1=spin_rate(out.y1),
+        spin_window=out.window_mean if has_window else jnp.nan,
+        status=out.status,
+        num_steps=out.num_steps,
+        num_rejected_steps=out.num_rejected_steps,
         peak_w1=stats[0],
         peak_w2=stats[1],
         min_normal_force=stats[2],
@@ -152,25 +120,20 @@ def _lane_solve(cfg: _Cfg, lane: _Lanes, shared: _Shared, n_loop):
     )
 
 
-@functools.lru_cache(maxsize=32)
-def _runner(cfg: _Cfg):
-    """The jitted chunk program for a static configuration (cached across sweeps)."""
+def parse_method(method: str, steps_per_period: float | None = None) -> tuple[str, bool, float]:
+    """`(tableau, adaptive, steps_per_period)` of a batch `method=` name.
 
-    def chunk(lanes, shared, n_loop):
-        return jax.vmap(lambda ln: _lane_solve(cfg, ln, shared, n_loop))(lanes)
+    **Raises:**
 
-    if cfg.ndev > 1:
-        from jax.sharding import PartitionSpec as P
-
-        mesh = jax.make_mesh((cfg.ndev,), ("lanes",), axis_types=(jax.sharding.AxisType.Auto,))
-        chunk = jax.shard_map(chunk, mesh=mesh, in_specs=(P("lanes"), P(), P()), out_specs=P("lanes"), check_vma=False)
-    return eqx.filter_jit(chunk)
-
-
-def _run_chunk(runner, lanes, shared, n_loop):
-    """Run one chunk and bring the results to the host (a seam for tests)."""
-    out = runner(lanes, shared, n_loop)
-    return {k: np.asarray(v) for k, v in out.items()}
+    `ValueError` naming the valid methods.
+    """
+    if method in ADAPTIVE_METHODS:
+        return method, True, DEFAULT_STEPS_PER_PERIOD["rk4"] if steps_per_period is None else steps_per_period
+    core = str(method).removeprefix("fixed-")
+    if method == "rk4" or (str(method).startswith("fixed-") and core in FIXED_METHODS and core != "rk4"):
+        return core, False, DEFAULT_STEPS_PER_PERIOD[core] if steps_per_period is None else steps_per_period
+    valid = list(ADAPTIVE_METHODS) + ["rk4"] + [f"fixed-{m}" for m in FIXED_METHODS if m != "rk4"]
+    raise ValueError(f"method must be one of {valid}, got {method!r}")
 
 
 def _as_body_batch(body):
@@ -228,7 +191,7 @@ def sweep(
     t1: float = 10.0,
     y0=None,
     drag=None,
-    g: float = 9.81,
+    g: float = G,
     window: tuple[float, float] | None = None,
     method: str = "dopri8",
     rtol: float = 1e-8,
@@ -247,6 +210,7 @@ def sweep(
     progress: bool = True,
     body_dim: str = "body",
     body_coords: dict | None = None,
+    executor=None,
 ):
     r"""Steady spin rate over a grid of base frequencies (and bodies), in fixed-shape chunks.
 
@@ -272,7 +236,7 @@ def sweep(
         of at `t1` (then `spin_t1` holds the value at `t1`).
     - `method`: `"dopri8"` (default), `"tsit5"`, `"dopri5"`: adaptive diffrax solves;
         `"rk4"`, `"fixed-tsit5"`, `"fixed-dopri5"`, `"fixed-dopri8"`: the fixed-step fast path
-        (`rattlejax._fastpath`), cross-checked against diffrax with constant steps.
+        (`rattlejax.integrate` with `Fixed` steps), cross-checked against diffrax with constant steps.
     - `rtol`, `atol`: adaptive tolerances.
     - `dtmax_periods`: adaptive largest step as a fraction of the forcing period.
     - `max_steps`: adaptive step limit (default from the horizon and frequencies).
@@ -280,10 +244,12 @@ def sweep(
         max(f, f_body))`, with `f_body` the body's fastest rest mode (Hz), and `dt <=
         dt_max` (s) when given. Default steps per period: `DEFAULT_STEPS_PER_PERIOD`.
     - `stats_per_period`: adaptive path: the peak rates and contact force are sampled
-        this many times per period of the highest frequency (the fixed path takes them
-        at every step).
+        this many times per period of each lane's own base frequency (and the window
+        mean likewise), so a lane's results never depend on the other lanes of the
+        sweep (the fixed path takes them at every step).
     - `friction_limit`: a lane whose friction demand ever exceeds this is `invalid`.
-    - `chunk_size`: lanes per compiled chunk (rounded up to a multiple of the device count).
+    - `chunk_size`: most lanes per compiled chunk (rounded up to a multiple of the device
+        count; a sweep with fewer lanes is one chunk of its own size).
     - `sort_lanes`: order lanes by expected cost (frequency) so chunks are homogeneous.
     - `devices`: number of local devices to use (default all).
     - `output`: path ending in `.nc` (written chunk by chunk, resumable) or `.csv`
@@ -293,12 +259,15 @@ def sweep(
     - `progress`: show a tqdm progress bar (lanes/s); `False` for quiet.
     - `body_dim`: name of the body-batch dimension.
     - `body_coords`: extra coordinates along the body dimension, e.g. `{"delta": deltas}`.
+    - `executor`: a `concurrent.futures.Executor` or `dask.distributed.Client` that runs
+        the chunks (each a task; finished chunks stream into `output` in any order); the
+        result is the same as without one. `None`: here, on the local devices.
 
     **Returns:**
 
     An `xarray.Dataset` with dimensions `freq` (Hz) and, for a batched body,
     `body_dim`; variables `spin` (rad/s), `spin_t1`, `status` (0 = success, see
-    `STATUS_MEANINGS`), `failed`, `num_steps`, `num_rejected_steps`, `peak_w1`,
+    `STATUS_MEANINGS`, `LaneStatus`), `failed`, `num_steps`, `num_rejected_steps`, `peak_w1`,
     `peak_w2` (rad/s), `min_normal_force` (N), `max_friction_demand`, `lift_off`,
     `invalid`, `accel_amplitude` (m/s^2); body parameters as coordinates. Failed lanes
     are kept, flagged, with `spin` NaN.
@@ -338,16 +307,7 @@ def sweep(
             f"base acceleration amplitude must be below g = {g} m/s^2 (else the body leaves the platform); "
             f"got {float(amp[i])!r} m/s^2 at {float(freqs[i])!r} Hz"
         )
-    if method in ADAPTIVE_METHODS:
-        adaptive, core = True, method
-        steps_per_period = DEFAULT_STEPS_PER_PERIOD["rk4"] if steps_per_period is None else steps_per_period
-    elif method == "rk4" or (method.startswith("fixed-") and method[6:] in FIXED_METHODS):
-        adaptive, core = False, method.removeprefix("fixed-")
-        if steps_per_period is None:
-            steps_per_period = DEFAULT_STEPS_PER_PERIOD[core]
-    else:
-        valid = list(ADAPTIVE_METHODS) + ["rk4"] + [f"fixed-{m}" for m in FIXED_METHODS if m != "rk4"]
-        raise ValueError(f"method must be one of {valid}, got {method!r}")
+    core, adaptive, steps_per_period = parse_method(method, steps_per_period)
     for name, val in (("rtol", rtol), ("atol", atol), ("dtmax_periods", dtmax_periods),
                       ("steps_per_period", steps_per_period), ("dt_max", 1.0 if dt_max is None else dt_max),
                       ("stats_per_period", stats_per_period)):
@@ -376,29 +336,31 @@ def sweep(
     if drag is not None:
         for leaf in jax.tree_util.tree_leaves(drag):
             check_nonnegative("drag coefficients", leaf)
-    nd_avail = len(jax.local_devices())
-    ndev = nd_avail if devices is None else int(devices)
-    if not 1 <= ndev <= nd_avail:
-        raise ValueError(f"devices must be between 1 and {nd_avail} (local devices), got {devices!r}")
-    C = int(-(-chunk_size // ndev) * ndev)
     if body_coords is not None:
         if not batched:
             raise ValueError("body_coords needs a batched body")
         for k, v in body_coords.items():
             if np.shape(v) != (B,):
                 raise ValueError(f"body_coords[{k!r}] must have shape ({B},), got {np.shape(v)}")
+    if not isinstance(body_dim, str) or not body_dim:
+        raise ValueError(f"body_dim must be a non-empty string, got {body_dim!r}")
 
     # ---------------- lanes ----------------
     fmax = float(freqs.max())
     L = B * F
     bi, fi = np.divmod(np.arange(L), F)
     lane_freq = freqs[fi]
+    n_stats_lane = np.zeros(L, np.int64)
+    n_window_lane = np.zeros(L, np.int64)
     if adaptive:
         cost = lane_freq
         n_steps_lane = np.zeros(L, np.int64)
         if max_steps is None:
             max_steps = int(max(16 * t1 * fmax / dtmax_periods, 20000))
-        n_stats = int(np.ceil(stats_per_period * t1 * fmax)) + 1
+        # diagnostics sampled on a grid set by each lane's own frequency
+        n_stats_lane = np.ceil(stats_per_period * t1 * lane_freq).astype(np.int64) + 1
+        if window is not None:
+            n_window_lane = np.ceil(stats_per_period * (window_arr[1] - window_arr[0]) * lane_freq).astype(np.int64) + 2
     else:
         fb = body_mode_hz(leaves, g)[bi]
         n_steps_lane = lane_step_estimate(lane_freq, fb, t1=t1, steps_per_period=steps_per_period, dt_max=dt_max,
@@ -413,15 +375,10 @@ def sweep(
                     "widen it, raise steps_per_period, or use an adaptive method"
                 )
         max_steps = 0
-        n_stats = 0
     if not (isinstance(max_steps, (int, np.integer)) and max_steps >= 1) and adaptive:
         raise ValueError(f"max_steps must be a positive int, got {max_steps!r}")
-    order = np.argsort(cost, kind="stable") if sort_lanes else np.arange(L)
-    n_chunks = -(-L // C)
-    n_window = 0
-    if window is not None and adaptive:
-        n_window = int(np.ceil(stats_per_period * (window_arr[1] - window_arr[0]) * fmax)) + 2
-    cfg = _Cfg(core, adaptive, n_stats, n_window, int(max_steps), drag is not None, ndev)
+    cfg = _Cfg(core, adaptive, int(n_stats_lane.max()), int(n_window_lane.max()), int(max_steps), drag is not None,
+               window is not None)
 
     shared = _Shared(
         drag=drag,
@@ -439,81 +396,39 @@ def sweep(
         window=list(map(float, window_arr)) if window is not None else "none",
         friction_limit=float(friction_limit) if friction_limit is not None else "none",
         dtmax_periods=float(dtmax_periods), steps_per_period=float(steps_per_period), dt_max="none" if dt_max is None else float(dt_max),
-        stats_per_period=float(stats_per_period), max_steps=int(max_steps), chunk_size=C,
-        sort_lanes=int(bool(sort_lanes)), n_stats=n_stats, n_window=n_window,
+        stats_per_period=float(stats_per_period), max_steps=int(max_steps),
     )
-    key = _io.sweep_key(meta, leaves, freqs, amp, y0_flat, drag)
-    store = _io.ChunkStore(output, key, n_chunks, resume=resume) if output is not None else None
+    labels = dict(body_dim=body_dim, body_coords={k: np.asarray(v).tolist() for k, v in (body_coords or {}).items()},
+                  displacement_amplitude=None if displacement_amplitude is None else np.asarray(displacement_amplitude).tolist())
+    key = _io.sweep_key({**meta, "labels": labels}, leaves, freqs, amp, y0_flat, drag)
+    store = _io.ChunkStore(output, key, resume=resume) if output is not None else None
     if store is not None and store.final_ready():
         return store.load_final()
 
     # ---------------- run ----------------
-    results = {}
-    done = store.load_done() if store is not None else {}
-    results.update(done)
-    todo = [c for c in range(n_chunks) if c not in results]
-    pidx, pcount = jax.process_index(), jax.process_count()
-    todo = [c for c in todo if c % pcount == pidx]
-    runner = _runner(cfg) if todo else None
-    bar = None
-    if progress and todo:
-        from tqdm.auto import tqdm
-
-        bar = tqdm(total=len(todo) * C, unit="lane", desc="sweep", initial=0)
-    t_start = time.perf_counter()
-    lanes_done = 0
-    try:
-        for c in todo:
-            idx = order[c * C:(c + 1) * C]
-            n_real = idx.size
-            pad = np.concatenate([idx, np.full(C - n_real, idx[-1])])
-            lanes = _Lanes(
-                body=Rattleback(*(jnp.asarray(leaves[k][bi[pad]]) for k in _BODY_FIELDS)),
-                freq=jnp.asarray(lane_freq[pad]),
-                amp=jnp.asarray(amp[fi[pad]]),
-                y0=jnp.asarray(y0_flat[pad]),
-                n_steps=jnp.asarray(n_steps_lane[pad]),
-            )
-            out = _run_chunk(runner, lanes, shared, jnp.asarray(n_steps_lane[pad].max()))
-            out = {k: v[:n_real] for k, v in out.items()}
-            out["lane"] = idx
-            results[c] = out
-            if store is not None:
-                store.write(c, out)
-            lanes_done += n_real
-            if bar is not None:
-                bar.update(C)
-                el = time.perf_counter() - t_start
-                bar.set_postfix(lanes_per_s=f"{lanes_done / el:.1f}")
-    finally:
-        if bar is not None:
-            bar.close()
-    missing = [c for c in range(n_chunks) if c not in results]
-    if missing:
-        # multi-process: other processes own these chunks; return what is here.
-        results.update(store.load_done() if store is not None else {})
-        missing = [c for c in range(n_chunks) if c not in results]
+    lanes = _Lanes(
+        body=Rattleback(*(leaves[k][bi] for k in _BODY_FIELDS)),
+        freq=lane_freq,
+        amp=amp[fi],
+        y0=y0_flat,
+        n_steps=n_steps_lane,
+        n_stats=n_stats_lane,
+        n_window=n_window_lane,
+    )
+    flat, computed = run_lanes(
+        _lane, cfg, lanes, shared, n_lanes=L, cost=cost,
+        per_chunk=lambda idx: np.asarray(n_steps_lane[idx].max()),
+        chunk_size=chunk_size, sort_lanes=sort_lanes, devices=devices, store=store, progress=progress, desc="sweep",
+        executor=executor,
+    )
 
     # ---------------- assemble ----------------
-    names = list(next(iter(results.values())).keys()) if results else []
-    flat = {}
-    for k in names:
-        if k == "lane":
-            continue
-        first = next(iter(results.values()))[k]
-        arr = np.full(L, np.nan if first.dtype.kind == "f" else -1, dtype=first.dtype)
-        for c, out in results.items():
-            arr[out["lane"]] = out[k]
-        flat[k] = arr
-    computed = np.zeros(L, bool)
-    for out in results.values():
-        computed[out["lane"]] = True
     ds = _io.build_dataset(
         flat, computed, batched, B, F, freqs, amp, leaves, meta, friction_limit, window is not None,
         body_dim, body_coords, displacement_amplitude,
     )
     ds.attrs["sweep_key"] = key
-    ds.attrs["wall_time_s"] = float(time.perf_counter() - t_start)
+    ds.attrs["computed_with"] = _io.provenance(executor)
     if store is not None:
-        store.finish(ds, complete=not missing)
+        store.finish(ds, complete=bool(computed.all()))
     return ds

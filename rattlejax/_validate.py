@@ -1,12 +1,22 @@
 """Input checks, run eagerly on concrete values before anything is compiled.
 
-Every check names the parameter, the offending value and the valid range. Leaves that
-are tracers (inside `jit`, `vmap` or `grad`) are skipped: validation is for the
-boundary, not for traced code.
+This is the one validation layer of the package: every public entry point calls these
+functions on its arguments. Each check raises a `ValueError` (a value out of range) or
+a `TypeError` (not a number, a wrong kind of object) whose message names the parameter,
+the offending value and the valid range, in the form
+
+    `name` must be <requirement>, got <value> (valid range <range>)
+
+Leaves that are tracers (inside `jit`, `vmap` or `grad`) are skipped, so that the
+functions that call these checks stay traceable: validation is for the boundary, not
+for traced code. Shapes are static under tracing and are checked either way.
+
+docs/errors.md lists every error a user can meet, with its cause and remedy.
 """
 
 from __future__ import annotations
 
+import numbers
 import warnings
 
 import jax
@@ -17,146 +27,409 @@ class UnstableUprightWarning(UserWarning):
     """The upright rest state of the given body is unstable."""
 
 
-def _concrete(x):
-    if isinstance(x, jax.core.Tracer):
-        return None
-    return np.asarray(x, dtype=np.float64)
+# ----------------------------------------------------------------------------- helpers
 
 
-def _where(mask):
-    """Describe the first failing lane of a (possibly batched) check."""
+def is_traced(*trees) -> bool:
+    """Whether any leaf of `trees` is a JAX tracer (the call runs under `jit`/`vmap`/`grad`)."""
+    return any(isinstance(leaf, jax.core.Tracer) for leaf in jax.tree_util.tree_leaves(trees))
+
+
+def _unit(unit: str) -> str:
+    return f" {unit}" if unit else ""
+
+
+def _in(unit: str) -> str:
+    return f" in {unit}" if unit else ""
+
+
+def _fmt(v) -> str:
+    """A value as it appears after "got" in a message."""
+    if isinstance(v, np.ndarray):
+        if v.ndim == 0:
+            v = v.item()
+        elif v.size <= 6:
+            return repr(v.tolist())
+        else:
+            return f"an array of shape {v.shape}"
+    if isinstance(v, float):
+        return repr(v)
+    return repr(v)
+
+
+def _where(mask) -> str:
+    """Describe where the first failing element of an array check is (its index)."""
+    mask = np.asarray(mask)
     if mask.ndim == 0:
         return ""
     idx = np.argwhere(mask)[0]
-    return f" (batch index {tuple(int(i) for i in idx)})"
+    return f" (at index {tuple(int(i) for i in idx)})"
 
 
-def check_finite(name, x):
-    x = _concrete(x)
-    if x is None:
-        return
-    bad = ~np.isfinite(x)
-    if bad.any():
-        raise ValueError(f"{name} must be finite, got {float(x[bad].ravel()[0])!r}{_where(bad)}")
+def _first(x, mask):
+    """The first element of `x` where `mask` holds, as a Python float."""
+    return float(np.broadcast_to(x, mask.shape)[mask].ravel()[0])
 
 
-def check_positive(name, x, unit=""):
-    x = _concrete(x)
-    if x is None:
-        return
-    check_finite(name, x)
-    bad = ~(x > 0)
-    if bad.any():
-        raise ValueError(
-            f"{name} must be > 0 {unit}".rstrip() + f", got {float(x[bad].ravel()[0])!r}{_where(bad)}"
-        )
+def _numeric_leaves(tree):
+    """The leaves of `tree` that hold real numbers (arrays of a numeric dtype or Python numbers, not bools)."""
+    out = []
+    for leaf in jax.tree_util.tree_leaves(tree):
+        if isinstance(leaf, (bool, np.bool_)):
+            continue
+        dtype = getattr(leaf, "dtype", None)
+        if dtype is not None:
+            if np.issubdtype(dtype, np.integer) or np.issubdtype(dtype, np.floating):
+                out.append(leaf)
+        elif isinstance(leaf, numbers.Real):
+            out.append(leaf)
+    return out
 
 
-def check_nonnegative(name, x, unit=""):
-    x = _concrete(x)
-    if x is None:
-        return
-    check_finite(name, x)
-    bad = ~(x >= 0)
-    if bad.any():
-        raise ValueError(
-            f"{name} must be >= 0 {unit}".rstrip() + f", got {float(x[bad].ravel()[0])!r}{_where(bad)}"
-        )
+def _describe_type(x) -> str:
+    return f"{x!r} ({type(x).__name__})"
 
 
-def check_body(body, *, warn_unstable: bool = True):
-    """Validate a (possibly batched) `Rattleback`.
+def as_real(name: str, x, unit: str = ""):
+    """A concrete float64 numpy copy of `x`, or `None` when `x` holds a tracer.
 
     **Raises:**
 
-    `ValueError` naming the parameter: non-positive mass or semi-axes, non-positive
-    principal moments, moments violating the triangle inequalities, non-finite delta or
-    com_offset, a centre of mass at or beyond the surface.
+    `TypeError` if `x` is not a real number or an array of real numbers: strings
+    (`t1='1'`), booleans, complex numbers, `None` and other objects are refused rather
+    than converted.
+    """
+    if is_traced(x):
+        return None
+    if isinstance(x, (str, bytes, bool, np.bool_)) or x is None:
+        raise TypeError(f"{name} must be a real number{_in(unit)}, got {_describe_type(x)}")
+    try:
+        a = np.asarray(x)
+    except Exception:  # ragged lists, objects numpy cannot read
+        raise TypeError(f"{name} must be a real number or an array of real numbers{_in(unit)}, got {x!r}") from None
+    if a.dtype.kind not in "iuf":
+        kind = {"b": "booleans", "c": "complex numbers", "U": "strings", "S": "bytes", "O": "objects"}.get(
+            a.dtype.kind, str(a.dtype)
+        )
+        raise TypeError(
+            f"{name} must be a real number or an array of real numbers{_in(unit)}, got {kind}: {_fmt(a)}"
+        )
+    return a.astype(np.float64)
+
+
+def to_float64(name: str, x, unit: str = ""):
+    """`x` as a float64 JAX array, after `as_real`'s type check (tracers pass through)."""
+    import jax.numpy as jnp
+
+    as_real(name, x, unit)
+    return jnp.asarray(x, dtype=jnp.float64)
+
+
+def check_trailing_shape(name: str, x, trailing: tuple, what: str = "", *, batched: bool = True):
+    """`x` must have shape `trailing`, or `(..., *trailing)` when `batched`.
+
+    Works on tracers too (shapes are static).
+
+    **Raises:**
+
+    `ValueError` naming the expected and the actual shape.
+    """
+    shape = tuple(np.shape(x))
+    n = len(trailing)
+    if batched:
+        ok = len(shape) >= n and shape[len(shape) - n :] == tuple(trailing)
+    else:
+        ok = shape == tuple(trailing)
+    if not ok:
+        batch = f", or (..., {', '.join(map(str, trailing))}) for a batch" if batched else ""
+        raise ValueError(f"{name} must have shape {tuple(trailing)}{' ' + what if what else ''}{batch}, got shape {shape}")
+
+
+def check_scalar(name: str, x, unit: str = ""):
+    """`x` must be a single real number (a 0-d array is fine)."""
+    a = as_real(name, x, unit)
+    shape = np.shape(x) if a is None else a.shape
+    if shape != ():
+        raise ValueError(f"{name} must be a single number{_in(unit)}, got an array of shape {tuple(shape)}")
+
+
+def check_finite(name: str, x, unit: str = ""):
+    """Every element of `x` must be finite (not NaN or +-inf)."""
+    a = as_real(name, x, unit)
+    if a is None:
+        return
+    bad = ~np.isfinite(a)
+    if bad.any():
+        raise ValueError(f"{name} must be finite, got {_first(a, bad)!r}{_unit(unit)}{_where(bad)}")
+
+
+def check_positive(name: str, x, unit: str = ""):
+    """Every element of `x` must be finite and > 0."""
+    a = as_real(name, x, unit)
+    if a is None:
+        return
+    bad = ~(np.isfinite(a) & (a > 0))
+    if bad.any():
+        raise ValueError(
+            f"{name} must be finite and > 0{_unit(unit)}, got {_first(a, bad)!r}{_unit(unit)}{_where(bad)} "
+            f"(valid range: (0, inf){_unit(unit)})"
+        )
+
+
+def check_nonnegative(name: str, x, unit: str = ""):
+    """Every element of `x` must be finite and >= 0."""
+    a = as_real(name, x, unit)
+    if a is None:
+        return
+    bad = ~(np.isfinite(a) & (a >= 0))
+    if bad.any():
+        raise ValueError(
+            f"{name} must be finite and >= 0{_unit(unit)}, got {_first(a, bad)!r}{_unit(unit)}{_where(bad)} "
+            f"(valid range: [0, inf){_unit(unit)})"
+        )
+
+
+def check_in_range(name: str, x, lo: float, hi: float, unit: str = "", *, closed: tuple[bool, bool] = (True, True)):
+    """Every element of `x` must be finite and lie in the interval from `lo` to `hi` (`closed` ends)."""
+    a = as_real(name, x, unit)
+    if a is None:
+        return
+    check_finite(name, a, unit)
+    ok = (a >= lo if closed[0] else a > lo) & (a <= hi if closed[1] else a < hi)
+    bad = ~ok
+    if bad.any():
+        interval = f"{'[' if closed[0] else '('}{lo!r}, {hi!r}{']' if closed[1] else ')'}"
+        raise ValueError(
+            f"{name} must lie in {interval}{_unit(unit)}, got {_first(a, bad)!r}{_unit(unit)}{_where(bad)}"
+        )
+
+
+def check_int(name: str, x, minimum: int | None = None):
+    """`x` must be a Python or numpy integer (not a bool), `>= minimum` when given.
+
+    **Raises:**
+
+    `TypeError` for a non-integer, `ValueError` below `minimum`.
+    """
+    if isinstance(x, (bool, np.bool_)) or not isinstance(x, (numbers.Integral, np.integer)):
+        raise TypeError(f"{name} must be an int, got {_describe_type(x)}")
+    if minimum is not None and x < minimum:
+        raise ValueError(f"{name} must be an int >= {minimum}, got {int(x)!r}")
+
+
+def check_bool(name: str, x):
+    """`x` must be a bool (a flag: `periodic=`, `remove_mean=`, ...)."""
+    if not isinstance(x, (bool, np.bool_)):
+        raise TypeError(f"{name} must be True or False, got {_describe_type(x)}")
+
+
+def check_choice(name: str, x, choices):
+    """`x` must be one of `choices`."""
+    try:
+        ok = x in choices
+    except TypeError:  # unhashable
+        ok = False
+    if not ok:
+        raise ValueError(f"{name} must be one of {', '.join(map(repr, choices))}, got {x!r}")
+
+
+# ----------------------------------------------------------------------------- physics
+
+
+def check_body(body, *, warn_unstable: bool = True):
+    r"""Validate a (possibly batched) `Rattleback`.
+
+    **Raises:**
+
+    - `TypeError` if `body` is not a `Rattleback` or a leaf is not real numbers.
+    - `ValueError` naming the parameter: wrong shapes, non-positive mass, semi-axes or
+        principal moments, moments violating the triangle inequalities
+        ($I_{ii} \le I_{jj} + I_{kk}$), non-finite `delta` or `com_offset`, a centre of
+        mass at or beyond the surface ($|h| \ge a_3$).
 
     **Warns:**
 
     `UnstableUprightWarning` when a radius of curvature at the upright contact point,
     $a_1^2/a_3$ or $a_2^2/a_3$, is below the centre-of-mass height $a_3 - h$.
     """
+    from ._body import Rattleback
+
+    if not isinstance(body, Rattleback):
+        raise TypeError(f"body must be a rattlejax.Rattleback, got {type(body).__name__}")
+    check_trailing_shape("semi_axes", body.semi_axes, (3,), "(a1, a2, a3) in m")
+    check_trailing_shape("principal_inertia", body.principal_inertia, (3,), "(I11, I22, I33) in kg m^2")
     check_positive("mass", body.mass, "kg")
     check_positive("semi_axes", body.semi_axes, "m")
     check_positive("principal_inertia", body.principal_inertia, "kg m^2")
-    check_finite("delta", body.delta)
-    check_finite("com_offset", body.com_offset)
-    J = _concrete(body.principal_inertia)
+    check_finite("delta", body.delta, "rad")
+    check_finite("com_offset", body.com_offset, "m")
+    J = as_real("principal_inertia", body.principal_inertia)
     if J is not None:
-        tol = 1e-12 * np.max(J, axis=-1, keepdims=True)
+        tol = 1e-12 * np.max(J, axis=-1)
         for i, (j, k) in enumerate(((1, 2), (0, 2), (0, 1))):
-            bad = J[..., i] > J[..., j] + J[..., k] + tol[..., 0]
+            bad = J[..., i] > J[..., j] + J[..., k] + tol
             if bad.any():
+                row = J[bad][0]
                 raise ValueError(
-                    "principal_inertia must satisfy the triangle inequalities "
-                    f"I{i+1}{i+1} <= I{j+1}{j+1} + I{k+1}{k+1}; got {J[bad][0].tolist()!r}{_where(bad)}"
+                    f"principal_inertia must satisfy the triangle inequalities (each moment at most the sum of "
+                    f"the other two), got {row.tolist()!r} kg m^2 with I{i + 1}{i + 1} = {row[i]:.6g} > "
+                    f"I{j + 1}{j + 1} + I{k + 1}{k + 1} = {row[j] + row[k]:.6g}{_where(bad)} "
+                    "(no rigid body has such moments)"
                 )
-    a = _concrete(body.semi_axes)
-    h = _concrete(body.com_offset)
+    a = as_real("semi_axes", body.semi_axes)
+    h = as_real("com_offset", body.com_offset)
     if a is not None and h is not None:
-        height = a[..., 2] - h
-        bad = ~(np.abs(h) < a[..., 2])
+        a3 = a[..., 2]
+        bad = ~(np.abs(h) < a3)
         if bad.any():
+            a3b = _first(a3, bad)
             raise ValueError(
-                f"com_offset must lie inside the body, |h| < a3; got h={float(np.broadcast_to(h, bad.shape)[bad][0])!r}"
-                f" with a3={float(a[..., 2][bad][0])!r} m{_where(bad)}"
+                f"com_offset must lie inside the body, |h| < a3, got h = {_first(h, bad)!r} m with "
+                f"a3 = {a3b!r} m{_where(bad)} (valid range: {-a3b!r} < com_offset < {a3b!r} m)"
             )
         if warn_unstable:
-            rho = np.minimum(a[..., 0] ** 2, a[..., 1] ** 2) / a[..., 2]
+            height = a3 - h
+            rho = np.minimum(a[..., 0] ** 2, a[..., 1] ** 2) / a3
             unstable = rho < height
             if unstable.any():
                 warnings.warn(
                     "upright rest is unstable: a radius of curvature at the contact point "
-                    f"(min(a1^2, a2^2)/a3 = {rho[unstable].ravel()[0]:.4g} m) is below the centre-of-mass "
-                    f"height a3 - h = {np.broadcast_to(height, unstable.shape)[unstable].ravel()[0]:.4g} m"
-                    f"{_where(unstable)}",
+                    f"(min(a1^2, a2^2)/a3 = {_first(rho, unstable):.4g} m) is below the centre-of-mass "
+                    f"height a3 - h = {_first(height, unstable):.4g} m{_where(unstable)}",
                     UnstableUprightWarning,
                     stacklevel=3,
                 )
 
 
-def check_state(y0, *, tol: float = 1e-6):
-    """Validate an initial state `(w1, w2, w3, u1, u2, u3)`: shape (..., 6), finite, |u| = 1."""
-    y = _concrete(y0)
+def check_state(y0, *, batched: bool = False, name: str = "y0", tol: float = 1e-6):
+    r"""Validate a state $(\omega_1, \omega_2, \omega_3, u_1, u_2, u_3)$: shape, finite, $|u| = 1$.
+
+    **Arguments:**
+
+    - `y0`: the state.
+    - `batched`: accept a batch of states, shape (..., 6) (default: exactly one, (6,)).
+    - `name`: the parameter's name in messages.
+    - `tol`: allowed deviation of $|u|$ from 1.
+
+    **Raises:**
+
+    `TypeError` for non-numbers; `ValueError` for a wrong shape, a non-finite entry or
+    a vertical $u$ that is not a unit vector.
+    """
+    y = as_real(name, y0)
+    shape = tuple(np.shape(y0)) if y is None else y.shape
+    if batched:
+        ok = len(shape) >= 1 and shape[-1] == 6
+    else:
+        ok = shape == (6,)
+    if not ok:
+        hint = "" if batched else (
+            "; one state per call (use jax.vmap or rattlejax.sweep for a batch)" if shape[-1:] == (6,) else ""
+        )
+        raise ValueError(
+            f"{name} must have shape {'(..., 6)' if batched else '(6,)'} (w1, w2, w3 in rad/s, then the unit "
+            f"vertical u1, u2, u3), got shape {shape}{hint}"
+        )
     if y is None:
         return
-    if y.shape[-1:] != (6,):
-        raise ValueError(f"y0 must have shape (6,) (w1, w2, w3, u1, u2, u3), got shape {y.shape}")
-    check_finite("y0", y)
+    check_finite(name, y)
     norm = np.linalg.norm(y[..., 3:], axis=-1)
     bad = np.abs(norm - 1.0) > tol
     if bad.any():
         raise ValueError(
-            f"y0[3:6] (the vertical u) must be a unit vector, |u| = 1 within {tol:g}; "
-            f"got |u| = {float(norm[bad].ravel()[0])!r}{_where(bad)}"
+            f"{name}[3:6] (the vertical u) must be a unit vector, got |u| = {_first(norm, bad)!r}{_where(bad)} "
+            f"(valid: |u| = 1 within {tol:g}; rattlejax.upright_state builds one)"
         )
 
 
+def check_times(t0, t1):
+    """`t0` and `t1` must be finite numbers (s) with `t1 > t0`."""
+    for name, t in (("t0", t0), ("t1", t1)):
+        check_scalar(name, t, "s")
+        check_finite(name, t, "s")
+    a, b = as_real("t0", t0), as_real("t1", t1)
+    if a is not None and b is not None and not b > a:
+        raise ValueError(f"t1 must be > t0, got t0={float(a)!r} s, t1={float(b)!r} s (valid range: t1 > {float(a)!r} s)")
+
+
+def check_save_times(ts, t0, t1, *, name: str = "ts"):
+    """Save times: a non-empty 1-D array of finite, non-decreasing times (s) inside [t0, t1]."""
+    a = as_real(name, ts, "s")
+    if a is None:
+        return
+    if a.ndim != 1 or a.size == 0:
+        raise ValueError(f"{name} must be a non-empty 1-D array of times in s, got shape {a.shape}")
+    check_finite(name, a, "s")
+    d = np.diff(a)
+    if np.any(d < 0):
+        j = int(np.argmax(d < 0))
+        raise ValueError(
+            f"{name} must be non-decreasing, got {name}[{j}] = {float(a[j])!r} s followed by "
+            f"{name}[{j + 1}] = {float(a[j + 1])!r} s"
+        )
+    lo, hi = as_real("t0", t0, "s"), as_real("t1", t1, "s")
+    if lo is not None and hi is not None and (a[0] < lo or a[-1] > hi):
+        v = float(a[0] if a[0] < lo else a[-1])
+        raise ValueError(f"{name} must lie inside [t0, t1] = [{float(lo)!r}, {float(hi)!r}] s, got {v!r} s")
+
+
+def check_excitation(base, *, g=None, name: str = "base"):
+    """Validate a platform excitation: finite fields, frequencies > 0 Hz, peak acceleration below `g`.
+
+    **Raises:**
+
+    `TypeError` if `base` is not an `AbstractExcitation`; `ValueError` for a
+    non-finite field, a frequency that is not > 0 Hz (a zero, negative, NaN or
+    infinite forcing frequency), or a peak acceleration at or above `g`.
+    """
+    from ._excitation import AbstractExcitation, Sinusoid
+
+    if not isinstance(base, AbstractExcitation):
+        raise TypeError(f"{name} must be an excitation (e.g. rattlejax.Sinusoid) or None, got {type(base).__name__}")
+    if isinstance(base, Sinusoid):
+        check_finite(f"{name}.accel_amplitude", base.accel_amplitude, "m/s^2")
+        check_positive(f"{name}.freq_hz", base.freq_hz, "Hz")
+        check_finite(f"{name}.phase", base.phase, "rad")
+    else:
+        for leaf in _numeric_leaves(base):
+            check_finite(f"{name} ({type(base).__name__}) field", leaf)
+        fmax = getattr(base, "max_freq_hz", None)
+        if fmax is not None:
+            check_positive(f"{name}.max_freq_hz", fmax, "Hz")
+    peak = as_real(f"{name}.peak_accel()", base.peak_accel(), "m/s^2")
+    if peak is not None:
+        check_finite(f"{name}.peak_accel()", peak, "m/s^2")
+    gg = None if g is None else as_real("g", g, "m/s^2")
+    if peak is not None and gg is not None:
+        bad = ~(peak < gg)
+        if bad.any():
+            raise ValueError(
+                f"base acceleration amplitude must be below g ({float(np.min(gg)):.4g} m/s^2), otherwise the body "
+                f"leaves the platform; got {_first(peak, bad)!r} m/s^2{_where(bad)}"
+            )
+
+
 def check_model(model, *, warn_unstable: bool = True):
-    """Validate a `Model`: its body, g > 0, and a platform acceleration below g."""
+    """Validate a `Model`: its body, g > 0, its excitation (frequency > 0, acceleration below g), its drag.
+
+    **Raises:**
+
+    `TypeError` for fields of the wrong kind; `ValueError` as `check_body`,
+    `check_excitation`, and for a negative drag coefficient.
+    """
+    from ._dissipation import AbstractDissipation
+    from ._dynamics import Model
+
+    if not isinstance(model, Model):
+        raise TypeError(f"model must be a rattlejax.Model, got {type(model).__name__}")
     check_body(model.body, warn_unstable=warn_unstable)
     check_positive("g", model.g, "m/s^2")
     if model.base is not None:
-        peak = _concrete(model.base.peak_accel())
-        g = _concrete(model.g)
-        if peak is not None and g is not None:
-            bad = ~(peak < g)
-            if bad.any():
-                raise ValueError(
-                    "base acceleration amplitude must be below g "
-                    f"({float(np.min(g)):.4g} m/s^2), otherwise the body leaves the platform; got "
-                    f"{float(np.broadcast_to(peak, bad.shape)[bad].ravel()[0])!r} m/s^2{_where(bad)}"
-                )
+        check_excitation(model.base, g=model.g)
     if model.drag is not None:
-        for leaf in jax.tree_util.tree_leaves(model.drag):
+        if not isinstance(model.drag, AbstractDissipation):
+            raise TypeError(
+                f"drag must be a dissipation (e.g. rattlejax.paper_drag()) or None, got {type(model.drag).__name__}"
+            )
+        for leaf in _numeric_leaves(model.drag):
             check_nonnegative("drag coefficients", leaf)
-
-
-def check_times(t0, t1):
-    for name, t in (("t0", t0), ("t1", t1)):
-        check_finite(name, t)
-    a, b = _concrete(t0), _concrete(t1)
-    if a is not None and b is not None and not np.all(b > a):
-        raise ValueError(f"t1 must be > t0, got t0={float(np.min(a))!r} s, t1={float(np.min(b))!r} s")

@@ -18,6 +18,12 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
 from ._excitation import AbstractExcitation
+from ._validate import as_real, check_bool, check_int, check_positive
+
+
+#: Most tones a `RandomVibration` may hold (band width x period): a bound on memory and on
+#: the time its peak bound takes to compute.
+MAX_TONES = 100_000
 
 
 def _f64(x):
@@ -25,15 +31,18 @@ def _f64(x):
 
 
 def _as_1d(name, x, *, positive=False, nonneg=False):
-    a = np.atleast_1d(np.asarray(x, dtype=np.float64))
+    a = as_real(name, x)
+    if a is None:
+        raise TypeError(f"{name} must be concrete numbers: waveforms are built outside jit/vmap")
+    a = np.atleast_1d(a)
     if a.ndim != 1 or a.size == 0:
         raise ValueError(f"{name} must be a non-empty 1-D array, got shape {a.shape}")
     if not np.all(np.isfinite(a)):
-        raise ValueError(f"{name} must be finite, got {a[~np.isfinite(a)][0]!r}")
+        raise ValueError(f"{name} must be finite, got {float(a[~np.isfinite(a)][0])!r}")
     if positive and np.any(a <= 0):
-        raise ValueError(f"{name} must be > 0 (Hz), got {a[a <= 0][0]!r}")
+        raise ValueError(f"{name} must be > 0 Hz, got {float(a[a <= 0][0])!r} Hz (valid range: (0, inf) Hz)")
     if nonneg and np.any(a < 0):
-        raise ValueError(f"{name} must be >= 0, got {a[a < 0][0]!r}")
+        raise ValueError(f"{name} must be >= 0, got {float(a[a < 0][0])!r} (valid range: [0, inf))")
     return a
 
 
@@ -151,7 +160,10 @@ class PeriodicWave(AbstractExcitation):
 
         `ValueError` for a non-positive `fundamental_hz` or bad arrays.
         """
-        f0 = float(_as_1d("fundamental_hz", fundamental_hz, positive=True)[0])
+        f0 = _as_1d("fundamental_hz", fundamental_hz, positive=True)
+        if f0.size != 1:
+            raise ValueError(f"fundamental_hz must be a single frequency in Hz, got {f0.size} values")
+        f0 = float(f0[0])
         A = _as_1d("harmonic_amplitudes", harmonic_amplitudes)
         p = _as_1d("harmonic_phases", harmonic_phases)
         if p.size == 1:
@@ -179,13 +191,17 @@ class PeriodicWave(AbstractExcitation):
         - `n_harmonics`: highest harmonic K (>= 1).
         - `sigma`: apply the Lanczos factors (default True).
         """
-        if not (isinstance(n_harmonics, (int, np.integer)) and n_harmonics >= 1):
-            raise ValueError(f"n_harmonics must be an int >= 1, got {n_harmonics!r}")
+        check_int("n_harmonics", n_harmonics, 1)
+        A = float(_as_1d("accel_amplitude", accel_amplitude)[0]) if np.ndim(accel_amplitude) == 0 else None
+        if A is None:
+            raise ValueError(f"accel_amplitude must be a single number in m/s^2, got shape {np.shape(accel_amplitude)}")
+        if A == 0:
+            raise ValueError("accel_amplitude must be non-zero (m/s^2): use no excitation (base=None) for a fixed platform")
         k = np.arange(1, n_harmonics + 1)
-        amps = np.where(k % 2 == 1, float(accel_amplitude) / k, 0.0)
+        amps = np.where(k % 2 == 1, A / k, 0.0)
         if sigma:
             amps = amps * np.sinc(k / (n_harmonics + 1))
-            amps = amps / amps[0] * float(accel_amplitude)
+            amps = amps / amps[0] * A
         # cos(k x - (k-1) pi/2) = (-1)^((k-1)/2) cos(k x) for odd k: the cosine series of sign(cos x)
         phases = -(k - 1) * np.pi / 2
         return cls(freq_hz, amps, phases)
@@ -208,12 +224,12 @@ class PeriodicWave(AbstractExcitation):
 
         `ValueError` for a clip outside (0, accel_amplitude] or bad `n_harmonics`.
         """
+        check_positive("accel_amplitude", accel_amplitude, "m/s^2")
         A = float(accel_amplitude)
-        c = float(clip)
-        if not (A > 0 and 0 < c <= A):
+        c = float(as_real("clip", clip, "m/s^2"))
+        if not (0 < c <= A):
             raise ValueError(f"clip must be in (0, accel_amplitude] = (0, {A}] m/s^2, got {clip!r}")
-        if not (isinstance(n_harmonics, (int, np.integer)) and n_harmonics >= 1):
-            raise ValueError(f"n_harmonics must be an int >= 1, got {n_harmonics!r}")
+        check_int("n_harmonics", n_harmonics, 1)
         n = 4096
         x = 2 * np.pi * np.arange(n) / n
         wave = np.clip(A * np.cos(x), -c, c)
@@ -284,7 +300,7 @@ class RandomVibration(AbstractExcitation):
         **Raises:**
 
         `ValueError` for non-increasing frequencies, negative PSD, a band holding no
-        tone, a non-positive `rms` or `period`.
+        tone or more than `MAX_TONES` (100000) tones, a non-positive `rms` or `period`.
         """
         fp = _as_1d("psd_freqs_hz", psd_freqs_hz, positive=True)
         S = _as_1d("psd", psd, nonneg=True)
@@ -292,11 +308,15 @@ class RandomVibration(AbstractExcitation):
             raise ValueError(f"psd_freqs_hz and psd need the same length >= 2, got {fp.size} and {S.size}")
         if np.any(np.diff(fp) <= 0):
             raise ValueError("psd_freqs_hz must be strictly increasing")
+        check_positive("period", period, "s")
         T = float(period)
-        if not (np.isfinite(T) and T > 0):
-            raise ValueError(f"period must be > 0 s, got {period!r}")
-        if not (isinstance(seed, (int, np.integer))):
-            raise ValueError(f"seed must be an int, got {seed!r}")
+        check_int("seed", seed)
+        n_tones = (fp[-1] - fp[0]) * T
+        if not n_tones <= MAX_TONES:
+            raise ValueError(
+                f"the band [{float(fp[0])!r}, {float(fp[-1])!r}] Hz holds about {n_tones:.3g} tones of spacing "
+                f"1/period = {1 / T:.3g} Hz, more than {MAX_TONES}: shorten period or narrow the band"
+            )
         i0 = int(np.ceil(fp[0] * T - 1e-9))
         i1 = int(np.floor(fp[-1] * T + 1e-9))
         f = np.arange(max(i0, 1), i1 + 1) / T
@@ -305,9 +325,8 @@ class RandomVibration(AbstractExcitation):
         Si = np.interp(f, fp, S)
         A = np.sqrt(2 * Si / T)
         if rms is not None:
+            check_positive("rms", rms, "m/s^2")
             r = float(rms)
-            if not (np.isfinite(r) and r > 0):
-                raise ValueError(f"rms must be > 0 m/s^2, got {rms!r}")
             total = np.sqrt(np.sum(A**2) / 2)
             if total == 0:
                 raise ValueError("psd is zero over the band, cannot scale to the requested rms")
@@ -322,6 +341,8 @@ class RandomVibration(AbstractExcitation):
     @classmethod
     def flat(cls, rms: float, f_lo: float, f_hi: float, *, period: float = 64.0, seed: int = 0):
         """Flat (white) PSD over [f_lo, f_hi] Hz with the given RMS (m/s^2)."""
+        check_positive("f_lo", f_lo, "Hz")
+        check_positive("f_hi", f_hi, "Hz")
         if not (float(f_hi) > float(f_lo) > 0):
             raise ValueError(f"need 0 < f_lo < f_hi (Hz), got f_lo={f_lo!r}, f_hi={f_hi!r}")
         return cls([f_lo, f_hi], [1.0, 1.0], rms=rms, period=period, seed=seed)
@@ -388,6 +409,8 @@ class RecordedAccel(AbstractExcitation):
         """
         from scipy.interpolate import CubicSpline
 
+        check_bool("periodic", periodic)
+        check_bool("remove_mean", remove_mean)
         t = _as_1d("times", times)
         a = _as_1d("accel", accel)
         if t.size != a.size:
@@ -398,7 +421,8 @@ class RecordedAccel(AbstractExcitation):
         if np.any(d <= 0):
             j = int(np.argmax(d <= 0))
             raise ValueError(
-                f"times must be strictly increasing; times[{j}] = {t[j]!r} s is followed by times[{j + 1}] = {t[j + 1]!r} s"
+                f"times must be strictly increasing; times[{j}] = {float(t[j])!r} s is followed by "
+                f"times[{j + 1}] = {float(t[j + 1])!r} s"
             )
         t = t - t[0]
         if remove_mean:
@@ -481,45 +505,83 @@ def _norm(name: str) -> str:
 def read_accel_csv(path, *, time_column: str = "time", accel_column: str = "accel"):
     """Read (times, accelerations) from a CSV with a header row; see `RecordedAccel.from_csv`.
 
+    The file must be UTF-8 text (a byte-order mark is allowed); lines starting with `#`
+    and blank lines are skipped.
+
     **Returns:**
 
     Two float64 numpy arrays `(times_s, accel_m_s2)`.
 
     **Raises:**
 
-    `ValueError` with the file, column and row at fault.
+    - `ValueError` naming the file and, where there is one, the line at fault: a
+        missing file, a folder, an unreadable or binary (non-text) file, no header or no
+        data rows, missing columns (the message lists the header found), a cell that is
+        not a number, a non-finite value, or times that do not increase.
+    - `TypeError` if `time_column` / `accel_column` are not strings.
     """
-    path = os.fspath(path)
+    for name, col in (("time_column", time_column), ("accel_column", accel_column)):
+        if not isinstance(col, str):
+            raise TypeError(f"{name} must be a column name (str), got {col!r}")
+    try:
+        path = os.fspath(path)
+    except TypeError:
+        raise TypeError(f"path must be a file name (str or os.PathLike), got {type(path).__name__}") from None
+    if os.path.isdir(path):
+        raise ValueError(f"CSV file {path!r} is a folder, not a file")
     if not os.path.isfile(path):
         raise ValueError(f"CSV file {path!r} does not exist")
-    with open(path, newline="") as f:
-        rows = [r for r in csv.reader(f) if r and not r[0].lstrip().startswith("#")]
+    rows = []  # (line number in the file, cells)
+    try:
+        with open(path, newline="", encoding="utf-8-sig") as f:
+            reader = csv.reader(f)
+            for r in reader:
+                if r and r[0].lstrip().startswith("#"):
+                    continue
+                if r and any(c.strip() for c in r):
+                    rows.append((reader.line_num, r))
+    except UnicodeDecodeError as e:
+        raise ValueError(
+            f"CSV file {path!r} is not a text file (byte {e.object[e.start:e.start + 1]!r} at offset {e.start} is not "
+            "UTF-8): give a CSV text file with a header row, e.g. 'time,accel'"
+        ) from None
+    except csv.Error as e:
+        raise ValueError(f"CSV file {path!r} cannot be read as CSV ({e}); is it a text file with a header row?") from None
+    except OSError as e:
+        raise ValueError(f"cannot read CSV file {path!r}: {e.strerror or e}") from None
     if not rows:
-        raise ValueError(f"CSV file {path!r} is empty")
-    header = [_norm(h) for h in rows[0]]
+        raise ValueError(f"CSV file {path!r} is empty (no header row such as 'time,accel')")
+    header = [_norm(h) for h in rows[0][1]]
     want = {"time": _norm(time_column), "accel": _norm(accel_column)}
+    if want["time"] == want["accel"]:
+        raise ValueError(f"time_column and accel_column name the same column {time_column!r}")
     idx = {}
     for key, col in want.items():
         if col not in header:
             raise ValueError(
-                f"CSV file {path!r} has no column {col!r} (the {key} column); header is {rows[0]!r}. "
+                f"CSV file {path!r} has no column {col!r} (the {key} column); header is {rows[0][1]!r}. "
                 f"Name the columns with time_column= / accel_column= (CLI: --time-column / --accel-column)."
             )
         idx[key] = header.index(col)
+    if len(rows) < 2:
+        raise ValueError(f"CSV file {path!r} has a header but no data rows")
     t, a = [], []
-    for j, r in enumerate(rows[1:], start=2):
+    for line, r in rows[1:]:
         try:
-            t.append(float(r[idx["time"]]))
-            a.append(float(r[idx["accel"]]))
+            tv, av = float(r[idx["time"]]), float(r[idx["accel"]])
         except (IndexError, ValueError):
-            raise ValueError(f"CSV file {path!r}, line {j}: cannot read a number from {r!r}") from None
+            raise ValueError(f"CSV file {path!r}, line {line}: cannot read a number from {r!r}") from None
+        if not (np.isfinite(tv) and np.isfinite(av)):
+            raise ValueError(f"CSV file {path!r}, line {line}: values must be finite, got {r!r}")
+        t.append(tv)
+        a.append(av)
     t = np.asarray(t)
     a = np.asarray(a)
     d = np.diff(t)
     if np.any(d <= 0):
         j = int(np.argmax(d <= 0))
         raise ValueError(
-            f"CSV file {path!r}: times must be strictly increasing; data row {j + 1} has t = {t[j]!r} s "
-            f"and row {j + 2} has t = {t[j + 1]!r} s"
+            f"CSV file {path!r}: times must be strictly increasing; line {rows[j + 1][0]} has t = {float(t[j])!r} s "
+            f"and line {rows[j + 2][0]} has t = {float(t[j + 1])!r} s"
         )
     return t, a

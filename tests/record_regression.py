@@ -48,9 +48,10 @@ def cases() -> dict:
     out["harvest_dataset_power"] = hd["power"].values
     out["harvest_dataset_residual_small"] = np.array([float(np.nanmax(np.abs(hd["bookkeeping_residual"].values))) < 1e-8])
     bank = rj.design_sensor_array(14.0, 28.0, 3)
-    n, ok = rj.array_response(bank, np.array([15.0, 22.0]), accel_amplitude=3.0, t_read=[2.0])
-    out["sensor_spins"] = np.asarray(n)
-    out["sensor_ok"] = np.asarray(ok)
+    resp = rj.array_response(bank, np.array([15.0, 22.0]), accel_amplitude=3.0, t_read=[2.0])
+    n = resp["spin"].values
+    out["sensor_spins"] = n
+    out["sensor_ok"] = ~resp["failed"].values
     est = rj.estimate_frequency(bank, np.asarray(n)[1, :, 0], threshold=0.5)
     out["sensor_estimate_hz"] = np.array([float(est.freq_hz)])
     res = rj.design_for_resonance(27.5, p1, free=("a2", "a3", "delta"), stage="linear")

@@ -98,16 +98,17 @@ def test_optimal_load_and_dataset(paper1, batch_power):
     assert np.all((refined > first[max(kbest - 1, 0)]) & (refined < first[min(kbest + 1, 3)]))
     # the best load beats the 1e-7 N m s of batch_power at 19 Hz
     assert opt.power >= batch_power[1] * (1 - 1e-9)
-    ds = rj.harvest_dataset(paper1, [15.0, 21.0], [3.0], [1e-7, 1e-6], t1=1.5, t_avg=1.0, chunk=64, drag=KW["drag"])
-    assert ds["power"].dims == ("freq_hz", "accel_amplitude", "load")
-    assert bool(ds["ok"].all())
+    ds = rj.harvest_dataset(paper1, [15.0, 21.0], [3.0], [1e-7, 1e-6], t1=1.5, t_avg=1.0, chunk_size=64, drag=KW["drag"])
+    assert ds["power"].dims == ("freq", "accel_amplitude", "load")
+    assert not bool(ds["failed"].any()) and bool((ds["status"] == 0).all())
+    assert ds["freq"].attrs["units"] == "Hz"
     # dataset lanes agree with the direct batched call
     np.testing.assert_allclose(ds["power"].sel(load=1e-7).squeeze().values, batch_power[[0, 2]], rtol=1e-9)
     assert ds["power"].attrs["units"] == "W"
 
 
 def test_cli_harvest_map_and_optimum(tmp_path, capsys):
-    from rattlejax._cli import main
+    from rattlejax.cli import main
 
     nc, png = tmp_path / "map.nc", tmp_path / "map.png"
     rc = main(["harvest", "--freq", "15,21", "--accel", "3", "--load", "1e-7,1e-6", "--t1", "1.5", "--t-avg", "1",
@@ -147,7 +148,7 @@ def test_cli_harvest_map_and_optimum(tmp_path, capsys):
     ],
 )
 def test_cli_harvest_bad_input(argv, name, capsys):
-    from rattlejax._cli import main
+    from rattlejax.cli import main
 
     assert main(["harvest", "--t1", "1.5", "--t-avg", "1", *argv]) == 2
     assert name in capsys.readouterr().err

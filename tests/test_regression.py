@@ -14,10 +14,12 @@ from record_regression import cases
 
 RECORDED = json.loads((pathlib.Path(__file__).parent / "data" / "regression.json").read_text())
 
-# Adaptive-path diagnostics of lanes below the sweep's highest frequency are sampled on a
-# grid set by the lane's own frequency now (they used to depend on the sweep's highest
-# frequency); the top lane's grid is unchanged, so it stays pinned.
-TOP_LANE_ONLY = {"sweep_adaptive_peak_w1", "sweep_adaptive_peak_w2", "sweep_adaptive_min_normal_force"}
+# Adaptive-path diagnostics and window means of lanes below the sweep's highest frequency
+# are sampled on a grid set by the lane's own frequency now (they used to depend on the
+# sweep's highest frequency); the top lane's grid is unchanged, so it stays pinned.
+TOP_LANE_ONLY = {
+    "sweep_adaptive_peak_w1", "sweep_adaptive_peak_w2", "sweep_adaptive_min_normal_force", "sweep_batch_drag_spin"
+}
 
 
 @pytest.fixture(scope="module")

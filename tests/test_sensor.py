@@ -51,8 +51,9 @@ def bank():
 @pytest.fixture(scope="module")
 def bank_run(bank):
     ftest = np.array([15.0, 19.5, 26.0])
-    n, ok = array_response(bank, ftest, accel_amplitude=3.0, t_read=T_READ)
-    return bank, ftest, n, ok
+    ds = array_response(bank, ftest, accel_amplitude=3.0, t_read=T_READ)
+    assert ds["spin"].dims == ("freq", "body", "t_read") and ds["spin"].attrs["units"] == "rad/s"
+    return bank, ftest, ds["spin"].values, ~ds["failed"].values
 
 
 @pytest.fixture(scope="module")
@@ -96,12 +97,14 @@ def test_estimator_parabola_bias_and_baseline(bank):
 
 def test_read_array_matches_response(bank_run, rest_spins):
     arr, ftest, n, _ = bank_run
-    spins, ok = read_array(arr, rj.Sinusoid(3.0, ftest[1]), t_read=T_READ)
-    assert ok.all()
+    ds = read_array(arr, rj.Sinusoid(3.0, ftest[1]), t_read=T_READ)
+    spins = ds["spin"].values
+    assert not ds["failed"].any()
     np.testing.assert_allclose(spins[:, 0], n[1, :, 0], rtol=1e-9, atol=1e-9)
     # the baseline (read_array, platform at rest) equals array_response at zero amplitude
-    n0, ok0 = array_response(arr, ftest, accel_amplitude=0.0, t_read=T_READ)
-    assert ok0.all()
+    zero = array_response(arr, ftest, accel_amplitude=0.0, t_read=T_READ)
+    n0 = zero["spin"].values
+    assert not zero["failed"].any()
     for q in range(ftest.size):
         np.testing.assert_allclose(n0[q, :, 0], rest_spins[:, 0], rtol=1e-6, atol=1e-7)
 
@@ -149,7 +152,7 @@ def test_min_detected_definition():
 
 
 def test_cli_sensor_estimates_and_saves_bank(tmp_path, capsys):
-    from rattlejax._cli import main
+    from rattlejax.cli import main
 
     bank_json = tmp_path / "bank.json"
     argv = ["sensor", "-K", str(K), "--band", "14,28", "--freq", "19.5", "--t-read", "3"]
@@ -185,7 +188,7 @@ def test_cli_sensor_estimates_and_saves_bank(tmp_path, capsys):
     ],
 )
 def test_cli_sensor_bad_input(argv, name, capsys):
-    from rattlejax._cli import main
+    from rattlejax.cli import main
 
     assert main(["sensor", "-K", "3", *argv]) == 2
     assert name in capsys.readouterr().err
@@ -215,3 +218,16 @@ def test_bad_input(paper1):
         characterise(10.0, 30.0, [3], accel_amplitudes=[0.0], t_read=[1.0])
     with pytest.raises(ValueError, match="K"):
         characterise(10.0, 30.0, [0], accel_amplitudes=[1.0], t_read=[1.0])
+
+
+def test_bank_keeps_its_gravity(paper1):
+    """A bank placed with another g is simulated with that g (not the default 9.81)."""
+    arr = rj.sensor_array_from_bodies([paper1], g=5.0)
+    assert arr.g == 5.0
+    np.testing.assert_allclose(arr.resonances_hz, [float(rj.predicted_resonance_hz(paper1, 5.0))], rtol=1e-12)
+    ds = read_array(arr, rj.Sinusoid(1.0, 14.0), t_read=[0.4])
+    sol = rj.simulate(rj.Model(paper1, rj.Sinusoid(1.0, 14.0), g=5.0), rj.upright_state(), 0.4, n_save=2, rtol=1e-8,
+                      atol=1e-10)
+    assert abs(float(ds["spin"].values[0, 0]) - float(sol.spin[-1])) < 1e-7
+    sol_g = rj.simulate(rj.Model(paper1, rj.Sinusoid(1.0, 14.0)), rj.upright_state(), 0.4, n_save=2)
+    assert abs(float(sol_g.spin[-1]) - float(sol.spin[-1])) > 1e-4  # the test can tell the two apart

@@ -113,7 +113,7 @@ def test_new_parameter_values_do_not_recompile(paper1):
     """Bodies, frequencies, tolerances and horizons are arrays: one trace serves them all."""
     import equinox as eqx
 
-    from rattlejax._simulate import _solve
+    from rattlejax._simulate import solve_trajectory as _solve
 
     def go(f, a1, t1, rtol):
         body = rj.Rattleback.solid_ellipsoid(7e-4, (a1, 0.0104, 0.0099), 0.16)

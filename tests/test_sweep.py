@@ -21,14 +21,14 @@ from rattlejax import _sweep
 def _cheap_rk4_compiles():
     """Compile rk4 without its 8-step unroll here (same code path as fixed-tsit5's 2-step
     unroll, which the diffrax cross-check covers); keeps the suite's compile time down."""
-    from rattlejax import _fastpath
+    from rattlejax import _integrate, _runner
 
-    old = _fastpath.UNROLL["rk4"]
-    _fastpath.UNROLL["rk4"] = 1
-    _sweep._runner.cache_clear()
+    old = _integrate.UNROLL["rk4"]
+    _integrate.UNROLL["rk4"] = 1
+    _runner.chunk_program.cache_clear()
     yield
-    _fastpath.UNROLL["rk4"] = old
-    _sweep._runner.cache_clear()
+    _integrate.UNROLL["rk4"] = old
+    _runner.chunk_program.cache_clear()
 
 
 def _bodies(*bodies):
@@ -94,12 +94,12 @@ def test_padding_does_not_leak_and_compiles_once(paper1, monkeypatch):
     # padding (a shifted read of the padded chunk would put the padding's value on a real lane)
     freqs = np.array([6.0, 11.0, 14.0, 17.0, 23.0, 27.0, 31.0])
     kw = dict(t1=0.5, method="rk4", progress=False)
-    orig = _sweep._lane_solve
+    orig = _sweep._lane
     runs = []
     # sorted in chunks of 2 and 4; unsorted reversed lanes in chunks of 2
     for chunk, fr, srt in ((2, freqs, True), (4, freqs, True), (2, freqs[::-1], False)):
         # a fresh guard per sweep: each sweep may trace (compile) its chunk program once
-        monkeypatch.setattr(_sweep, "_lane_solve", eqx.debug.assert_max_traces(orig, max_traces=1))
+        monkeypatch.setattr(_sweep, "_lane", eqx.debug.assert_max_traces(orig, max_traces=1))
         runs.append(rj.sweep(paper1, fr, chunk_size=chunk, sort_lanes=srt, **kw))
     a, b, c = runs
     for k in ("spin", "num_steps", "min_normal_force", "peak_w1"):
@@ -108,9 +108,21 @@ def test_padding_does_not_leak_and_compiles_once(paper1, monkeypatch):
         np.testing.assert_allclose(a[k].values, c[k].values[::-1], rtol=1e-14, atol=0)
 
 
+def test_lane_results_depend_on_that_lane_only(paper1):
+    """A lane swept alone (or beside other lanes) gives the same value of every variable as
+    inside a wider sweep: diagnostics and window means are sampled per lane."""
+    freqs = np.array([12.0, 14.5, 17.0, 19.5, 22.0, 24.0])
+    kw = dict(t1=1.0, method="tsit5", window=(0.5, 1.0), progress=False)
+    whole = rj.sweep(paper1, freqs, chunk_size=6, **kw)
+    parts = [rj.sweep(paper1, freqs[i : i + 2], chunk_size=2, **kw) for i in (0, 2, 4)]
+    for k in whole.data_vars:
+        got = np.concatenate([p[k].values for p in parts])
+        np.testing.assert_array_equal(got, whole[k].values, err_msg=k)
+
+
 def test_recompiles_are_detected(paper1, monkeypatch):
     """The trace guard can fail: a new chunk shape is a new trace (no other test uses 1 or 3)."""
-    monkeypatch.setattr(_sweep, "_lane_solve", eqx.debug.assert_max_traces(_sweep._lane_solve, max_traces=1))
+    monkeypatch.setattr(_sweep, "_lane", eqx.debug.assert_max_traces(_sweep._lane, max_traces=1))
     rj.sweep(paper1, [5.0, 7.0], t1=0.1, method="rk4", chunk_size=1, progress=False)
     with pytest.raises(RuntimeError):
         rj.sweep(paper1, [5.0, 7.0], t1=0.1, method="rk4", chunk_size=3, progress=False)
@@ -141,7 +153,9 @@ def test_resume_after_interruption(paper1, tmp_path, monkeypatch):
     kw = dict(t1=0.5, method="rk4", chunk_size=2, progress=False)
     full = rj.sweep(paper1, freqs, **kw)
     out = tmp_path / "s.nc"
-    real = _sweep._run_chunk
+    from rattlejax import _runner
+
+    real = _runner.compute_chunk
     calls = []
 
     def interrupting(*a):
@@ -150,12 +164,12 @@ def test_resume_after_interruption(paper1, tmp_path, monkeypatch):
         calls.append(1)
         return real(*a)
 
-    monkeypatch.setattr(_sweep, "_run_chunk", interrupting)
+    monkeypatch.setattr(_runner, "compute_chunk", interrupting)
     with pytest.raises(KeyboardInterrupt):
         rj.sweep(paper1, freqs, output=out, **kw)
     assert not out.exists() and len(os.listdir(str(out) + ".parts")) == 3  # manifest + 2 chunks
     calls.clear()
-    monkeypatch.setattr(_sweep, "_run_chunk", lambda *a: (calls.append(1), real(*a))[1])
+    monkeypatch.setattr(_runner, "compute_chunk", lambda *a: (calls.append(1), real(*a))[1])
     resumed = rj.sweep(paper1, freqs, output=out, **kw)
     assert len(calls) == 2  # 4 chunks in all, 2 were done
     assert out.exists() and not os.path.exists(str(out) + ".parts")
@@ -187,13 +201,13 @@ def test_multi_device_equals_single_device(tmp_path):
         four = rj.sweep(b, f, devices=4, **kw)
         for k in ("spin", "num_steps", "min_normal_force", "peak_w2"):
             assert np.array_equal(one[k].values, four[k].values), k
-        print("OK", four.attrs["chunk_size"])
+        print("OK", four.attrs["computed_with"])
         """
     )
     env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=4", JAX_PLATFORMS="cpu")
     r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr[-3000:]
-    assert "OK 8" in r.stdout
+    assert "OK" in r.stdout and '"devices": 4' in r.stdout
 
 
 def test_paper1_resonance_peak(paper1):
@@ -242,14 +256,14 @@ def test_fastpath_empty_window_is_nan_not_zero(paper1):
     """A window holding no grid point must not report a spin of 0."""
     import jax
 
-    from rattlejax._fastpath import fixed_step_solve
-
     m = rj.Model(paper1, rj.Sinusoid(3.0, 19.0))
     y0 = rj.upright_state()
 
     @jax.jit
     def win(ta, tb):
-        return fixed_step_solve("rk4", m, y0, jnp.asarray(0.08), jnp.asarray(8), jnp.stack([ta, tb]))["win_mean"]
+        wm = rj.WindowMean(lambda t, y, model: rj.spin_rate(y), jnp.stack([ta, tb]))
+        out = rj.integrate(y0, t1=0.08, args=m, stepping=rj.Fixed(jnp.asarray(8), "rk4"), window_mean=wm)
+        return out.window_mean
 
     assert np.isnan(float(win(jnp.asarray(0.031), jnp.asarray(0.039))))  # grid 0.00, 0.01, ..., 0.08
     full = float(win(jnp.asarray(0.0), jnp.asarray(0.08)))
@@ -257,7 +271,7 @@ def test_fastpath_empty_window_is_nan_not_zero(paper1):
 
 
 def test_cli_sweep_and_plot(tmp_path, capsys):
-    from rattlejax._cli import main
+    from rattlejax.cli import main
 
     out = tmp_path / "s.nc"
     common = ["--t1", "0.2", "--method", "rk4", "--chunk-size", "2", "--quiet"]

@@ -59,7 +59,7 @@ def plot_map(ds, path, var="power"):
             ax.set_xscale("log")
         ax.set_xlabel(f"{d} ({ds[d].attrs.get('units', '')})")
         ax.set_ylabel("mean power (uW)")
-    ax.set_title(f"harvested power, window [{ds.attrs['t1_s'] - ds.attrs['t_avg_s']:g}, {ds.attrs['t1_s']:g}] s")
+    ax.set_title(f"harvested power, window [{ds.attrs['t1'] - ds.attrs['t_avg']:g}, {ds.attrs['t1']:g}] s")
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)

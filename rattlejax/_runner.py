@@ -1,0 +1,223 @@
+r"""The one lane runner: every batched feature hands it a per-lane function and its lanes.
+
+A *lane* is one independent integration (one body at one base frequency, one load, ...).
+`run_lanes` sorts the lanes by their expected cost, cuts them into fixed-size chunks (the
+last one padded by repeating its last lane, the padding discarded; a batch smaller than
+the chunk size is one chunk of its own size), runs each chunk as one `vmap`ped, jitted
+program compiled once per static configuration (split over a one-axis device mesh with
+`jax.shard_map` when there are several devices, so each device runs its own adaptive
+loop), streams finished chunks into an optional resumable `ChunkStore`, drives a tqdm
+progress bar counting finished lanes, and can hand chunks to any
+`concurrent.futures.Executor` (a `dask.distributed.Client` included).
+
+A per-lane function has the signature `lane_fn(cfg, lane, shared, per_chunk) -> dict` of
+scalars, where `cfg` is a hashable static configuration, `lane` one lane's inputs (a
+pytree), `shared` what all lanes share (a pytree of arrays), and `per_chunk` a small
+unbatched pytree computed on the host for each chunk (e.g. a loop length). It must be a
+module-level function (so that executors can send it by reference).
+"""
+
+from __future__ import annotations
+
+import functools
+import time
+import typing
+from collections.abc import Callable
+
+import equinox as eqx
+import jax
+import numpy as np
+
+from ._integrate import NOT_COMPUTED
+
+
+class LaneFailure(RuntimeError):
+    """A chunk of lanes raised (not a solver failure, which is a lane status): names its lanes."""
+
+    def __init__(self, lanes, cause):
+        self.lanes = np.asarray(lanes)
+        super().__init__(f"lanes {self.lanes.tolist()} raised {type(cause).__name__}: {cause}")
+
+
+@functools.lru_cache(maxsize=64)
+def chunk_program(lane_fn: Callable, cfg: typing.Hashable, ndev: int):
+    """The jitted program of one chunk for a static configuration (cached per process)."""
+
+    def chunk(lanes, shared, per_chunk):
+        return jax.vmap(lambda ln: lane_fn(cfg, ln, shared, per_chunk))(lanes)
+
+    if ndev > 1:
+        from jax.sharding import PartitionSpec as P
+
+        mesh = jax.make_mesh((ndev,), ("lanes",), axis_types=(jax.sharding.AxisType.Auto,))
+        chunk = jax.shard_map(chunk, mesh=mesh, in_specs=(P("lanes"), P(), P()), out_specs=P("lanes"), check_vma=False)
+    return eqx.filter_jit(chunk)
+
+
+def compute_chunk(lane_fn, cfg, ndev, lanes, shared, per_chunk) -> dict:
+    """Run one chunk and bring its results to the host (also the task an executor runs)."""
+    if ndev is None:  # on an executor's worker: its own devices
+        ndev = _fit_devices(len(jax.local_devices()), jax.tree_util.tree_leaves(lanes)[0].shape[0])
+    out = chunk_program(lane_fn, cfg, ndev)(lanes, shared, per_chunk)
+    return {k: np.asarray(v) for k, v in out.items()}
+
+
+def _fit_devices(ndev: int, size: int) -> int:
+    while ndev > 1 and size % ndev:
+        ndev -= 1
+    return max(ndev, 1)
+
+
+def _take(tree, idx):
+    return jax.tree_util.tree_map(lambda x: np.asarray(x)[idx], tree)
+
+
+def chunk_layout(cost, n_lanes: int, chunk_size: int, ndev: int, sort_lanes: bool = True):
+    """Lane order and chunk size: lanes sorted by `cost`, chunks of `C` lanes (a multiple of
+    the device count, at most `chunk_size`, and no larger than the batch needs)."""
+    order = np.argsort(np.asarray(cost), kind="stable") if sort_lanes else np.arange(n_lanes)
+    C = min(int(chunk_size), n_lanes)
+    C = int(-(-C // ndev) * ndev)
+    return order, C, -(-n_lanes // C)
+
+
+def run_lanes(
+    lane_fn: Callable,
+    cfg: typing.Hashable,
+    lanes,
+    shared,
+    *,
+    n_lanes: int,
+    cost=None,
+    per_chunk: Callable[[np.ndarray], typing.Any] | None = None,
+    chunk_size: int = 256,
+    sort_lanes: bool = True,
+    devices: int | None = None,
+    store=None,
+    progress: bool = True,
+    desc: str = "lanes",
+    executor=None,
+) -> tuple[dict, np.ndarray]:
+    """Run `lane_fn` over every lane; return `(results, computed)`.
+
+    **Arguments:**
+
+    - `lane_fn`, `cfg`: the per-lane function and its static configuration (see the
+        module docstring).
+    - `lanes`: pytree of numpy arrays with a leading lane axis of length `n_lanes`.
+    - `shared`: pytree shared by all lanes (arrays: new values never recompile).
+    - `cost`: expected cost per lane (sorting key), default all equal.
+    - `per_chunk`: `per_chunk(idx)` -> unbatched pytree for the chunk of lane indices `idx`.
+    - `chunk_size`, `sort_lanes`, `devices`: chunking and sharding (`devices` default all).
+    - `store`: a `ChunkStore` (finished chunks are written as they complete and reused
+        on a rerun), or `None`.
+    - `progress`, `desc`: tqdm bar counting finished lanes.
+    - `executor`: a `concurrent.futures.Executor` (or `dask.distributed.Client`) that
+        runs the chunks; `None` runs them here.
+
+    **Returns:**
+
+    `results`: dict of arrays of length `n_lanes` (lane order as given); lanes not
+    computed hold NaN (integers: -1) and a `status` of `not_computed`. `computed`: mask.
+
+    **Raises:**
+
+    `LaneFailure` naming the lanes of a chunk whose program raised (bad input that the
+    validation did not catch); `KeyboardInterrupt` passes through after the finished
+    chunks are stored.
+    """
+    nd_avail = len(jax.local_devices())
+    ndev = nd_avail if devices is None else int(devices)
+    if not 1 <= ndev <= nd_avail:
+        raise ValueError(f"devices must be between 1 and {nd_avail} (local devices), got {devices!r}")
+    cost = np.zeros(n_lanes) if cost is None else cost
+    order, C, n_chunks = chunk_layout(cost, n_lanes, chunk_size, ndev, sort_lanes)
+    if store is not None:
+        store.open(n_chunks, C)
+    results = dict(store.load_done()) if store is not None else {}
+    todo = [c for c in range(n_chunks) if c not in results]
+    pidx, pcount = jax.process_index(), jax.process_count()
+    todo = [c for c in todo if c % pcount == pidx]
+
+    def chunk_inputs(c):
+        idx = order[c * C : (c + 1) * C]
+        pad = np.concatenate([idx, np.full(C - idx.size, idx[-1])])
+        return idx, _take(lanes, pad), (per_chunk(pad) if per_chunk is not None else None)
+
+    bar = None
+    if progress and todo:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=n_lanes, initial=n_lanes - sum(min(C, n_lanes - c * C) for c in todo), unit="lane", desc=desc)
+    t_start = time.perf_counter()
+    done_now = 0
+
+    def finish(c, idx, out):
+        nonlocal done_now
+        out = {k: v[: idx.size] for k, v in out.items()}
+        out["lane"] = idx
+        results[c] = out
+        if store is not None:
+            store.write(c, out)
+        done_now += idx.size
+        if bar is not None:
+            bar.update(idx.size)
+            bar.set_postfix(lanes_per_s=f"{done_now / (time.perf_counter() - t_start):.1f}")
+
+    try:
+        if executor is None:
+            for c in todo:
+                idx, ln, pc = chunk_inputs(c)
+                try:
+                    out = compute_chunk(lane_fn, cfg, ndev, ln, shared, pc)
+                except Exception as e:  # noqa: BLE001 - reported with the chunk's lanes
+                    raise LaneFailure(idx, e) from e
+                finish(c, idx, out)
+        else:
+            _run_on_executor(executor, todo, chunk_inputs, lane_fn, cfg, shared, finish)
+    finally:
+        if bar is not None:
+            bar.close()
+    if store is not None and any(c not in results for c in range(n_chunks)):
+        results.update(store.load_done())  # multi-process: chunks other processes finished
+
+    names = [k for k in (next(iter(results.values())) if results else {}) if k != "lane"]
+    flat, computed = {}, np.zeros(n_lanes, bool)
+    for out in results.values():
+        computed[out["lane"]] = True
+    for k in names:
+        first = next(iter(results.values()))[k]
+        arr = np.full((n_lanes,) + first.shape[1:], np.nan if first.dtype.kind == "f" else -1, dtype=first.dtype)
+        for out in results.values():
+            arr[out["lane"]] = out[k]
+        flat[k] = arr
+    if "status" in flat:
+        flat["status"] = np.where(computed, flat["status"], NOT_COMPUTED).astype(np.int32)
+    return flat, computed
+
+
+def _run_on_executor(executor, todo, chunk_inputs, lane_fn, cfg, shared, finish):
+    """Submit every chunk, store them as they complete (any order)."""
+    is_dask = type(executor).__module__.startswith("distributed")
+    futures = {}
+    for c in todo:
+        idx, ln, pc = chunk_inputs(c)
+        kw = {"pure": False, "key": f"rattlejax-chunk-{c}-{time.time_ns()}"} if is_dask else {}
+        fut = executor.submit(compute_chunk, lane_fn, cfg, None, ln, shared, pc, **kw)
+        futures[fut] = (c, idx)
+    if is_dask:
+        from distributed import as_completed
+    else:
+        from concurrent.futures import as_completed
+    try:
+        for fut in as_completed(list(futures)):
+            c, idx = futures[fut]
+            try:
+                out = fut.result()
+            except Exception as e:  # noqa: BLE001 - a deterministic failure, or a worker lost too often
+                raise LaneFailure(idx, e) from e
+            finish(c, idx, out)
+    except BaseException:
+        for fut in futures:
+            fut.cancel()
+        raise
