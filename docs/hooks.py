@@ -56,6 +56,26 @@ def _rewrite_links(markdown: str, repo_dir: str, site_dir: str) -> str:
     return _LINK.sub(sub, markdown)
 
 
+def _nav_paths(items) -> set[str]:
+    paths = set()
+    for item in items:
+        value = next(iter(item.values())) if isinstance(item, dict) else item
+        paths |= _nav_paths(value) if isinstance(value, list) else {value}
+    return paths
+
+
+def on_config(config):
+    """Pages of docs/ that the nav in mkdocs.yml does not list yet join its "Guide" section
+    (titled by their first heading), so a new page is never left out of the site."""
+    nav = config["nav"]
+    listed = _nav_paths(nav)
+    extra = sorted(p.name for p in (ROOT / "docs").glob("*.md") if p.name not in listed and p.name != "index.md")
+    for item in nav:
+        if isinstance(item, dict) and "Guide" in item:
+            item["Guide"].extend(extra)
+    return config
+
+
 @event_priority(100)  # before mkdocs-jupyter turns notebooks into pages
 def on_files(files, config):
     for repo_path, site_path in _PAGES.items():

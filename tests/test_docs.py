@@ -6,7 +6,6 @@ earlier one defined), from a scratch folder that sees the repository's docs/ (fo
 example data), so files the examples write land there.
 """
 
-import os
 import pathlib
 import re
 
@@ -41,7 +40,7 @@ def test_doc_blocks_run(path, tmp_path, monkeypatch):
     namespace = {"__name__": "__main__"}
     for i, block in enumerate(python_blocks(path.read_text())):
         code = compile(block, f"{path.relative_to(ROOT)} (python block {i + 1})", "exec")
-        exec(code, namespace)
+        exec(code, namespace)  # noqa: S102  (running the documented examples is the test)
 
 
 def _reference_names() -> set[str]:
