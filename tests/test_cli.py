@@ -197,6 +197,12 @@ def test_sweep_default_name_label_resume_refusal_and_plot(tmp_path, monkeypatch,
     png = tmp_path / "p.png"
     assert main(["plot", str(files[0]), "--out", str(png)]) == 0
     assert "2 successful" in capsys.readouterr().out and png.stat().st_size > 1000
+    # a damaged output is named, with what to do
+    for damage in (files[0].read_bytes()[:1500], b"garbage"):
+        files[0].write_bytes(damage)
+        assert main(argv) == 2
+        line = _one_line_error(capsys, str(files[0].relative_to(tmp_path)))
+        assert "remove it" in line or "delete" in line
 
 
 class _no_runtime_warning:

@@ -238,7 +238,17 @@ def out_path(command: str, args, exts: tuple[str, ...]) -> str:
     path = args.out or default_out(command, args, exts[0])
     ext = os.path.splitext(path)[1].lower()
     require(ext in exts, f"--out must end in {' or '.join(exts)}, got {path!r}")
+    check_writable(path)
     return path
+
+
+def check_writable(path: str) -> None:
+    """Refuse, before any work, a path whose nearest existing ancestor is a file, or that is a folder."""
+    require(not os.path.isdir(path), f"cannot write {path!r}: it is a folder; give a file name")
+    parent = os.path.dirname(os.path.abspath(path))
+    while not os.path.exists(parent):
+        parent = os.path.dirname(parent)
+    require(os.path.isdir(parent), f"cannot write {path!r}: {parent!r} is a file, not a folder")
 
 
 def make_parent(path: str) -> None:

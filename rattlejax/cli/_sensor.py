@@ -105,12 +105,12 @@ def run(args) -> int:
     if args.out:
         c.out_path("sensor", args, (".json",))
 
+    base = _base(args)  # a bad --csv is reported before the bank is designed
     if args.bank:
         arr = rj.sensor_array_from_bodies(_load_bank(args.bank))
     else:
         arr = rj.design_sensor_array(band[0], band[1], args.K, reference=c.body_from_args(args),
                                      method=args.bank_method)
-    base = _base(args)
     resp = rj.read_sensor_array(arr, base, t_read=args.t_read, tilt=tilt)
     spins, ok = resp["spin"].values, ~resp["failed"].values
     n0 = rj.sensor_baseline_spins(arr, t_read=args.t_read, tilt=tilt)[:, 0]

@@ -125,13 +125,15 @@ def run(args) -> int:
             chunk_size=args.chunk_size, output=out, resume=not args.no_resume, progress=not args.quiet,
             body_dim=args.param or "body",
         )
-    except ValueError as e:
-        raise _rephrase(e) from e
-    except OSError as e:
-        if isinstance(e, (FileNotFoundError, PermissionError, IsADirectoryError, NotADirectoryError)):
-            raise
+    except (OSError, ValueError) as e:
+        unreadable = "xarray's currently installed IO backends" in str(e) or (
+            isinstance(e, OSError)
+            and not isinstance(e, (FileNotFoundError, PermissionError, IsADirectoryError, NotADirectoryError)))
+        if not unreadable:
+            raise _rephrase(e) if isinstance(e, ValueError) else e
+        why = "neither NetCDF nor CSV" if isinstance(e, ValueError) else c.one_line(e)
         raise ValueError(
-            f"a file of this sweep could not be read ({c.one_line(e)}); delete {out!r} and {out + '.parts'!r} "
+            f"an earlier output of this sweep could not be read ({why}); delete {out!r} and {out + '.parts'!r} "
             "or rerun with --no-resume"
         ) from e
     label = c.body_label(args) + (f", {args.param} from {args.pmin:g} to {args.pmax:g}" if args.param else "")
