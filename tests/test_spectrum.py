@@ -61,6 +61,30 @@ def test_peak_selection_options():
     np.testing.assert_allclose(rj.find_peaks(r, 2, min_separation_hz=0.05).freqs_hz, [3.0, 3.1], atol=1e-3)
 
 
+@pytest.mark.parametrize("pad", [2, 4])
+def test_pad_factor_interpolates_between_the_unpadded_bins(pad):
+    """Zero-padding to pad * N samples gives pad * N / 2 + 1 bins spaced 1 / (pad N dt); every
+    unpadded bin reappears unchanged (the same transform sampled more finely), so an on-bin
+    line keeps its height."""
+    n, dt = 2000, 0.01  # 20 s at 100 Hz, unpadded bins 0.05 Hz
+    ts = np.arange(n) * dt
+    x = 0.3 * np.sin(2 * np.pi * 3.0 * ts) + 0.1 * np.cos(2 * np.pi * 7.2 * ts) + 5.0
+    s1 = rj.amplitude_spectrum(ts, x)
+    sp = rj.amplitude_spectrum(ts, x, pad_factor=pad)
+    f = np.asarray(sp.freqs_hz)
+    assert f.shape == (pad * n // 2 + 1,) and np.shape(sp.amplitude) == f.shape
+    np.testing.assert_allclose(np.diff(f), 1 / (pad * n * dt), rtol=1e-9)
+    np.testing.assert_allclose(f[::pad], np.asarray(s1.freqs_hz), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(np.asarray(sp.amplitude)[::pad], np.asarray(s1.amplitude), rtol=0, atol=1e-12)
+    p = rj.find_peaks(sp, 2)
+    np.testing.assert_allclose(p.freqs_hz, [3.0, 7.2], atol=1e-3)
+    np.testing.assert_allclose(p.amplitude, [0.3, 0.1], rtol=1e-3)
+    np.testing.assert_allclose(f[p.bins], [3.0, 7.2], atol=1e-12)  # the peak bins are the on-bin ones
+    # between two unpadded bins the padded spectrum carries values the unpadded one does not have
+    mid = np.asarray(sp.amplitude)[pad // 2::pad][: s1.amplitude.shape[-1] - 1]
+    assert np.max(np.abs(mid - np.asarray(s1.amplitude)[:-1])) > 1e-3
+
+
 def test_spectrum_bad_input():
     with pytest.raises(ValueError, match="uniformly"):
         rj.amplitude_spectrum(np.array([0, 1, 2, 4, 5, 6, 7, 8.0]), np.zeros(8))
