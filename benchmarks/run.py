@@ -1,177 +1,533 @@
-"""rattlejax benchmarks (`make bench`): the paper-I 10 s sweep against a scipy loop.
+"""rattlejax benchmarks (`make bench`): the accuracy/throughput frontier of the paper-I sweep.
 
-Prints a Markdown report and writes benchmarks/results.json. Timings on a shared CPU are
-noisy: the scipy and rattlejax timings of one ratio are taken in this one process,
-interleaved, so that both see the same load. Never asserted anywhere.
+One run measures, on this machine and in this process:
 
-Options: --quick (fewer scipy lanes, no 100k-lane memory run).
+- every rattlejax sweep method (`rattlejax.sweep(..., method=m)`): the adaptive `dopri8`
+  at a few tolerances, the fixed-step `fixed-dopri8`, `fixed-tsit5` and `rk4` at a few
+  steps per period, and the sweep with no options at all (what a user gets by default);
+- the numba anchor (`numba_baseline.py`: compiled loop over lanes on all cores, scipy's
+  DOP853 tableau at fixed steps) at several steps per period, timed before and after the
+  rattlejax runs (the best of both kept, so that a change of machine load does not favour
+  either side);
+- scipy's `solve_ivp(method="DOP853")` with a scalar-Python right-hand side on a few lanes.
+
+Task: paper-I, base 3 m/s^2 at 0.5-38 Hz, conservative, spin at t1 = 10 s from the paper's
+initial state. Throughput is lanes/s over `--lanes` frequencies, compilation excluded (a
+first call on the same shapes; its extra time is reported as compile time). Accuracy is the
+max |spin error| at t1 over 16 of those lanes spread over the band, against the adaptive
+Dopri8 at rtol 1e-12, atol 1e-14. The frontier table gives, per accuracy band, the fastest
+configuration of each tool whose error is at or below the band.
+
+Writes `results.md` and `results.json` (into `--out`, default this folder) and prints the
+Markdown. Nothing here is asserted by tests (`tests/test_benchmarks.py` only smoke-tests a
+`--quick` run).
+
+Usage: `python benchmarks/run.py [--lanes 1024] [--quick] [--repeat 2] [--methods dopri8,rk4]
+[--host-devices N] [--out DIR]`.
 """
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
+import platform
+import re
 import subprocess
 import sys
-import textwrap
 import time
+from importlib import metadata
 
 import numpy as np
 
-sys.path.insert(0, os.path.dirname(__file__))
+HERE = os.path.dirname(os.path.abspath(__file__))
+if HERE not in sys.path:
+    sys.path.insert(0, HERE)
 
-import jax  # noqa: E402
-import jax.numpy as jnp  # noqa: E402
+BANDS = (1e-4, 1e-6, 1e-8)
+N_ERR_LANES = 16
+F_LO, F_HI = 0.5, 38.0
+AMPLITUDE = 3.0
 
-import rattlejax as rj  # noqa: E402
-from scipy_baseline import make_rhs, scipy_lane  # noqa: E402
+#: rattlejax configurations per method: (label, sweep keyword arguments).
+RJ_CONFIGS = {
+    "dopri8": [(f"rtol {r:.0e}", dict(rtol=r, atol=r * 1e-2)) for r in (1e-6, 1e-8, 1e-10)],
+    "fixed-dopri8": [(f"spp {s}", dict(steps_per_period=s)) for s in (5, 6, 8, 10, 12, 16)],
+    "fixed-tsit5": [(f"spp {s}", dict(steps_per_period=s)) for s in (8, 16, 32)],
+    "rk4": [(f"spp {s}", dict(steps_per_period=s)) for s in (20, 40, 80)],
+    # not in the default set (`--methods` adds them)
+    "tsit5": [(f"rtol {r:.0e}", dict(rtol=r, atol=r * 1e-2)) for r in (1e-6, 1e-8)],
+    "dopri5": [(f"rtol {r:.0e}", dict(rtol=r, atol=r * 1e-2)) for r in (1e-6, 1e-8)],
+    "fixed-dopri5": [(f"spp {s}", dict(steps_per_period=s)) for s in (16, 32)],
+}
+DEFAULT_METHODS = ("dopri8", "fixed-dopri8", "fixed-tsit5", "rk4")
+NUMBA_SPP = (5, 6, 8, 10, 12, 16)
+SCIPY_RTOLS = (1e-6, 1e-8, 1e-10)
 
-QUICK = "--quick" in sys.argv
-BODY = rj.PRESETS["paper-I"]
-FREQS = np.linspace(0.5, 38.0, 1024)
-REF_IDX = np.arange(0, 1024, 64)  # 16 reference lanes spread over the band
-TOL = dict(rtol=1e-8, atol=1e-10)
-RESULTS: dict = {"machine": f"{os.cpu_count()} CPU cores (shared), jax {jax.__version__}"}
+
+def parse_args(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--lanes", type=int, default=None, help="frequencies in the timed sweeps (default 1024)")
+    p.add_argument("--quick", action="store_true",
+                   help="smoke run: 8 lanes, t1 = 0.5 s, one configuration per method (numbers meaningless)")
+    p.add_argument("--t1", type=float, default=None, help="horizon and read-out time in s (default 10)")
+    p.add_argument("--repeat", type=int, default=None, help="timed runs per configuration, best kept (default 2)")
+    p.add_argument("--methods", default=None,
+                   help=f"comma-separated rattlejax methods (default {','.join(DEFAULT_METHODS)}; "
+                        f"known: {','.join(RJ_CONFIGS)})")
+    p.add_argument("--scipy-lanes", type=int, default=None,
+                   help=f"lanes for the scipy loop, taken from the {N_ERR_LANES} error lanes (default all)")
+    p.add_argument("--no-numba", action="store_true", help="skip the numba anchor")
+    p.add_argument("--no-scipy", action="store_true", help="skip the scipy loop")
+    p.add_argument("--host-devices", type=int, default=None,
+                   help="split the CPU into N XLA host devices (sets XLA_FLAGS before jax starts)")
+    p.add_argument("--out", default=HERE, help="folder for results.md and results.json (default benchmarks/)")
+    a = p.parse_args(argv)
+    a.lanes = a.lanes or (8 if a.quick else 1024)
+    a.t1 = a.t1 or (0.5 if a.quick else 10.0)
+    a.repeat = a.repeat or (1 if a.quick else 2)
+    a.methods = tuple(a.methods.split(",")) if a.methods else DEFAULT_METHODS
+    unknown = [m for m in a.methods if m not in RJ_CONFIGS]
+    if unknown:
+        p.error(f"unknown methods {unknown}; known: {list(RJ_CONFIGS)}")
+    if a.lanes < 2:
+        p.error("--lanes must be >= 2")
+    return a
 
 
-def timed(fn, *a, **k):
-    t = time.perf_counter()
-    out = fn(*a, **k)
-    return out, time.perf_counter() - t
+# ----------------------------------------------------------------------------- machine
 
 
-def main():
-    # --- the RHS of the baseline is the same physics ------------------------------------
-    y = np.array([0.3, -0.2, 5.0, 0.05, 0.03, -np.sqrt(1 - 0.05**2 - 0.03**2)])
-    m = rj.Model(BODY, rj.Sinusoid(3.0, 19.0))
-    d = np.max(np.abs(np.array(make_rhs(BODY, 3.0, 19.0)(0.37, list(y))) - np.asarray(rj.vector_field(0.37, jnp.asarray(y), m))))
-    RESULTS["baseline_rhs_max_diff"] = float(d)
+def _cpu_model():
+    try:
+        with open("/proc/cpuinfo") as fh:
+            info = fh.read()
+        for line in info.splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    try:
+        out = subprocess.run(["lscpu"], capture_output=True, text=True, timeout=10).stdout
+        for line in out.splitlines():
+            if line.startswith("Model name"):
+                return line.split(":", 1)[1].strip()
+    except (OSError, subprocess.SubprocessError):
+        pass
+    return platform.processor() or "unknown"
 
-    # --- reference -------------------------------------------------------------------------
-    ref, t_ref = timed(rj.sweep, BODY, FREQS[REF_IDX], method="dopri8", rtol=1e-12, atol=1e-14,
-                       chunk_size=16, progress=False)
-    ref = ref.spin.values
-    RESULTS["reference"] = {"method": "diffrax Dopri8 rtol 1e-12 atol 1e-14", "lanes": len(REF_IDX), "s": t_ref}
 
-    # --- scipy loop (subset, extrapolated) ------------------------------------------------
-    sc_idx = REF_IDX[::2] if not QUICK else REF_IDX[::4]
+def _simd():
+    try:
+        with open("/proc/cpuinfo") as fh:
+            flags = next((ln for ln in fh if ln.startswith("flags")), "").split()
+    except OSError:
+        return "unknown"
+    return next((x for x in ("avx512f", "avx2", "avx", "sse4_2") if x in flags), "none listed")
 
-    def scipy_run(method, style="python", idx=None):
-        idx = sc_idx if idx is None else idx
-        errs, nfev, t0 = [], [], time.perf_counter()
-        for i in idx:
-            s, nf, st = scipy_lane(BODY, FREQS[i], method=method, rhs_style=style, **TOL)
-            errs.append(abs(s - ref[list(REF_IDX).index(i)]))
-            nfev.append(nf)
-        el = time.perf_counter() - t0
-        return dict(s_per_lane=el / len(idx), lanes_per_s=len(idx) / el, max_err=float(max(errs)),
-                    nfev_per_lane=float(np.mean(nfev)), lanes_timed=len(idx), rhs=style)
 
-    sc = {"DOP853": [scipy_run("DOP853")], "RK45": [scipy_run("RK45")],
-          "DOP853 numpy-RHS": [scipy_run("DOP853", "numpy", REF_IDX[[3, 11]])]}
+def _version(name):
+    try:
+        return metadata.version(name)
+    except metadata.PackageNotFoundError:
+        return None
 
-    # --- rattlejax -------------------------------------------------------------------------
-    configs = {
-        "dopri8 adaptive": dict(method="dopri8", **TOL),
-        "fixed-dopri8 spp 12": dict(method="fixed-dopri8", steps_per_period=12),
-        "fixed-dopri8 spp 8": dict(method="fixed-dopri8", steps_per_period=8),
-        "rk4 spp 40": dict(method="rk4", steps_per_period=40),
-    }
-    rjres = {}
-    for name, kw in configs.items():
-        C = 256
-        # compile time apart: first call on one chunk minus a second call on it
-        _, t_a = timed(rj.sweep, BODY, FREQS[-C:], chunk_size=C, progress=False, **kw)
-        _, t_b = timed(rj.sweep, BODY, FREQS[-C:], chunk_size=C, progress=False, **kw)
-        ds, t = timed(rj.sweep, BODY, FREQS, chunk_size=C, progress=False, **kw)
-        err = np.max(np.abs(ds.spin.values[REF_IDX] - ref))
-        rjres[name] = dict(lanes_per_s=1024 / t, s_total=t, compile_s=max(t_a - t_b, 0.0), max_err=float(err),
-                           steps_per_lane=float(ds.num_steps.mean()), failed=int(ds.failed.sum()))
-        print(name, rjres[name], flush=True)
-    RESULTS["rattlejax"] = rjres
 
-    # scipy again, so both sides of the ratio see the same load
-    sc["DOP853"].append(scipy_run("DOP853"))
-    RESULTS["scipy"] = {k: {**v[0], "lanes_per_s": float(np.mean([x["lanes_per_s"] for x in v])),
-                            "runs": [x["lanes_per_s"] for x in v]} for k, v in sc.items()}
-    base = RESULTS["scipy"]["DOP853"]["lanes_per_s"]
-    for name, r in rjres.items():
-        r["x_scipy_dop853"] = r["lanes_per_s"] / base
+def _git():
+    """Commit of the source tree and whether rattlejax/ differs from it (None outside git)."""
+    try:
+        run = lambda *a: subprocess.run(["git", "-C", HERE, *a], capture_output=True, text=True, timeout=10)
+        head = run("rev-parse", "--short", "HEAD").stdout.strip()
+        dirty = bool(run("status", "--porcelain", "--", "../rattlejax").stdout.strip())
+        return dict(commit=head or None, rattlejax_modified=dirty)
+    except (OSError, subprocess.SubprocessError):
+        return dict(commit=None, rattlejax_modified=None)
 
-    # --- lane ordering and chunk size (fixed-dopri8 spp 12) ---------------------------------
-    kw = configs["fixed-dopri8 spp 12"]
-    rng = np.random.default_rng(0)
-    shuffled = rng.permutation(FREQS)
-    order = {}
-    for srt in (True, False):
-        _, t = timed(rj.sweep, BODY, shuffled, chunk_size=256, sort_lanes=srt, progress=False, **kw)
-        order["sorted" if srt else "unsorted (random order)"] = 1024 / t
-    kwa = configs["dopri8 adaptive"]
-    for srt in (True, False):
-        _, t = timed(rj.sweep, BODY, shuffled[:512], chunk_size=256, sort_lanes=srt, progress=False, **kwa)
-        order[("adaptive sorted" if srt else "adaptive unsorted")] = 512 / t
-    RESULTS["lane_order_lanes_per_s"] = order
-    chunks = {}
-    for C in (64, 256, 1024):
-        rj.sweep(BODY, FREQS[:C], chunk_size=C, progress=False, **kw)  # compile
-        _, t = timed(rj.sweep, BODY, FREQS, chunk_size=C, progress=False, **kw)
-        chunks[C] = 1024 / t
-    RESULTS["chunk_size_lanes_per_s"] = chunks
 
-    # --- the cost of a compiled per-lane loop ------------------------------------------------
-    n = 4096
-    Y = jnp.broadcast_to(jnp.asarray(y), (n, 6))
-    f = jax.jit(jax.vmap(lambda yy: rj.vector_field(0.37, yy, m)))
-    f(Y).block_until_ready()
-    reps = 200
-    t0 = time.perf_counter()
-    for _ in range(reps):
-        f(Y).block_until_ready()
-    per_eval = (time.perf_counter() - t0) / (reps * n)
-    r = rjres["fixed-dopri8 spp 12"]
-    ideal = per_eval * 12 * r["steps_per_lane"]
-    RESULTS["per_lane_loop"] = dict(us_per_eval=per_eval * 1e6, evals_per_lane=12 * r["steps_per_lane"],
-                                    ideal_lanes_per_s=1 / ideal, fraction_reached=r["lanes_per_s"] * ideal)
+def machine_info():
+    import jax
 
-    # --- two host devices = two cores, shard_map ------------------------------------------------
-    code = textwrap.dedent(
-        f"""
-        import time, numpy as np, rattlejax as rj
-        b = rj.PRESETS["paper-I"]; f = np.linspace(0.5, 38.0, 1024)
-        kw = dict(method="fixed-dopri8", steps_per_period=12, chunk_size=256, progress=False)
-        rj.sweep(b, f[-256:], **kw)
-        t = time.perf_counter(); rj.sweep(b, f, **kw); print(1024 / (time.perf_counter() - t))
-        """
+    devs = jax.devices()
+    return dict(
+        cores=os.cpu_count(),
+        cpu_model=_cpu_model(),
+        widest_simd=_simd(),
+        platform=platform.platform(),
+        python=platform.python_version(),
+        versions={k: _version(k) for k in ("rattlejax", "jax", "jaxlib", "diffrax", "equinox", "numpy", "scipy",
+                                           "numba", "llvmlite")},
+        jax_devices=f"{len(devs)} x {devs[0].platform}",
+        xla_flags=os.environ.get("XLA_FLAGS", ""),
+        load_average_start=list(os.getloadavg()),
+        source=_git(),
     )
-    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2")
-    p = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
-    RESULTS["two_devices_lanes_per_s"] = float(p.stdout.strip().splitlines()[-1]) if p.returncode == 0 else p.stderr[-500:]
 
-    # --- memory: 100k lanes in bounded memory ---------------------------------------------------
-    if not QUICK:
-        code = textwrap.dedent(
-            """
-            import resource, time, numpy as np, rattlejax as rj
-            b = rj.PRESETS["paper-I"]
-            def rss(): return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-            rj.sweep(b, np.linspace(0.5, 38, 1024), t1=0.1, method="fixed-dopri8", chunk_size=1024, progress=False)
-            r0 = rss(); t = time.perf_counter()
-            ds = rj.sweep(b, np.linspace(0.5, 38, 100_000), t1=0.1, method="fixed-dopri8", chunk_size=1024,
-                          progress=False)
-            print(r0, rss(), time.perf_counter() - t, int(ds.failed.sum()))
-            """
-        )
-        p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
-        if p.returncode == 0:
-            r0, r1, t, nf = p.stdout.split()
-            RESULTS["memory_100k"] = dict(rss_after_1k_MiB=float(r0), rss_after_100k_MiB=float(r1), s=float(t),
-                                          failed=int(nf), note="t1 = 0.1 s (memory does not depend on t1 on the fixed path)")
+
+# ----------------------------------------------------------------------------- timing
+
+
+class _CompileWatch:
+    """Sums JAX's compile-phase durations (tracing, lowering, XLA compile) while active."""
+
+    EVENTS = {
+        "/jax/core/compile/jaxpr_trace_duration": "trace_s",
+        "/jax/core/compile/jaxpr_to_mlir_module_duration": "lower_s",
+        "/jax/core/compile/backend_compile_duration": "xla_compile_s",
+    }
+    _installed = None
+
+    def __init__(self):
+        import jax
+
+        self.acc = None
+        if _CompileWatch._installed is None:
+            _CompileWatch._installed = self
+            jax.monitoring.register_event_duration_secs_listener(self._listen)
+        self.shared = _CompileWatch._installed
+
+    def _listen(self, name, duration, **kw):
+        key = self.EVENTS.get(name)
+        if key is not None and self.acc is not None:
+            self.acc[key] = self.acc.get(key, 0.0) + float(duration)
+
+    def run(self, fn):
+        """Call fn(); return (result, wall seconds, compile-phase seconds by kind)."""
+        self.shared.acc = {}
+        t = time.perf_counter()
+        try:
+            out = fn()
+        finally:
+            el = time.perf_counter() - t
+            acc, self.shared.acc = self.shared.acc, None
+        return out, el, acc
+
+
+def _best_of(fn, repeat, watch=None):
+    """Warm call first when it compiles, then `repeat` timed calls; the fastest is kept."""
+    if watch is None:
+        t = time.perf_counter()
+        out = fn()
+        first = time.perf_counter() - t
+        compiled = None
+    else:
+        out, first, compiled = watch.run(fn)
+    times = []
+    if compiled is None or compiled:
+        pass  # the first call compiled (or we cannot tell): it does not count
+    else:
+        times.append(first)
+    extra_compile = {}
+    while len(times) < repeat:
+        if watch is None:
+            t = time.perf_counter()
+            out = fn()
+            times.append(time.perf_counter() - t)
         else:
-            RESULTS["memory_100k"] = p.stderr[-500:]
+            out, el, c = watch.run(fn)
+            times.append(el)
+            for k, v in c.items():
+                extra_compile[k] = extra_compile.get(k, 0.0) + v
+    best = min(times)
+    return out, dict(
+        s=best, runs_s=times, first_call_s=first,
+        compile_s=max(first - best, 0.0) if (compiled is None or compiled) else 0.0,
+        compile_phases=compiled or {}, compiled_during_timed_runs=extra_compile,
+    )
 
-    with open(os.path.join(os.path.dirname(__file__), "results.json"), "w") as fh:
-        json.dump(RESULTS, fh, indent=2, default=float)
-    print(json.dumps(RESULTS, indent=2, default=float))
+
+# ----------------------------------------------------------------------------- tools
+
+
+def task(args):
+    import rattlejax as rj
+
+    freqs = np.linspace(F_LO, F_HI, args.lanes)
+    err_idx = np.unique(np.round(np.linspace(0, args.lanes - 1, min(N_ERR_LANES, args.lanes))).astype(int))
+    return dict(body=rj.PRESETS["paper-I"], freqs=freqs, err_idx=err_idx, t1=float(args.t1),
+                y0=np.asarray(rj.upright_state()))
+
+
+def reference(T, watch):
+    import rattlejax as rj
+
+    f = T["freqs"][T["err_idx"]]
+    ds, info = _best_of(lambda: rj.sweep(T["body"], f, t1=T["t1"], method="dopri8", rtol=1e-12, atol=1e-14,
+                                         progress=False), 1, watch)
+    return np.asarray(ds.spin.values, np.float64), dict(method="rattlejax.sweep dopri8, rtol 1e-12, atol 1e-14",
+                                                        lanes=int(f.size), freqs_hz=f.tolist(), **info)
+
+
+def _short_error(e):
+    """One line for a table: the innermost `SomeError: message` line of the text, else the first line."""
+    lines = [ln.strip() for ln in str(e).splitlines() if ln.strip()]
+    named = [ln for ln in lines if re.match(r"^[\w.]+(Error|Exception): ", ln)]
+    text = named[-1] if named else (lines[0] if lines else "")
+    return f"{type(e).__name__}: {text}"[:300].replace("|", "/")
+
+
+def run_rattlejax(T, ref, args, watch, log):
+    import rattlejax as rj
+
+    rows = []
+    configs = [("default", "(no options)", {})]
+    for m in args.methods:
+        cfgs = RJ_CONFIGS[m]
+        if args.quick:
+            cfgs = cfgs[len(cfgs) // 2:len(cfgs) // 2 + 1]
+        configs += [(m, label, dict(method=m, **kw)) for label, kw in cfgs]
+    if "dopri8" not in args.methods:
+        configs = configs[1:]  # the default is the adaptive dopri8: measured only with it
+    for method, label, kw in configs:
+        row = dict(tool="rattlejax", method=method, setting=label, kwargs=kw)
+        try:
+            ds, info = _best_of(lambda: rj.sweep(T["body"], T["freqs"], t1=T["t1"], progress=False, **kw),
+                                args.repeat, watch)
+        except Exception as e:  # a configuration the sweep rejects or fails on: report it, keep going
+            row["error"] = _short_error(e)
+            row["error_full"] = str(e)[-4000:]
+            rows.append(row)
+            log(f"rattlejax {method} {label}: FAILED: {row['error']}")
+            continue
+        spin = np.asarray(ds.spin.values, np.float64)
+        row.update(info, lanes=int(spin.size), lanes_per_s=spin.size / info["s"],
+                   max_err=float(np.max(np.abs(spin[T["err_idx"]] - ref))),
+                   steps_per_lane=float(np.mean(ds.num_steps.values)), failed=int(np.sum(ds.failed.values)))
+        rows.append(row)
+        log(f"rattlejax {method:13s} {label:13s} {row['lanes_per_s']:9.1f} lanes/s  err {row['max_err']:.1e}  "
+            f"compile {row['compile_s']:.1f} s")
+    return rows
+
+
+class NumbaAnchor:
+    """The numba anchor, compiled once; `time()` may be called again later (e.g. after the
+    rattlejax runs) so that its best time sees the same machine load as the others."""
+
+    def __init__(self, T, ref, args, log):
+        import numba
+
+        import numba_baseline as nb
+
+        self.nb, self.T, self.ref, self.args, self.log = nb, T, ref, args, log
+        self.threads = min(os.cpu_count() or 1, numba.config.NUMBA_NUM_THREADS)
+        numba.set_num_threads(self.threads)
+        t = time.perf_counter()
+        self.rhs_diff = nb.check_rhs(n_cases=50 if args.quick else 200)
+        self.check_s = time.perf_counter() - t
+        f = T["freqs"]
+        self.P = nb.lane_params(T["body"], f, AMPLITUDE)
+        self.Y0 = np.ascontiguousarray(np.broadcast_to(T["y0"], (f.size, 6)))
+        self.fb = nb.fastest_mode_hz(T["body"])
+        t = time.perf_counter()
+        nb.spin_kernel(self.P[:2], self.Y0[:2], np.array([4, 4]), 0.01)  # compiles (same dtypes and ranks)
+        self.compile_s = time.perf_counter() - t
+        self.rows = []
+
+    def time(self):
+        nb, T, f = self.nb, self.T, self.T["freqs"]
+        spps = NUMBA_SPP[2:3] if self.args.quick else NUMBA_SPP
+        first_pass = not self.rows
+        for j, spp in enumerate(spps):
+            n = nb.lane_steps(f, self.fb, T["t1"], spp)
+            spin, info = _best_of(lambda: nb.spin_kernel(self.P, self.Y0, n, T["t1"]), self.args.repeat)
+            rate = f.size / info["s"]
+            if first_pass:
+                row = dict(tool="numba", method="DOP853 fixed", setting=f"spp {spp}", threads=self.threads, **info,
+                           lanes=int(f.size), max_err=float(np.max(np.abs(spin[T["err_idx"]] - self.ref))),
+                           steps_per_lane=float(n.mean()), failed=0, compile_s=self.compile_s, pass_lanes_per_s=[])
+                self.rows.append(row)
+            else:
+                row = self.rows[j]
+                row["runs_s"] = row["runs_s"] + info["runs_s"]
+                row["s"] = min(row["s"], info["s"])
+            row["pass_lanes_per_s"].append(rate)
+            row["lanes_per_s"] = f.size / row["s"]
+            row["ns_per_rhs_per_thread"] = row["s"] * self.threads / (nb.N_STAGES * n.sum()) * 1e9
+            self.log(f"numba         spp {spp:<9d} {rate:9.1f} lanes/s  err {row['max_err']:.1e}  "
+                     f"({info['s'] * self.threads / (nb.N_STAGES * n.sum()) * 1e9:.0f} ns per RHS per thread)")
+        return self.rows
+
+    def summary(self):
+        return dict(threads=self.threads, rhs_max_rel_diff=self.rhs_diff, rhs_check_s=self.check_s,
+                    compile_s=self.compile_s, body_mode_hz=self.fb,
+                    passes=len(self.rows[0]["pass_lanes_per_s"]) if self.rows else 0)
+
+
+def run_scipy(T, ref, args, log):
+    from scipy_baseline import make_rhs, scipy_lane
+
+    import jax.numpy as jnp
+
+    import rattlejax as rj
+
+    body = T["body"]
+    y = np.array([0.3, -0.2, 5.0, 0.05, 0.03, -np.sqrt(1 - 0.05**2 - 0.03**2)])
+    m = rj.Model(body, rj.Sinusoid(AMPLITUDE, 19.0))
+    want = np.asarray(rj.vector_field(0.37, jnp.asarray(y), m))
+    rhs_diff = float(np.max(np.abs(np.array(make_rhs(body, AMPLITUDE, 19.0)(0.37, list(y))) - want))
+                     / np.max(np.abs(want)))
+    n_l = args.scipy_lanes or (1 if args.quick else len(T["err_idx"]))
+    pick = np.unique(np.round(np.linspace(0, len(T["err_idx"]) - 1, min(n_l, len(T["err_idx"])))).astype(int))
+    rows = []
+    rtols = SCIPY_RTOLS[1:2] if args.quick else SCIPY_RTOLS
+    for rtol in rtols:
+        t = time.perf_counter()
+        errs, nfev, bad = [], [], 0
+        for j in pick:
+            s, nf, st = scipy_lane(body, T["freqs"][T["err_idx"][j]], method="DOP853", rtol=rtol, atol=rtol * 1e-2,
+                                   t1=T["t1"], y0=T["y0"], accel_amplitude=AMPLITUDE, dtmax_periods=None)
+            errs.append(abs(s - ref[j]))
+            nfev.append(nf)
+            bad += int(st != 0)
+        el = time.perf_counter() - t
+        row = dict(tool="scipy", method="DOP853 adaptive", setting=f"rtol {rtol:.0e}", s=el, lanes=int(pick.size),
+                   lanes_per_s=pick.size / el, max_err=float(max(errs)), nfev_per_lane=float(np.mean(nfev)),
+                   failed=bad, compile_s=0.0)
+        rows.append(row)
+        log(f"scipy         rtol {rtol:<8.0e} {row['lanes_per_s']:9.2f} lanes/s  err {row['max_err']:.1e}  "
+            f"({pick.size} lanes)")
+    return rows, dict(rhs_max_rel_diff=rhs_diff, lanes=int(pick.size))
+
+
+# ----------------------------------------------------------------------------- report
+
+
+def frontier(rows, bands=BANDS):
+    """Per band: the fastest successful row of each tool with max_err <= band."""
+    out = []
+    for band in bands:
+        entry = dict(band=band)
+        for tool in ("rattlejax", "numba", "scipy"):
+            ok = [r for r in rows if r["tool"] == tool and "lanes_per_s" in r and not r.get("failed")
+                  and np.isfinite(r["max_err"]) and r["max_err"] <= band]
+            entry[tool] = max(ok, key=lambda r: r["lanes_per_s"]) if ok else None
+        rj_, nb_ = entry["rattlejax"], entry["numba"]
+        entry["ratio_rattlejax_numba"] = rj_["lanes_per_s"] / nb_["lanes_per_s"] if rj_ and nb_ else None
+        out.append(entry)
+    return out
+
+
+def _cfg(r):
+    if r is None:
+        return "none reaches it", "", ""
+    name = r["setting"] if r["tool"] != "rattlejax" else f"`{r['method']}` {r['setting']}"
+    return name, f"{r['lanes_per_s']:.3g}", f"{r['max_err']:.1e}"
+
+
+def render(R):
+    M = R["machine"]
+    v = M["versions"]
+    lines = [
+        "# rattlejax sweep benchmark: accuracy/throughput frontier",
+        "",
+        f"Machine: {M['cores']} cores, {M['cpu_model']} (widest SIMD: {M['widest_simd']}), {M['platform']}; "
+        f"load average {M['load_average_start'][0]:.2f} at start, {R['load_average_end'][0]:.2f} at end.",
+        f"Versions: python {M['python']}, " + ", ".join(f"{k} {x}" for k, x in v.items() if x) + ".",
+        f"JAX devices: {M['jax_devices']}" + (f" (XLA_FLAGS={M['xla_flags']})" if M["xla_flags"] else "") + ".",
+        f"Source: commit {M['source']['commit']}"
+        + (" with uncommitted changes under rattlejax/" if M["source"]["rattlejax_modified"] else "") + ".",
+        f"Command: `{R['command']}`; total {R['total_s']:.0f} s.",
+        "",
+        f"Task: paper-I, base {AMPLITUDE:g} m/s^2, conservative, {R['lanes']} frequencies {F_LO}-{F_HI} Hz, spin at "
+        f"t1 = {R['t1']:g} s. Error: max |spin error| over {len(R['reference']['freqs_hz'])} of those lanes "
+        f"against {R['reference']['method']}. Throughput: lanes/s, best of {R['repeat']} timed runs, compilation "
+        "excluded (shown apart).",
+        "",
+        "## Frontier: fastest configuration of each tool at or below each error",
+        "",
+        "| max spin error <= (rad/s) | rattlejax | lanes/s | error | numba anchor | lanes/s | error "
+        "| rattlejax / numba | scipy DOP853 | lanes/s |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for e in R["frontier"]:
+        a, b, c = _cfg(e["rattlejax"]), _cfg(e["numba"]), _cfg(e["scipy"])
+        ratio = f"**{e['ratio_rattlejax_numba']:.2f}**" if e["ratio_rattlejax_numba"] else "-"
+        lines.append(f"| {e['band']:.0e} | {a[0]} | {a[1]} | {a[2]} | {b[0]} | {b[1]} | {b[2]} | {ratio} "
+                     f"| {c[0]} | {c[1]} |")
+    d = next((r for r in R["rows"] if r["tool"] == "rattlejax" and r["method"] == "default"), None)
+    nbinfo = R.get("numba", {})
+    lines += [""]
+    if d is not None and "lanes_per_s" in d:
+        lines.append(f"rattlejax with no options (`rattlejax.sweep(body, freqs)`): {d['lanes_per_s']:.3g} lanes/s "
+                     f"at error {d['max_err']:.1e}.")
+    elif d is not None:
+        lines.append(f"rattlejax with no options (`rattlejax.sweep(body, freqs)`) failed: {d.get('error')}.")
+    if "threads" in nbinfo:
+        lines.append(f"numba anchor: {nbinfo['threads']} threads; its right-hand side equals "
+                     f"`rattlejax.vector_field` to {nbinfo['rhs_max_rel_diff']:.1e} (relative, random states and "
+                     f"bodies); compile {nbinfo['compile_s']:.1f} s; timed before and after the rattlejax runs, "
+                     "the best of both passes kept.")
+    elif nbinfo.get("skipped"):
+        lines.append(f"numba anchor skipped ({nbinfo['skipped']}).")
+    lines += [
+        "",
+        "## Every configuration",
+        "",
+        "| tool | configuration | lanes/s | max spin error | steps per lane | compile (s) | failed lanes |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in R["rows"]:
+        cfg = f"`{r['method']}` {r['setting']}" if r["tool"] == "rattlejax" else f"{r['method']}, {r['setting']}"
+        if "lanes_per_s" not in r:
+            lines.append(f"| {r['tool']} | {cfg} | failed: {r.get('error', '?')} | | | | |")
+            continue
+        steps = f"{r['steps_per_lane']:.0f}" if "steps_per_lane" in r else f"{r.get('nfev_per_lane', 0):.0f} RHS evals"
+        extra = f" ({r['lanes']} lanes)" if r["tool"] == "scipy" else ""
+        if len(r.get("pass_lanes_per_s", ())) > 1:
+            extra = " (passes: " + " / ".join(f"{x:.3g}" for x in r["pass_lanes_per_s"]) + " lanes/s)"
+        lines.append(f"| {r['tool']} | {cfg}{extra} | {r['lanes_per_s']:.3g} | {r['max_err']:.1e} | {steps} "
+                     f"| {r.get('compile_s', 0.0):.1f} | {r.get('failed', 0)} |")
+    lines.append("")
+    return "\n".join(lines)
+
+
+def main(argv=None):
+    args = parse_args(argv)
+    if args.host_devices:
+        if "jax" in sys.modules:
+            raise SystemExit("--host-devices must be given before jax is imported (run this file directly)")
+        os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") +
+                                   f" --xla_force_host_platform_device_count={args.host_devices}").strip()
+    t_start = time.perf_counter()
+
+    def log(msg):
+        print(msg, file=sys.stderr, flush=True)
+
+    R = dict(machine=machine_info(), lanes=args.lanes, t1=args.t1, repeat=args.repeat,
+             command="python benchmarks/run.py " + " ".join(argv if argv is not None else sys.argv[1:]))
+    log(f"{R['machine']['cores']} cores, {R['machine']['cpu_model']}, load {R['machine']['load_average_start']}")
+    watch = _CompileWatch()
+    T = task(args)
+    ref, R["reference"] = reference(T, watch)
+    log(f"reference: {R['reference']['first_call_s']:.1f} s")
+    anchor = None
+    if not args.no_numba:
+        try:
+            anchor = NumbaAnchor(T, ref, args, log)
+        except ImportError as e:
+            log(f"numba anchor skipped: {e} (install the bench extra: pip install -e '.[bench]')")
+            R["numba"] = dict(skipped=str(e))
+    if anchor is not None:
+        anchor.time()
+    rows = run_rattlejax(T, ref, args, watch, log)
+    if anchor is not None:
+        log("numba again, after rattlejax (the best of both passes is kept)")
+        rows = anchor.time() + rows
+        R["numba"] = anchor.summary()
+    if not args.no_scipy:
+        sc_rows, R["scipy"] = run_scipy(T, ref, args, log)
+        rows += sc_rows
+    R["rows"] = rows
+    R["frontier"] = frontier(rows)
+    R["load_average_end"] = list(os.getloadavg())
+    R["total_s"] = time.perf_counter() - t_start
+    md = render(R)
+    os.makedirs(args.out, exist_ok=True)
+    with open(os.path.join(args.out, "results.md"), "w") as fh:
+        fh.write(md)
+    with open(os.path.join(args.out, "results.json"), "w") as fh:
+        json.dump(R, fh, indent=1, default=lambda x: x.tolist() if hasattr(x, "tolist") else str(x))
+    print(md)
+    return R
 
 
 if __name__ == "__main__":
