@@ -89,4 +89,6 @@ nav:
       - Applications: reference/applications.md
       - I/O and plots: reference/io.md
   - Benchmarks: BENCHMARKS.md
+  - Development:
+      - Architecture: architecture.md
   - Changelog: CHANGELOG.md
