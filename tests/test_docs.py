@@ -61,10 +61,15 @@ def test_reference_covers_public_api():
     assert not documented - public, f"not public names: {sorted(documented - public)}"
 
 
+# pages for contributors, which name the private modules on purpose
+CONTRIBUTOR_PAGES = {"architecture.md"}
+
+
 def test_docs_teach_public_names_only():
-    """No page tells users to import or call a private module (`rattlejax._x`)."""
+    """No page for users tells them to import or call a private module (`rattlejax._x`)."""
     offenders = []
-    for path in [*DOC_FILES, *sorted((ROOT / "docs" / "reference").glob("*.md"))]:
+    pages = [p for p in DOC_FILES if p.name not in CONTRIBUTOR_PAGES]
+    for path in [*pages, *sorted((ROOT / "docs" / "reference").glob("*.md"))]:
         for n, line in enumerate(path.read_text().splitlines(), 1):
             if re.search(r"rattlejax\._\w|from \._", line):
                 offenders.append(f"{path.relative_to(ROOT)}:{n}: {line.strip()}")
