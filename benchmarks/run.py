@@ -328,12 +328,15 @@ class NumbaAnchor:
         first_pass = not self.rows
         for j, spp in enumerate(spps):
             n = nb.lane_steps(f, self.fb, T["t1"], spp)
-            spin, info = _best_of(lambda: nb.spin_kernel(self.P, self.Y0, n, T["t1"]), self.args.repeat)
+            # two passes (before and after rattlejax): half the timed runs in each, so that every
+            # tool gets `--repeat` timed runs in all
+            spin, info = _best_of(lambda: nb.spin_kernel(self.P, self.Y0, n, T["t1"]), max(1, self.args.repeat // 2))
             rate = f.size / info["s"]
             if first_pass:
-                row = dict(tool="numba", method="DOP853 fixed", setting=f"spp {spp}", threads=self.threads, **info,
-                           lanes=int(f.size), max_err=float(np.max(np.abs(spin[T["err_idx"]] - self.ref))),
-                           steps_per_lane=float(n.mean()), failed=0, compile_s=self.compile_s, pass_lanes_per_s=[])
+                row = {**info, **dict(tool="numba", method="DOP853 fixed", setting=f"spp {spp}", threads=self.threads,
+                                      lanes=int(f.size), max_err=float(np.max(np.abs(spin[T["err_idx"]] - self.ref))),
+                                      steps_per_lane=float(n.mean()), failed=0, compile_s=self.compile_s,
+                                      pass_lanes_per_s=[])}
                 self.rows.append(row)
             else:
                 row = self.rows[j]

@@ -94,3 +94,17 @@ def test_quick_run_writes_the_frontier(tmp_path):
         assert r["lanes_per_s"] > 0 and r["failed"] == 0
     assert rows[("rattlejax", "dopri8")]["lanes"] == 4 and rows[("scipy", "DOP853 adaptive")]["lanes"] == 1
     assert saved["frontier"][1]["rattlejax"]["tool"] == "rattlejax"
+
+
+@pytest.mark.slow
+def test_quick_run_with_the_numba_anchor(tmp_path):
+    """The same smoke run with the numba anchor: timed before and after rattlejax, in the frontier."""
+    pytest.importorskip("numba")
+    run = _load("run")
+    R = run.main(["--quick", "--lanes", "4", "--methods", "dopri8", "--no-scipy", "--out", str(tmp_path)])
+    nb = [r for r in R["rows"] if r["tool"] == "numba"]
+    assert len(nb) == 1 and len(nb[0]["pass_lanes_per_s"]) == 2 and nb[0]["lanes"] == 4
+    assert 0 < nb[0]["max_err"] < 1e-5  # 8 steps per period against the rtol 1e-12 reference
+    assert R["numba"]["rhs_max_rel_diff"] < 1e-13 and R["numba"]["threads"] >= 1
+    assert R["frontier"][0]["numba"] is not None and R["frontier"][0]["ratio_rattlejax_numba"] > 0
+    assert "numba anchor:" in (tmp_path / "results.md").read_text()
