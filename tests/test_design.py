@@ -1,5 +1,6 @@
-"""Inverse design (rattlejax/_design.py): constraints, convergence, gradients, errors, stage two."""
+"""Inverse design (rattlejax/_design.py): constraints, convergence, gradients, errors, stage two, results."""
 
+import dataclasses
 import math
 
 import jax
@@ -152,9 +153,9 @@ def test_peak_estimate_is_argmax_in_the_sharp_limit():
     assert abs(float(fh) - 14.0) < 1e-6 and abs(float(sh) - 1.0) < 1e-6
 
 
-# Stage two at 25 Hz: one linear design and one peak-only refinement, shared by the
-# stage-two tests (the compiled programs are shared too: every refinement uses 9 lanes,
-# and every verification the same 33-lane grid over 4 s, conservative or with drag).
+# Stage two at 25 Hz: one linear design and one two-stage design (peak only), shared by
+# the stage-two tests (the compiled programs are shared too: every refinement uses 9
+# lanes, and every verification the same 33-lane grid over 4 s, conservative or with drag).
 T25 = 25.0
 NL_KW = dict(n_lanes=9, horizon_cycles=50.0)
 GRID = np.linspace(0.8, 1.2, 33) * T25  # step 0.25 Hz; wide enough for the 80 % width
@@ -166,8 +167,60 @@ def lin25(paper1):
 
 
 @pytest.fixture(scope="module")
-def nl25(lin25):
-    return rj.refine_simulated_peak(lin25, steps=3, **NL_KW)
+def nl25(paper1):
+    return rj.design_for_resonance(T25, paper1, free=FREE, stage="nonlinear", nonlinear_options=dict(steps=3, **NL_KW))
+
+
+def _assert_body_is_the_stage_two_design(res, v, lin25):
+    """`.body` of a two-stage result is the stage-two design: its independently swept peak
+    (`v`, a verification sweep of `res.body` on GRID) is on the target within one grid step,
+    and it is not the stage-one body, which is `lin25`'s design."""
+    assert res.stage == "nonlinear" and list(res.stages) == ["linear", "nonlinear"]
+    nl, lin = res.stages["nonlinear"], res.stages["linear"]
+    assert res.body is nl.body and res.nonlinear is nl and res.linear is lin
+    assert (res.predicted_hz, res.peak_hz, res.report, res.history) == (nl.predicted_hz, nl.peak_hz, nl.report, nl.history)
+    assert abs(float(rj.predicted_resonance_hz(res.body)) - res.predicted_hz) < 1e-9 * res.predicted_hz
+    # the independent sweep of `.body` peaks at the target, within one grid step (the docs' tolerance)
+    assert np.all(v.ok)
+    assert abs(v.peak_hz - T25) <= v.grid_step_hz + 1e-9, (v.peak_hz, v.spin)
+    # ... and `.body` is not the stage-one body, which is the linear design itself
+    p_nl, p_lin = D.params_from_body(res.body), D.params_from_body(lin.body)
+    np.testing.assert_allclose(p_lin, D.params_from_body(lin25.body), rtol=1e-12)
+    free = [D._IDX[n] for n in res.free]
+    assert np.max(np.abs(p_nl[free] / p_lin[free] - 1.0)) > 1e-3, (p_nl, p_lin)
+    assert abs(lin.predicted_hz - T25) < 1e-4 * T25 and abs(nl.predicted_hz - T25) > 1e-2 * T25
+    # stage one's simulated peak (the coarse sweep stage two starts from) is below the target
+    assert lin.peak_hz == nl.initial_peak_hz < T25 - v.grid_step_hz
+    # the summary names the stage `.body` is, its predicted resonance and simulated peak
+    text = str(res)
+    assert text == res.summary() == repr(res)
+    first = text.splitlines()[0]
+    assert "stages['nonlinear']" in first and f"{nl.predicted_hz:.6g} Hz" in first and f"{nl.peak_hz:.6g} Hz" in first
+    assert f"{lin.predicted_hz:.6g} Hz" in text and f"{lin.peak_hz:.6g} Hz" in text
+
+
+def test_linear_result_is_one_frozen_stage(lin25):
+    """A stage-one result: `.body` is stages["linear"], no simulated peak, nothing can be changed."""
+    res = lin25
+    assert res.stage == "linear" and list(res.stages) == ["linear"] and res.nonlinear is None
+    assert res.body is res.stages["linear"].body is res.linear.body
+    assert res.peak_hz is None and res.linear.peak_hz is None
+    assert abs(float(rj.predicted_resonance_hz(res.body)) - T25) / T25 < 1e-4
+    assert res.predicted_hz == res.linear.predicted_hz and res.report is res.linear.report
+    assert (res.target_hz, res.free, res.g) == (T25, FREE, 9.81)
+    first = str(res).splitlines()[0]
+    assert "stages['linear']" in first and f"{res.predicted_hz:.6g} Hz" in first and "not simulated" in first
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        res.nonlinear = res.linear
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        res.linear.body = None
+    with pytest.raises(TypeError):
+        res.stages["nonlinear"] = res.linear
+    for arr in (res.linear.z, res.linear.history, res.linear.starts_params):
+        with pytest.raises(ValueError, match="read-only"):
+            arr[0] = 0.0
+    with pytest.raises(TypeError, match="DesignResult"):
+        rj.refine_simulated_peak(res.body)
 
 
 @pytest.mark.slow
@@ -180,8 +233,7 @@ def test_nonlinear_stage_places_the_simulated_peak(lin25, nl25):
     # The simulated peak sits below the linear prediction (softening).
     assert nl.predicted_hz > target * 1.02
     v = rj.verification_sweep(nl.body, GRID, t1=4.0)
-    assert np.all(v.ok)
-    assert abs(v.peak_hz - target) <= v.grid_step_hz + 1e-9, (v.peak_hz, v.spin)
+    _assert_body_is_the_stage_two_design(nl, v, lin25)
     # The linear design's own peak is more than a grid step below the target.
     v0 = rj.verification_sweep(lin.body, GRID, t1=4.0)
     assert v0.peak_hz < target - v0.grid_step_hz
@@ -191,7 +243,8 @@ def test_nonlinear_stage_places_the_simulated_peak(lin25, nl25):
 def test_nonlinear_stage_with_paper_drag(lin25, nl25):
     """drag=paper_drag("cgs") enters the design sweep, and the drag design's peak is on target."""
     drag = rj.paper_drag("cgs")
-    dr = rj.refine_simulated_peak(lin25, steps=3, drag=drag, **NL_KW)
+    # A two-stage result is refined again from its stage one (here: lin25's design).
+    dr = rj.refine_simulated_peak(nl25, steps=3, drag=drag, **NL_KW)
     assert dr.report["violated_constraints"] == [] and dr.report["drag"] is not None
     _independent_constraint_check(dr.body, lin25.constraints, lin25.free)
     assert abs(dr.peak_hz - T25) / T25 < 1e-3
@@ -199,8 +252,7 @@ def test_nonlinear_stage_with_paper_drag(lin25, nl25):
     assert dr.history[0]["peak_spin"] < nl25.history[0]["peak_spin"] * (1 - 5e-4)
     assert abs(dr.predicted_hz - nl25.predicted_hz) > 1e-3
     v = rj.verification_sweep(dr.body, GRID, t1=4.0, drag=drag)
-    assert np.all(v.ok)
-    assert abs(v.peak_hz - T25) <= v.grid_step_hz + 1e-9, (v.peak_hz, v.spin)
+    _assert_body_is_the_stage_two_design(dr, v, lin25)
     v_cons = rj.verification_sweep(dr.body, GRID, t1=4.0)
     assert np.nanmax(v.spin) < np.nanmax(v_cons.spin)  # drag dissipates
 
@@ -232,15 +284,15 @@ def test_bandwidth_objective_widens_the_resonance_at_fixed_peak(lin25, nl25):
     assert abs(bw.peak_hz - T25) / T25 < 1e-3
     v_bw = rj.verification_sweep(bw.body, GRID, t1=4.0, width_level=0.8)
     v_pk = rj.verification_sweep(nl25.body, GRID, t1=4.0, width_level=0.8)
-    assert np.all(v_bw.ok) and np.all(v_pk.ok)
-    assert abs(v_bw.peak_hz - T25) <= v_bw.grid_step_hz + 1e-9, (v_bw.peak_hz, v_bw.spin)
+    assert np.all(v_pk.ok)
+    _assert_body_is_the_stage_two_design(bw, v_bw, lin25)
     assert abs(v_pk.peak_hz - T25) <= v_pk.grid_step_hz + 1e-9
     assert np.isfinite(v_bw.width_hz) and np.isfinite(v_pk.width_hz)
     assert v_bw.width_hz > 1.15 * v_pk.width_hz, (v_bw.width_hz, v_pk.width_hz)
 
 
 def test_cli_rejects_bad_input_before_compiling(capsys):
-    from rattlejax._cli import main
+    from rattlejax.cli import main
 
     assert main(["design", "--target-hz", "-5"]) == 2
     assert "--target-hz" in capsys.readouterr().err
@@ -252,13 +304,15 @@ def test_cli_rejects_bad_input_before_compiling(capsys):
 
 @pytest.mark.slow
 def test_spin_objective_raises_resonant_spin_at_fixed_peak(lin25, nl25):
-    """objective="spin": more spin at the target, the peak still on it (independent sweep)."""
+    """objective="spin" (through design_for_resonance): more spin at the target, the peak still on it."""
     target, lin, base = T25, lin25, nl25
-    up = rj.refine_simulated_peak(lin, steps=6, objective="spin", spin_weight=0.2, **NL_KW)
+    up = rj.design_for_resonance(T25, rj.PRESETS["paper-I"], free=FREE, stage="nonlinear",
+                                 nonlinear_options=dict(steps=6, objective="spin", spin_weight=0.2, **NL_KW))
+    assert up.report["objective"] == "spin"
     assert up.report["violated_constraints"] == []
     _independent_constraint_check(up.body, lin.constraints, lin.free)
     assert abs(up.peak_hz - target) / target < 1e-3
     v_up = rj.verification_sweep(up.body, GRID, t1=4.0)
     v_base = rj.verification_sweep(base.body, GRID, t1=4.0)
-    assert abs(v_up.peak_hz - target) <= v_up.grid_step_hz + 1e-9
+    _assert_body_is_the_stage_two_design(up, v_up, lin25)
     assert np.nanmax(v_up.spin) > 1.5 * np.nanmax(v_base.spin), (np.nanmax(v_up.spin), np.nanmax(v_base.spin))
