@@ -142,6 +142,7 @@ _EXPORTS: dict[str, str] = {
     # --- design: inverse design of a body for a target resonance ---
     "DesignConstraints": "_design",
     "DesignResult": "_design",
+    "LinearDesign": "_design",
     "PeakDesign": "_design",
     "Verification": "_design",
     "design_for_resonance": "_design",
@@ -298,6 +299,7 @@ if _typing.TYPE_CHECKING:
     from ._design import (
         DesignConstraints as DesignConstraints,
         DesignResult as DesignResult,
+        LinearDesign as LinearDesign,
         PeakDesign as PeakDesign,
         Verification as Verification,
         design_for_resonance as design_for_resonance,

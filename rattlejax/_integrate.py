@@ -198,10 +198,15 @@ class Outcome(eqx.Module):
     num_rejected_steps: Array
 
 
+def _split(y):
+    return tuple(y[i] for i in range(y.shape[0]))
+
+
 def _grid(ta, tb, n, n_max):
     """`n` equally spaced times from `ta` to `tb` in an array of `n_max`, padded with `tb`."""
     k = jnp.arange(n_max)
-    return jnp.where(k < n, ta + (tb - ta) * k / jnp.maximum(n - 1, 1), tb)
+    # clamped: (tb - ta) * (n - 1) / (n - 1) can round one ulp above tb - ta
+    return jnp.where(k < n, jnp.minimum(ta + (tb - ta) * k / jnp.maximum(n - 1, 1), tb), tb)
 
 
 def _reduce(ops, vals):
@@ -345,22 +350,27 @@ def _integrate_fixed(y0, t0, t1, args, st: Fixed, field, ts, save_fn, extrema, w
         return ext, wsum, wcnt, snap_y, snap_t
 
     def step(i, carry):
-        y, obs = carry
+        # The state is carried as a tuple of its components: under vmap each becomes a
+        # contiguous (lanes,) array, so XLA fuses a stage into one loop over the lanes
+        # instead of working on a minor axis of length 6.
+        yc, obs = carry
+        y = jnp.stack(yc)
         t = t0 + i * dt
         k1 = field(t, y, args)
         obs = record(t, y, k1, obs)
-        ks = [k1]
+        ks = [_split(k1)]
         for ci, ai in zip(c, a_lower):
-            yi = y
+            yi = yc
             for aij, kj in zip(ai, ks):
                 if aij != 0.0:
-                    yi = yi + (dt * float(aij)) * kj
-            ks.append(field(t + float(ci) * dt, yi, args))
-        incr = 0.0
+                    yi = tuple(a + (dt * float(aij)) * b for a, b in zip(yi, kj))
+            ks.append(_split(field(t + float(ci) * dt, jnp.stack(yi), args)))
+        incr = None
         for bi, ki in zip(b, ks):
             if bi != 0.0:
-                incr = incr + float(bi) * ki
-        return y + dt * incr, obs
+                term = tuple(float(bi) * x for x in ki)
+                incr = term if incr is None else tuple(a + b for a, b in zip(incr, term))
+        return tuple(a + dt * b for a, b in zip(yc, incr)), obs
 
     def block(i, carry):
         for j in range(K):
@@ -382,7 +392,8 @@ def _integrate_fixed(y0, t0, t1, args, st: Fixed, field, ts, save_fn, extrema, w
         jnp.full((n_ts,), jnp.nan),
     )
     n_loop = n_steps if st.n_loop is None else st.n_loop
-    y1, obs = jax.lax.fori_loop(0, -(-n_loop // K), block, (y0, obs0))
+    y1c, obs = jax.lax.fori_loop(0, -(-n_loop // K), block, (_split(y0), obs0))
+    y1 = jnp.stack(y1c)
     ext, wsum, wcnt, snap_y, snap_t = record(t1, y1, field(t1, y1, args) if extrema is not None else None, obs)
     finite = jnp.all(jnp.isfinite(y1))
     if extrema is not None:

@@ -67,13 +67,11 @@ def run(args) -> int:
         args.target_hz, init, free=args.free, constraints=cons, n_starts=args.starts, stage=args.stage,
         nonlinear_options=_nonlinear_options(args),
     )
-    designs = [("linear", res.body, res.predicted_hz)]
-    if res.nonlinear is not None:
-        designs.append(("nonlinear", res.nonlinear.body, res.nonlinear.predicted_hz))
+    designs = [(name, d.body, d.predicted_hz) for name, d in res.stages.items()]
     out = {"format": "rattlejax.design", "target_hz": args.target_hz, "free": list(res.free), "stage": args.stage, "objective": args.objective,
            "accel_amplitude": args.accel, "linear": {}, "units": {"frequency": "Hz", "spin": "rad/s"}}
-    print(f"target {args.target_hz:.6g} Hz, free: {', '.join(res.free)}, {res.report['n_converged']}"
-          f"/{res.report['n_starts']} starts converged")
+    print(f"target {args.target_hz:.6g} Hz, free: {', '.join(res.free)}, {res.linear.report['n_converged']}"
+          f"/{res.linear.report['n_starts']} starts converged")
     # The simulated peak sits below the prediction; a widened resonance needs room above it.
     grid = np.linspace(0.7, 1.3 if args.objective == "bandwidth" else 1.1, 41) * args.target_hz
     for name, body, pred in designs:
@@ -98,14 +96,13 @@ def run(args) -> int:
                                      "width_hz": None if not np.isfinite(v.width_hz) else v.width_hz,
                                      "width_level": args.width_level}
         out[name] = entry
-    out["report"] = _jsonable(res.report)
-    out["history"] = np.asarray(res.history).tolist()
+    out["report"] = _jsonable(res.linear.report)
+    out["history"] = np.asarray(res.linear.history).tolist()
     if res.nonlinear is not None:
-        out["nonlinear"]["history"] = res.nonlinear.history
+        out["nonlinear"]["history"] = list(res.nonlinear.history)
         out["nonlinear"]["report"] = _jsonable(res.nonlinear.report)
-    # The designed body at top level, so that `--body design.json` reads it.
-    final = designs[-1][1]
-    out["body"] = rj.body_to_dict(final)
+    # The designed body (of the stage asked for) at top level, so that `--body design.json` reads it.
+    out["body"] = rj.body_to_dict(res.body)
     out["start_body"] = c.body_label(args)
     c.make_parent(out_file)
     with open(out_file, "w") as f:

@@ -1,0 +1,60 @@
+"""The integration entry point: statuses, save grids, fixed vs adaptive stepping."""
+
+import diffrax
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import rattlejax as rj
+from rattlejax import _integrate
+
+
+def test_status_codes_have_names_and_messages():
+    codes = _integrate.STATUS_CODES
+    assert codes[0][0] == "successful" and set(rj.STATUS_MEANINGS) == set(codes)
+    names = [name for name, _ in codes.values()]
+    assert names == ["successful", "max_steps_reached", "dt_min_reached", "solver_failure", "nonfinite_state",
+                     "not_computed"]
+    R = diffrax.RESULTS
+    f = jax.jit(_integrate.status_code)
+    assert int(f(R.successful, jnp.asarray(True))) == 0
+    assert int(f(R.successful, jnp.asarray(False))) == names.index("nonfinite_state")
+    assert int(f(R.max_steps_reached, jnp.asarray(True))) == names.index("max_steps_reached")
+    assert int(f(R.dt_min_reached, jnp.asarray(True))) == names.index("dt_min_reached")
+    assert int(f(R.singular, jnp.asarray(True))) == names.index("solver_failure")
+
+
+@pytest.mark.parametrize("t1", [100 / 30, 100 / 12.6, 2.0, 0.1 + 0.2, 7 / 3])
+def test_sample_grid_is_non_decreasing_and_inside(t1):
+    """(t1 - t0) * (n - 1) / (n - 1) can round above t1 - t0: the grid must stay inside."""
+    for n in (2, 3, 17, 101, 1001):
+        g = np.asarray(_integrate._grid(jnp.asarray(0.0), jnp.asarray(t1), jnp.asarray(n), n + 5))
+        assert np.all(np.diff(g) >= 0) and g[-1] == t1 and g.max() <= t1 and g[0] == 0.0
+
+
+def test_fixed_steps_converge_to_adaptive(paper1):
+    m = rj.Model(paper1, rj.Sinusoid(3.0, 19.0))
+    y0 = rj.upright_state()
+    ref = rj.integrate(y0, t1=0.5, args=m, stepping=rj.Adaptive(1e-12, 1e-14, 0.1 / 19.0))
+    errs = []
+    for n in (200, 400):
+        out = rj.integrate(y0, t1=0.5, args=m, stepping=rj.Fixed(jnp.asarray(n), "rk4"))
+        errs.append(float(jnp.max(jnp.abs(out.y1 - ref.y1))))
+    assert errs[1] < 1e-4 and 12 < errs[0] / errs[1] < 20, errs  # fourth order
+
+
+def test_fixed_save_times_snap_to_grid(paper1):
+    m = rj.Model(paper1, rj.Sinusoid(3.0, 19.0))
+    out = rj.integrate(rj.upright_state(), t1=0.1, args=m, stepping=rj.Fixed(jnp.asarray(10), "rk4"),
+                       ts=jnp.array([0.025, 0.1]), save_fn=lambda t, y, a: rj.spin_rate(y))
+    np.testing.assert_allclose(np.asarray(out.ts), [0.03, 0.1], rtol=1e-12)  # first grid point at or after
+    assert float(out.ys[1]) == float(rj.spin_rate(out.y1))
+
+
+def test_nonfinite_state_is_a_status_not_an_exception(paper1):
+    m = rj.Model(paper1, rj.Sinusoid(3.0, 19.0))
+    y0 = rj.upright_state().at[0].set(jnp.nan)
+    for stepping in (rj.Fixed(jnp.asarray(4), "rk4"), rj.Adaptive(1e-8, 1e-10)):
+        out = rj.integrate(y0, t1=0.01, args=m, stepping=stepping, max_steps=100)
+        assert rj.STATUS_MEANINGS[int(out.status)] != "successful"
