@@ -65,3 +65,24 @@ def test_paper1_preset_geometry(paper1):
     assert round(a[1], 3) == 0.010 and round(a[2], 3) == 0.010
     rho = np.asarray(paper1.radii_of_curvature)
     assert np.all(rho > float(paper1.com_height))
+
+
+def test_batch_fields_given_once_are_broadcast():
+    """A batch needs its batch axes only on the fields that vary; the others are shared (and vmap)."""
+    masses = jnp.array([7e-4, 8e-4, 9e-4])
+    body = rj.Rattleback.solid_ellipsoid(masses, (0.047, 0.0104, 0.00997), 0.16)  # axes, delta and h shared
+    assert body.mass.shape == (3,) and body.semi_axes.shape == (3, 3) and body.delta.shape == (3,)
+    assert body.com_offset.shape == (3,)
+    h = jax.vmap(lambda b: b.com_height)(body)
+    np.testing.assert_allclose(np.asarray(h), 0.00997)
+    one = rj.Rattleback.solid_ellipsoid(8e-4, (0.047, 0.0104, 0.00997), 0.16)
+    np.testing.assert_allclose(np.asarray(body.principal_inertia[1]), np.asarray(one.principal_inertia), rtol=1e-15)
+
+
+def test_body_fields_must_fit_together():
+    with pytest.raises(ValueError, match="must not be empty"):
+        rj.Rattleback([], (0.047, 0.0104, 0.00997), (1e-7, 1e-7, 1e-7), 0.16)
+    with pytest.raises(ValueError, match=r"same shape, got shapes mass \(2,\).*delta \(3,\)"):
+        rj.Rattleback([7e-4, 8e-4], (0.047, 0.0104, 0.00997), (1e-7, 1e-7, 1e-7), [0.1, 0.2, 0.3])
+    with pytest.raises(ValueError, match=r"semi_axes must have shape \(3,\)"):
+        rj.Rattleback.solid_ellipsoid(7e-4, (0.047, 0.0104), 0.16)

@@ -95,6 +95,61 @@ def test_identify_bad_input():
         rj.identify([], ("delta",), start)
 
 
+@pytest.mark.parametrize(
+    "kw, error, match",
+    [
+        (dict(observations=[("63.225", "coupled")]), TypeError, "Observation objects"),
+        (dict(predict=[1.0]), TypeError, "Observation objects"),
+        (dict(free=("delta", "delta")), ValueError, "twice"),
+        (dict(free=("I11",)), ValueError, "not used by the inertia model 'solid_ellipsoid'"),
+        (dict(free=("com_offset",), inertia="semi_ellipsoid"), ValueError, "not used by the inertia model"),
+        (dict(observations=PAPER_II + [table("I11", "1e-3")]), ValueError, "table entry 'I11' is not a parameter"),
+        (dict(observations=[eigenvalue("-10.62", "coupled")]), ValueError, "rest frequency.*must be > 0"),
+        (dict(initial={"mass": 4.5, "a1": 0.845, "a2": 0.268, "a3": 0.259, "delta": 0.17, "radius": 1.0}),
+         ValueError, r"unknown parameters \['radius'\]"),
+        (dict(initial={"mass": "4.5", "a1": 0.845, "a2": 0.268, "a3": 0.259, "delta": 0.17}),
+         TypeError, r"initial\['mass'\] must be a real number in kg"),
+        (dict(initial={"mass": 4.5, "a1": 0.845, "a2": 0.268, "a3": 0.259, "delta": np.nan}),
+         ValueError, r"initial\['delta'\] must be finite"),
+        (dict(initial={"mass": -4.5, "a1": 0.845, "a2": 0.268, "a3": 0.259, "delta": 0.17}),
+         ValueError, "do not describe a possible body: mass must be finite and > 0"),
+        (dict(initial={"mass": 4.5, "a1": 0.845, "a2": 0.268, "a3": 0.259, "delta": 0.17, "com_offset": 0.3}),
+         ValueError, "do not describe a possible body: com_offset must lie inside the body"),
+        (dict(initial=[4.5, 0.845]), TypeError, "initial must be a dict"),
+        (dict(g=0.0), ValueError, "g must be finite and > 0"),
+        (dict(rtol=-1.0), ValueError, "rtol must be finite and > 0"),
+        (dict(max_steps=2.5), TypeError, "max_steps must be an int"),
+        (dict(inertia="cube"), ValueError, "inertia must be one of"),
+    ],
+)
+def test_identify_refuses_bad_input_before_fitting(kw, error, match):
+    """Each of these once reached the fit: a KeyError inside the trace, a division by a zero
+    rest frequency, a silently ignored misspelt parameter, a fit from an impossible body."""
+    args = {"observations": PAPER_II, "free": ("delta",),
+            "initial": {"mass": 4.5, "a1": 0.845, "a2": 0.268, "a3": 0.259, "delta": 0.17}, **kw}
+    with pytest.raises(error, match=match):
+        rj.identify(args.pop("observations"), args.pop("free"), args.pop("initial"), **args)
+
+
+def test_identification_inputs_are_typed():
+    with pytest.raises(TypeError, match="printed number must be a string"):
+        rj.printed(None)
+    with pytest.raises(TypeError, match="printed number"):
+        rj.printed(True)
+    with pytest.raises(TypeError, match="spin must be a real number"):
+        eigenvalue("1.0", "coupled", "imag", "0.5")
+    with pytest.raises(TypeError, match="Observation value must be a real number"):
+        rj.Observation("1.0", 0.5)
+    with pytest.raises(TypeError, match="Observation label must be a string"):
+        rj.Observation(1.0, 0.5, label=3)
+    with pytest.raises(ValueError, match=r"p lacks the parameters \['delta'\]"):
+        rj.body_from_parameters({"mass": 1.0, "a1": 0.04, "a2": 0.01, "a3": 0.009})
+    with pytest.raises(ValueError, match=r"lacks the parameters \['I11', 'I22', 'I33'\]"):
+        rj.body_from_parameters({"mass": 1.0, "a1": 0.04, "a2": 0.01, "a3": 0.009, "delta": 0.1}, "principal")
+    with pytest.raises(ValueError, match="inertia must be one of"):
+        rj.body_from_parameters({"mass": 1.0, "a1": 0.04, "a2": 0.01, "a3": 0.009, "delta": 0.1}, "cube")
+
+
 # --- CLI `rattlejax identify` (shares the compiled fits above: same observation shapes) ---
 
 GENERAL_I = ["identify", "--rest", "63.225,7.24", "--spin", "0.5", "--spin-eig=-0.4558+63.226j,0.006+7.246j",
@@ -104,7 +159,7 @@ GENERAL_I = ["identify", "--rest", "63.225,7.24", "--spin", "0.5", "--spin-eig=-
 def _cli_json(capsys, argv):
     import json
 
-    from rattlejax._cli import main
+    from rattlejax.cli import main
 
     assert main(argv + ["--json"]) == 0
     return json.loads(capsys.readouterr().out)
@@ -147,7 +202,7 @@ def test_cli_general_form_equals_paper_I_and_precision_counts(capsys):
 
 
 def test_cli_paper_II_text(capsys):
-    from rattlejax._cli import main
+    from rattlejax.cli import main
 
     assert main(["identify", "--paper", "II"]) == 0
     text = capsys.readouterr().out
@@ -175,7 +230,7 @@ def test_cli_paper_II_text(capsys):
     ],
 )
 def test_cli_bad_input(capsys, argv, message):
-    from rattlejax._cli import main
+    from rattlejax.cli import main
 
     assert main(["identify"] + argv) == 2
     assert message in capsys.readouterr().err

@@ -165,7 +165,7 @@ def test_modes_bad_input():
 def test_cli_modes_json(capsys):
     import json
 
-    from rattlejax._cli import main
+    from rattlejax.cli import main
 
     assert main(["modes", "--preset", "paper-I", "--spin", "-0.5", "--json"]) == 0
     d = json.loads(capsys.readouterr().out)

@@ -6,7 +6,10 @@ import numpy as np
 import pytest
 
 import rattlejax as rj
-from rattlejax._simulate import _default_dtmax
+try:  # the integration entry point's default step bound
+    from rattlejax._integrate import default_dtmax as _default_dtmax
+except ImportError:
+    from rattlejax._simulate import _default_dtmax
 
 
 def _run(body, base, t1=3.0, n_save=31):
@@ -101,6 +104,12 @@ def test_random_bad_input():
         rj.RandomVibration.flat(-1.0, 10, 20)
     with pytest.raises(ValueError, match="holds no tone"):
         rj.RandomVibration([10.1, 10.2], [1.0, 1.0], period=4.0)
+    with pytest.raises(ValueError, match="more than 100000"):
+        rj.RandomVibration.flat(1.0, 1.0, 1e5)  # 6.4 million tones at the default 64 s period
+    with pytest.raises(TypeError, match="seed must be an int"):
+        rj.RandomVibration.flat(1.0, 10.0, 20.0, seed=1.5)
+    with pytest.raises(TypeError, match="psd must be a real number"):
+        rj.RandomVibration([10.0, 20.0], ["1", "1"])
     # a Gaussian-like record of rms 3 m/s^2 has peaks beyond g: simulate refuses it
     big = rj.RandomVibration.flat(3.0, 15.0, 25.0, period=16.0, seed=0)
     assert float(big.peak_accel()) > 9.81
@@ -180,3 +189,63 @@ def test_example_csv_in_docs():
     assert 2.3 < float(rec.peak_accel()) < 2.5  # 2 + 0.4 m/s^2 tones plus 0.05 noise
     assert 38.0 <= float(rec.max_freq_hz) <= 45.0
     assert float(rec.accel(1.25)) == pytest.approx(float(rec.accel(0.25)), abs=1e-12)
+
+
+def test_csv_file_problems_name_the_file(tmp_path):
+    """A binary file once raised UnicodeDecodeError; a NUL byte a csv.Error; NaN cells passed."""
+    binary = tmp_path / "data.bin"
+    binary.write_bytes(bytes(range(256)) * 4)
+    for reader in (rj.read_accel_csv, rj.RecordedAccel.from_csv):
+        with pytest.raises(ValueError, match=r"data\.bin' is not a text file.*not UTF-8"):
+            reader(binary)
+    nul = tmp_path / "nul.csv"
+    nul.write_bytes(b"time,accel\n0,1\x00\n")
+    with pytest.raises(ValueError, match="nul.csv"):
+        rj.read_accel_csv(nul)
+    with pytest.raises(ValueError, match="is a folder"):
+        rj.read_accel_csv(tmp_path)
+    empty = tmp_path / "empty.csv"
+    empty.write_text("# only a comment\n\n")
+    with pytest.raises(ValueError, match="empty.csv' is empty"):
+        rj.read_accel_csv(empty)
+    header_only = tmp_path / "header.csv"
+    header_only.write_text("time,accel\n")
+    with pytest.raises(ValueError, match="header but no data rows"):
+        rj.read_accel_csv(header_only)
+    nan = tmp_path / "nan.csv"
+    nan.write_text("time,accel\n0,1\n0.1,nan\n")
+    with pytest.raises(ValueError, match="line 3: values must be finite"):
+        rj.read_accel_csv(nan)
+    with pytest.raises(ValueError, match="name the same column"):
+        rj.read_accel_csv(nan, time_column="time", accel_column="Time [s]")
+    with pytest.raises(TypeError, match="time_column must be a column name"):
+        rj.read_accel_csv(nan, time_column=0)
+    with pytest.raises(TypeError, match="path must be a file name"):
+        rj.read_accel_csv(3.5)
+
+
+def test_csv_line_numbers_count_comments_and_a_byte_order_mark(tmp_path):
+    """Errors point at the line of the file, comments and blank lines included; an Excel BOM is fine."""
+    p = tmp_path / "c.csv"
+    p.write_bytes("\ufefftime,accel\n# calibrated\n\n0,1\n0.1,x\n".encode("utf-8"))
+    with pytest.raises(ValueError, match="line 5: cannot read a number"):
+        rj.read_accel_csv(p)
+    p.write_bytes("\ufefftime,accel\n0,1\n# pause\n0.2,1\n0.1,0\n".encode("utf-8"))
+    with pytest.raises(ValueError, match="line 4 has t = 0.2 s and line 5 has t = 0.1 s"):
+        rj.read_accel_csv(p)
+    p.write_bytes("\ufefftime,accel\n0,1\n0.1,2\n".encode("utf-8"))
+    t, a = rj.read_accel_csv(p)
+    np.testing.assert_array_equal(t, [0.0, 0.1])
+
+
+def test_waveform_constructors_refuse_bad_types():
+    with pytest.raises(TypeError, match="freq_hz must be a real number"):
+        rj.MultiTone([1.0], ["19"])
+    with pytest.raises(TypeError, match="n_harmonics must be an int, got True"):
+        rj.PeriodicWave.square(1.0, 5.0, True)
+    with pytest.raises(ValueError, match="accel_amplitude must be non-zero"):
+        rj.PeriodicWave.square(0.0, 5.0)  # once a wave of NaN amplitudes
+    with pytest.raises(ValueError, match="fundamental_hz must be a single frequency"):
+        rj.PeriodicWave([5.0, 6.0], [1.0])
+    with pytest.raises(TypeError, match="periodic must be True or False"):
+        rj.RecordedAccel(np.arange(5.0), np.zeros(5), periodic="no")
