@@ -16,7 +16,9 @@ initial state. Throughput is lanes/s over `--lanes` frequencies, compilation exc
 first call on the same shapes; its extra time is reported as compile time). Accuracy is the
 max |spin error| at t1 over 16 of those lanes spread over the band, against the adaptive
 Dopri8 at rtol 1e-12, atol 1e-14. The frontier table gives, per accuracy band, the fastest
-configuration of each tool whose error is at or below the band.
+configuration of each tool whose error is at or below the band; the rattlejax and numba
+configurations it picks are then re-timed alternately, so that their ratio is measured under
+the same machine load.
 
 Writes `results.md` and `results.json` (into `--out`, default this folder) and prints the
 Markdown. Nothing here is asserted by tests (`tests/test_benchmarks.py` only smoke-tests a
@@ -257,6 +259,14 @@ def reference(T, watch):
                                                         lanes=int(f.size), freqs_hz=f.tolist(), **info)
 
 
+#: (tool, method, setting) -> a callable that reruns that configuration (for the paired timing)
+_TIMERS: dict = {}
+
+
+def _key(r):
+    return (r["tool"], r["method"], r["setting"])
+
+
 def _short_error(e):
     """One line for a table: the innermost `SomeError: message` line of the text, else the first line."""
     lines = [ln.strip() for ln in str(e).splitlines() if ln.strip()]
@@ -288,6 +298,7 @@ def run_rattlejax(T, ref, args, watch, log):
             rows.append(row)
             log(f"rattlejax {method} {label}: FAILED: {row['error']}")
             continue
+        _TIMERS[_key(row)] = lambda kw=kw: rj.sweep(T["body"], T["freqs"], t1=T["t1"], progress=False, **kw)
         spin = np.asarray(ds.spin.values, np.float64)
         row.update(info, lanes=int(spin.size), lanes_per_s=spin.size / info["s"],
                    max_err=float(np.max(np.abs(spin[T["err_idx"]] - ref))),
@@ -343,6 +354,7 @@ class NumbaAnchor:
                 row["runs_s"] = row["runs_s"] + info["runs_s"]
                 row["s"] = min(row["s"], info["s"])
             row["pass_lanes_per_s"].append(rate)
+            _TIMERS[_key(row)] = lambda n=n: nb.spin_kernel(self.P, self.Y0, n, T["t1"])
             row["lanes_per_s"] = f.size / row["s"]
             row["ns_per_rhs_per_thread"] = row["s"] * self.threads / (nb.N_STAGES * n.sum()) * 1e9
             self.log(f"numba         spp {spp:<9d} {rate:9.1f} lanes/s  err {row['max_err']:.1e}  "
@@ -409,6 +421,29 @@ def frontier(rows, bands=BANDS):
     return out
 
 
+def paired(front, repeat, log):
+    """Re-time each band's rattlejax and numba configurations alternately (numba, rattlejax,
+    numba, rattlejax, ...), `repeat` runs each, and take the ratio of the best times: on a
+    shared machine both then see the same load, which the separate passes above cannot promise."""
+    for e in front:
+        a, b = e["rattlejax"], e["numba"]
+        if a is None or b is None or _key(a) not in _TIMERS or _key(b) not in _TIMERS:
+            e["paired"] = None
+            continue
+        ta, tb = [], []
+        for _ in range(max(repeat, 1)):
+            for fn, acc in ((_TIMERS[_key(b)], tb), (_TIMERS[_key(a)], ta)):
+                t = time.perf_counter()
+                fn()
+                acc.append(time.perf_counter() - t)
+        L = a["lanes"]
+        e["paired"] = dict(rattlejax_lanes_per_s=L / min(ta), numba_lanes_per_s=L / min(tb),
+                           ratio_rattlejax_numba=min(tb) / min(ta), rattlejax_runs_s=ta, numba_runs_s=tb)
+        log(f"paired at {e['band']:.0e}: rattlejax {L / min(ta):.1f}, numba {L / min(tb):.1f} lanes/s, "
+            f"ratio {min(tb) / min(ta):.2f}")
+    return front
+
+
 def _cfg(r):
     if r is None:
         return "none reaches it", "", ""
@@ -443,17 +478,25 @@ def render(R):
     ]
     for e in R["frontier"]:
         a, b, c = _cfg(e["rattlejax"]), _cfg(e["numba"]), _cfg(e["scipy"])
-        ratio = f"**{e['ratio_rattlejax_numba']:.2f}**" if e["ratio_rattlejax_numba"] else "-"
+        p = e.get("paired")
+        if p:  # lanes/s and ratio from the alternating re-timing of the two
+            a = (a[0], f"{p['rattlejax_lanes_per_s']:.3g}", a[2])
+            b = (b[0], f"{p['numba_lanes_per_s']:.3g}", b[2])
+            ratio = f"**{p['ratio_rattlejax_numba']:.2f}**"
+        else:
+            ratio = f"**{e['ratio_rattlejax_numba']:.2f}**" if e["ratio_rattlejax_numba"] else "-"
         lines.append(f"| {e['band']:.0e} | {a[0]} | {a[1]} | {a[2]} | {b[0]} | {b[1]} | {b[2]} | {ratio} "
                      f"| {c[0]} | {c[1]} |")
     d = next((r for r in R["rows"] if r["tool"] == "rattlejax" and r["method"] == "default"), None)
     nbinfo = R.get("numba", {})
-    lines += [""]
+    lines += ["", "rattlejax and numba lanes/s in this table come from re-timing the two configurations of each "
+              "band alternately in the same minute (their ratio is the one to quote on a shared machine); "
+              "the table below has the first measurement of every configuration."]
     if d is not None and "lanes_per_s" in d:
         lines.append(f"rattlejax with no options (`rattlejax.sweep(body, freqs)`): {d['lanes_per_s']:.3g} lanes/s "
                      f"at error {d['max_err']:.1e}.")
     elif d is not None:
-        lines.append(f"rattlejax with no options (`rattlejax.sweep(body, freqs)`) failed: {d.get('error')}.")
+        lines.append(f"rattlejax with no options (`rattlejax.sweep(body, freqs)`) failed: {str(d.get('error')).rstrip('.')}.")
     if "threads" in nbinfo:
         lines.append(f"numba anchor: {nbinfo['threads']} threads; its right-hand side equals "
                      f"`rattlejax.vector_field` to {nbinfo['rhs_max_rel_diff']:.1e} (relative, random states and "
@@ -520,7 +563,7 @@ def main(argv=None):
         sc_rows, R["scipy"] = run_scipy(T, ref, args, log)
         rows += sc_rows
     R["rows"] = rows
-    R["frontier"] = frontier(rows)
+    R["frontier"] = paired(frontier(rows), args.repeat, log)
     R["load_average_end"] = list(os.getloadavg())
     R["total_s"] = time.perf_counter() - t_start
     md = render(R)

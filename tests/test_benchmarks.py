@@ -94,6 +94,7 @@ def test_quick_run_writes_the_frontier(tmp_path):
         assert r["lanes_per_s"] > 0 and r["failed"] == 0
     assert rows[("rattlejax", "dopri8")]["lanes"] == 4 and rows[("scipy", "DOP853 adaptive")]["lanes"] == 1
     assert saved["frontier"][1]["rattlejax"]["tool"] == "rattlejax"
+    assert saved["frontier"][1]["paired"] is None  # nothing to pair with without the numba anchor
 
 
 @pytest.mark.slow
@@ -107,4 +108,6 @@ def test_quick_run_with_the_numba_anchor(tmp_path):
     assert 0 < nb[0]["max_err"] < 1e-5  # 8 steps per period against the rtol 1e-12 reference
     assert R["numba"]["rhs_max_rel_diff"] < 1e-13 and R["numba"]["threads"] >= 1
     assert R["frontier"][0]["numba"] is not None and R["frontier"][0]["ratio_rattlejax_numba"] > 0
+    p = R["frontier"][0]["paired"]  # re-timed alternately: one run of each in a quick run
+    assert len(p["rattlejax_runs_s"]) == len(p["numba_runs_s"]) == 1 and p["ratio_rattlejax_numba"] > 0
     assert "numba anchor:" in (tmp_path / "results.md").read_text()
