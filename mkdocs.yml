@@ -77,6 +77,7 @@ nav:
       - Applications: applications.md
       - Attitude and animation: attitude.md
       - Paper errata: paper_errata.md
+      - Errors and their remedies: errors.md
   - Notebooks:
       - Linear analysis: notebooks/linear_analysis.ipynb
       - Inverse design: notebooks/inverse_design.ipynb
