@@ -11,6 +11,10 @@ the `JAX_ENABLE_X64` environment variable when jax is not imported yet, through
 before the import to leave JAX's setting alone; float32 is not supported (adaptive steps
 fail and gradients turn NaN at the tolerances used here), and a warning says so.
 
+**All cores.** Imported before jax, rattlejax asks JAX for one CPU device per core
+(`JAX_NUM_CPU_DEVICES`), over which the lane runner shards every batch; set
+`RATTLEJAX_CPU_DEVICES=1` to keep JAX's single CPU device (or N for N devices).
+
 The public names below are loaded on first use, so `import rattlejax` (and the command
 line's `--help`) does not import jax until a name that needs it is touched.
 """
@@ -54,6 +58,27 @@ def _enable_x64() -> None:
 
 
 _enable_x64()
+
+
+def _all_cpu_cores() -> None:
+    """One JAX CPU device per core, so that batches use every core (the lane runner shards
+    chunks over devices). Only before jax is imported, and never over the user's choice:
+    `RATTLEJAX_CPU_DEVICES=N` sets the count (1: leave JAX's default of one device), and an
+    explicit `JAX_NUM_CPU_DEVICES` or `--xla_force_host_platform_device_count` wins."""
+    if "jax" in _sys.modules or "JAX_NUM_CPU_DEVICES" in _os.environ:
+        return
+    if "xla_force_host_platform_device_count" in _os.environ.get("XLA_FLAGS", ""):
+        return
+    want = _os.environ.get("RATTLEJAX_CPU_DEVICES", "").strip()
+    try:
+        n = int(want) if want else (len(_os.sched_getaffinity(0)) if hasattr(_os, "sched_getaffinity") else _os.cpu_count())
+    except ValueError:
+        raise ValueError(f"RATTLEJAX_CPU_DEVICES must be a positive integer, got {want!r}") from None
+    if n and n > 1:
+        _os.environ["JAX_NUM_CPU_DEVICES"] = str(n)
+
+
+_all_cpu_cores()
 
 # Public name -> private module that defines it ("module:attribute" where the public name
 # differs from the one in the module). Grouped by layer, as in the reference docs.

@@ -1370,8 +1370,8 @@ def verification_sweep(
     # the conservative and the paper-drag verifications.
     drag = QuadraticDrag(0.0, 0.0) if drag is None else drag
     ds = sweep(
-        body, f, accel_amplitude=accel_amplitude, t1=float(t1), drag=drag, rtol=rtol, atol=rtol * 1e-2,
-        chunk_size=int(f.size), progress=False,
+        body, f, accel_amplitude=accel_amplitude, t1=float(t1), drag=drag, method="dopri8", rtol=rtol,
+        atol=rtol * 1e-2, chunk_size=int(f.size), progress=False,
     )
     s = np.asarray(ds["spin"].values, dtype=np.float64)
     ok = ~np.asarray(ds["failed"].values, dtype=bool)

@@ -604,9 +604,10 @@ def harvest_dataset(
             "t1": float(t1), "t_avg": float(t_avg), "load_fraction": float(load_fraction), "g": float(g),
             "method": method, "rtol": float(rtol), "atol": float(atol),
             "initial_state": json.dumps(np.asarray(y0, float).tolist()),
-            "drag": "none" if drag is None else repr(drag),
+            "drag": _io.describe(drag),
             "body": json.dumps({k: np.asarray(getattr(body, k), float).tolist() for k in _BODY_FIELDS}),
-            "computed_with": _io.provenance(executor),
+            "computed_with": _io.provenance(executor, devices),
+            **_io.software_attrs(),
         },
     )
     units = {"power": "W", "absorbed_power": "W", "injected_power": "W", "dissipated_power": "W",

@@ -6,6 +6,7 @@ import hashlib
 import json
 import os
 import shutil
+import sys
 import warnings
 
 import jax
@@ -38,6 +39,18 @@ _UNITS = {
 }
 
 _LONG = {
+    "freq": "base (platform) frequency",
+    "mass": "body mass",
+    "a1": "semi-axis a1 (long axis)",
+    "a2": "semi-axis a2",
+    "a3": "semi-axis a3 (vertical at rest)",
+    "I11": "principal moment of inertia I11",
+    "I22": "principal moment of inertia I22",
+    "I33": "principal moment of inertia I33",
+    "delta": "angle between the inertia axes and the geometric axes",
+    "com_offset": "centre-of-mass offset h below the geometric centre",
+    "body": "body index",
+    "displacement_amplitude": "platform displacement amplitude",
     "spin": "spin rate n = -w.u (at t1, or averaged over the window)",
     "spin_t1": "spin rate at t1",
     "status": "lane status (flag_values / flag_meanings; rattlejax.LaneStatus)",
@@ -54,6 +67,26 @@ _LONG = {
 }
 
 
+def software_attrs() -> dict:
+    """Versions of the software that produced a file (attributes)."""
+    import diffrax
+
+    from . import __version__
+
+    return {
+        "rattlejax_version": __version__,
+        "jax_version": jax.__version__,
+        "diffrax_version": diffrax.__version__,
+    }
+
+
+def describe(x) -> str:
+    """A drag law, excitation or other Module as text for a file attribute."""
+    if x is None:
+        return "none"
+    return repr(jax.tree_util.tree_map(lambda a: np.asarray(a).tolist(), x))
+
+
 def status_attrs() -> dict:
     """CF-style flag attributes of an integer `status` variable (`LaneStatus` codes)."""
     return {
@@ -63,10 +96,13 @@ def status_attrs() -> dict:
     }
 
 
-def provenance(executor) -> str:
-    """How a batch was computed (kept in the attributes, outside the variables): JSON."""
+def provenance(executor, devices: int | None = None) -> str:
+    """How a batch was computed (executor, devices or workers, command line): JSON, kept in
+    one attribute, outside the variables, so that two runs of the same batch compare
+    `identical` once it is dropped."""
     if executor is None:
-        info = {"executor": "local", "devices": len(jax.local_devices()), "platform": jax.default_backend()}
+        n = len(jax.local_devices()) if devices is None else int(devices)
+        info = {"executor": "local", "devices": n, "platform": jax.default_backend()}
     else:
         info = {"executor": f"{type(executor).__module__}.{type(executor).__name__}"}
         try:
@@ -75,6 +111,7 @@ def provenance(executor) -> str:
             n = getattr(executor, "_max_workers", None)
             if n is not None:
                 info["workers"] = int(n)
+    info["command_line"] = " ".join(sys.argv)
     return json.dumps(info, sort_keys=True)
 
 
@@ -285,6 +322,7 @@ def build_dataset(flat, computed, batched, B, F, freqs, amp, leaves, meta, frict
     ds.attrs.update({k: (json.dumps(v) if isinstance(v, (list, dict)) else v) for k, v in meta.items()})
     from . import __version__
 
-    ds.attrs["rattlejax_version"] = __version__
+    ds.attrs.update(software_attrs())
     ds.attrs["model"] = "Nanda, Singla & Karami (2016) rolling rattleback, platform a(t) = A cos(2 pi f t)"
+    ds.attrs["excitation"] = "Sinusoid: platform acceleration A cos(2 pi f t), A = accel_amplitude, f = freq"
     return ds

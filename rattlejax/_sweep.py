@@ -9,6 +9,7 @@ one-axis mesh with `jax.shard_map`, so that each device runs its own adaptive lo
 
 from __future__ import annotations
 
+import json
 import typing
 
 import equinox as eqx
@@ -39,6 +40,25 @@ from ._validate import check_body, check_finite, check_nonnegative, check_state
 #: chosen for a spin error at t = 10 s of about 1e-4 (rk4), 6e-5 (tsit5), 1e-7 (dopri8)
 #: rad/s on the paper-I sweep (BENCHMARKS.md).
 DEFAULT_STEPS_PER_PERIOD = {"rk4": 40.0, "tsit5": 16.0, "dopri5": 16.0, "dopri8": 10.0}
+
+#: Default target spin error of `sweep(method="auto")` (rad/s).
+DEFAULT_TOL = 1e-6
+
+
+def method_for_tol(tol: float) -> tuple[str, float | None, float | None]:
+    r"""`(method, steps_per_period, rtol)` that `sweep(method="auto", tol=tol)` uses.
+
+    Fixed-step Dopri8 (the fast path) with its step density from the measured error
+    model of the paper-I sweep at t = 10 s, $e \approx 5.8\times10^{-7}\,(8/s)^8$ rad/s
+    for $s$ steps per period, with a safety factor of 2 (BENCHMARKS.md); below 5e-9 rad/s
+    the adaptive Dopri8 with `rtol = tol / 2`.
+    """
+    if not (np.ndim(tol) == 0 and np.isfinite(tol) and tol > 0):
+        raise ValueError(f"tol must be a finite target spin error > 0 rad/s, got {tol!r}")
+    if tol < 5e-9:
+        return "dopri8", None, float(tol) / 2
+    spp = 8.0 * (2 * 5.8e-7 / float(tol)) ** (1 / 8)
+    return "fixed-dopri8", float(np.clip(spp, 4.0, 40.0)), None
 
 _BODY_FIELDS = ("mass", "semi_axes", "principal_inertia", "delta", "com_offset")
 
@@ -193,7 +213,8 @@ def sweep(
     drag=None,
     g: float = G,
     window: tuple[float, float] | None = None,
-    method: str = "dopri8",
+    method: str = "auto",
+    tol: float | None = None,
     rtol: float = 1e-8,
     atol: float = 1e-10,
     dtmax_periods: float = 0.1,
@@ -234,9 +255,13 @@ def sweep(
     - `g`: gravity in m/s^2.
     - `window`: `(t_a, t_b)` in s: report the spin averaged over this window instead
         of at `t1` (then `spin_t1` holds the value at `t1`).
-    - `method`: `"dopri8"` (default), `"tsit5"`, `"dopri5"`: adaptive diffrax solves;
+    - `method`: `"auto"` (default): the fastest method that meets `tol` (see
+        `method_for_tol`: fixed-step Dopri8 at a step density set by `tol`, or the
+        adaptive Dopri8 for very tight targets); `"dopri8"`, `"tsit5"`, `"dopri5"`:
+        adaptive diffrax solves;
         `"rk4"`, `"fixed-tsit5"`, `"fixed-dopri5"`, `"fixed-dopri8"`: the fixed-step fast path
         (`rattlejax.integrate` with `Fixed` steps), cross-checked against diffrax with constant steps.
+    - `tol`: target spin error at `t1` (rad/s) of `method="auto"`, default 1e-6.
     - `rtol`, `atol`: adaptive tolerances.
     - `dtmax_periods`: adaptive largest step as a fraction of the forcing period.
     - `max_steps`: adaptive step limit (default from the horizon and frequencies).
@@ -307,6 +332,15 @@ def sweep(
             f"base acceleration amplitude must be below g = {g} m/s^2 (else the body leaves the platform); "
             f"got {float(amp[i])!r} m/s^2 at {float(freqs[i])!r} Hz"
         )
+    requested = method
+    if method == "auto":
+        tol = DEFAULT_TOL if tol is None else tol
+        method, spp_auto, rtol_auto = method_for_tol(tol)
+        steps_per_period = spp_auto if steps_per_period is None else steps_per_period
+        rtol = rtol_auto if rtol_auto is not None else rtol
+        atol = rtol * 1e-2 if rtol_auto is not None else atol
+    elif tol is not None:
+        raise ValueError(f"tol picks the method and its steps: pass method='auto' with it, not method={method!r}")
     core, adaptive, steps_per_period = parse_method(method, steps_per_period)
     for name, val in (("rtol", rtol), ("atol", atol), ("dtmax_periods", dtmax_periods),
                       ("steps_per_period", steps_per_period), ("dt_max", 1.0 if dt_max is None else dt_max),
@@ -392,7 +426,7 @@ def sweep(
     y0_flat = np.asarray(y0_lanes, np.float64).reshape(L, 6)
 
     meta = dict(
-        method=method, rtol=float(rtol), atol=float(atol), t1=t1, g=g,
+        method=method, requested_method=requested, tol="none" if tol is None else float(tol), rtol=float(rtol), atol=float(atol), t1=t1, g=g,
         window=list(map(float, window_arr)) if window is not None else "none",
         friction_limit=float(friction_limit) if friction_limit is not None else "none",
         dtmax_periods=float(dtmax_periods), steps_per_period=float(steps_per_period), dt_max="none" if dt_max is None else float(dt_max),
@@ -428,7 +462,12 @@ def sweep(
         body_dim, body_coords, displacement_amplitude,
     )
     ds.attrs["sweep_key"] = key
-    ds.attrs["computed_with"] = _io.provenance(executor)
+    ds.attrs["drag"] = _io.describe(drag)
+    y0_u = np.unique(y0_flat, axis=0)
+    ds.attrs["initial_state"] = json.dumps(y0_u[0].tolist() if len(y0_u) == 1 else "per lane (see the call)")
+    ds.attrs["solver"] = (f"{method}: adaptive diffrax PID, rtol {float(rtol):g}, atol {float(atol):g}" if adaptive
+                          else f"{method}: {steps_per_period:g} steps per period of max(f, fastest body mode)")
+    ds.attrs["computed_with"] = _io.provenance(executor, devices)
     if store is not None:
         store.finish(ds, complete=bool(computed.all()))
     return ds

@@ -29,7 +29,7 @@ def cases() -> dict:
     out["attitude_y1"] = np.asarray(att.ys[-1])
     out["attitude_z1"] = np.asarray(att.zs[-1])
     freqs = np.array([12.0, 19.0, 25.0])
-    ds = rj.sweep(p1, freqs, t1=2.0, progress=False)
+    ds = rj.sweep(p1, freqs, t1=2.0, method="dopri8", progress=False)
     for k in ("spin", "peak_w1", "peak_w2", "min_normal_force", "num_steps"):
         out[f"sweep_adaptive_{k}"] = ds[k].values
     ds = rj.sweep(p1, freqs, t1=2.0, method="fixed-dopri8", window=(1.0, 2.0), progress=False)
@@ -39,7 +39,7 @@ def cases() -> dict:
         np.full(2, float(p1.mass)), np.tile(np.asarray(p1.semi_axes), (2, 1)),
         np.tile(np.asarray(p1.principal_inertia), (2, 1)), np.array([0.02, -0.02]), np.zeros(2),
     )
-    ds = rj.sweep(bodies, freqs, t1=1.5, drag=rj.paper_drag("cgs"), window=(1.0, 1.5), progress=False)
+    ds = rj.sweep(bodies, freqs, t1=1.5, drag=rj.paper_drag("cgs"), window=(1.0, 1.5), method="dopri8", progress=False)
     out["sweep_batch_drag_spin"] = ds["spin"].values
     out["harvested_power"] = np.asarray(
         rj.harvested_power(p1, 19.0, accel_amplitude=3.0, load=np.array([1e-7, 1e-6]), t1=4.0, t_avg=2.0)

@@ -362,3 +362,15 @@ def test_modes_json_and_unstable_rest(capsys):
     d = json.loads(capsys.readouterr().out, parse_constant=lambda c: pytest.fail(f"{c} in JSON"))
     assert d["unstable"] is True and d["divergence_rate_per_s"] == pytest.approx(13.96, abs=0.01)
     assert d["uncoupled"]["freq_hz"] is None
+
+
+def test_compile_cache_dir_is_documented_and_overridable(monkeypatch, tmp_path):
+    from rattlejax.cli import cache_dir
+
+    monkeypatch.setenv("RATTLEJAX_CACHE_DIR", str(tmp_path / "c"))
+    assert cache_dir() == str(tmp_path / "c")
+    monkeypatch.setenv("RATTLEJAX_CACHE_DIR", "none")
+    assert cache_dir() is None
+    monkeypatch.delenv("RATTLEJAX_CACHE_DIR")
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "x"))
+    assert cache_dir() == str(tmp_path / "x" / "rattlejax" / "jax")

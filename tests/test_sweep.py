@@ -121,11 +121,26 @@ def test_lane_results_depend_on_that_lane_only(paper1):
 
 
 def test_recompiles_are_detected(paper1, monkeypatch):
-    """The trace guard can fail: a new chunk shape is a new trace (no other test uses 1 or 3)."""
+    """The trace guard can fail: a new chunk shape is a new trace (no other test uses 2 or 4 lanes)."""
     monkeypatch.setattr(_sweep, "_lane", eqx.debug.assert_max_traces(_sweep._lane, max_traces=1))
-    rj.sweep(paper1, [5.0, 7.0], t1=0.1, method="rk4", chunk_size=1, progress=False)
+    f = [5.0, 7.0, 9.0, 11.0]
+    rj.sweep(paper1, f, t1=0.1, method="rk4", chunk_size=2, devices=1, progress=False)
     with pytest.raises(RuntimeError):
-        rj.sweep(paper1, [5.0, 7.0], t1=0.1, method="rk4", chunk_size=3, progress=False)
+        rj.sweep(paper1, f, t1=0.1, method="rk4", chunk_size=4, devices=1, progress=False)
+
+
+def test_auto_method_meets_its_tolerance(paper1):
+    """The default (method="auto", tol=1e-6) against a tight adaptive reference at the paper's 10 s."""
+    f = np.array([5.0, 12.0, 19.0, 30.0])
+    ds = rj.sweep(paper1, f, progress=False)
+    assert ds.attrs["method"] == "fixed-dopri8" and ds.attrs["requested_method"] == "auto"
+    ref = rj.sweep(paper1, f, method="dopri8", rtol=1e-12, atol=1e-14, progress=False)
+    err = np.max(np.abs(ds.spin.values - ref.spin.values))
+    assert err < 1e-6, err
+    loose = rj.sweep(paper1, f, tol=1e-3, progress=False)
+    assert loose.attrs["steps_per_period"] < ds.attrs["steps_per_period"]
+    with pytest.raises(ValueError, match="tol"):
+        rj.sweep(paper1, f, method="rk4", tol=1e-6, progress=False)
 
 
 def test_failed_lane_is_flagged_not_dropped(paper1):

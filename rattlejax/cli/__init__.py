@@ -100,6 +100,31 @@ def _show_warning(message, category, filename, lineno, file=None, line=None):
     print(f"rattlejax: warning: {_one_line(str(message))}", file=sys.stderr)
 
 
+def cache_dir() -> str | None:
+    """Where the command line keeps compiled programs between runs (None: no cache).
+
+    `RATTLEJAX_CACHE_DIR` (a folder, or `none` to turn the cache off), else
+    `$XDG_CACHE_HOME/rattlejax/jax`, else `~/.cache/rattlejax/jax`.
+    """
+    env = os.environ.get("RATTLEJAX_CACHE_DIR")
+    if env is not None:
+        return None if env.strip().lower() in ("", "none", "off", "0") else env
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return os.path.join(base, "rattlejax", "jax")
+
+
+def _use_compile_cache() -> None:
+    """Turn on JAX's persistent compilation cache for this process (before jax is imported):
+    a repeated command loads its compiled programs instead of compiling them again."""
+    d = cache_dir()
+    if d is None or "JAX_COMPILATION_CACHE_DIR" in os.environ or "jax" in sys.modules:
+        return
+    os.environ["JAX_COMPILATION_CACHE_DIR"] = d
+    os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0")  # small programs too
+    # XLA:CPU logs a harmless feature-name mismatch for every program it loads from the cache.
+    os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "3")
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the command line `rattlejax ARGV...`; returns the exit status.
 
@@ -113,6 +138,7 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
+    _use_compile_cache()
     old_show = warnings.showwarning
     warnings.showwarning = _show_warning
     try:

@@ -13,6 +13,35 @@ from ._plot import status_counts
 PARAMS = ("delta", "a1", "a2", "a3", "com_offset", "mass")
 
 
+def _executor(args):
+    """The Dask client named by --workers / --scheduler (and how to close it), or (None, no-op)."""
+    if args.workers is None and args.scheduler is None:
+        return None, lambda: None
+    if args.workers is not None and args.scheduler is not None:
+        raise ValueError("give --workers N (a local cluster) or --scheduler ADDRESS (an existing one), not both")
+    if args.workers is not None and args.workers < 1:
+        raise ValueError(f"--workers must be >= 1, got {args.workers}")
+    try:
+        import distributed
+    except ImportError:
+        raise ValueError("--workers/--scheduler need Dask: pip install 'rattlejax[cluster]'") from None
+    if args.scheduler is not None:
+        try:
+            client = distributed.Client(args.scheduler, timeout=30)
+        except OSError as e:
+            raise ValueError(f"--scheduler {args.scheduler}: cannot reach the Dask scheduler ({e})") from None
+        return client, client.close
+    cluster = distributed.LocalCluster(n_workers=args.workers, threads_per_worker=1, processes=True,
+                                       dashboard_address=None)
+    client = distributed.Client(cluster)
+
+    def close():
+        client.close()
+        cluster.close()
+
+    return client, close
+
+
 def register(sub) -> None:
     p = sub.add_parser(
         "sweep",
@@ -31,9 +60,11 @@ def register(sub) -> None:
     g = p.add_argument_group("read-out and solver")
     g.add_argument("--t1", type=float, default=10.0, help="horizon and read-out time in s (default 10)")
     g.add_argument("--window", metavar="TA,TB", help="average the spin over [TA, TB] s instead")
-    g.add_argument("--method", default="fixed-dopri8",
-                   help="dopri8|tsit5|dopri5 (adaptive) or rk4|fixed-tsit5|fixed-dopri5|fixed-dopri8 (default "
-                        "fixed-dopri8)")
+    g.add_argument("--method", default="auto",
+                   help="auto (the fastest method that meets --tol), dopri8|tsit5|dopri5 (adaptive) or "
+                        "rk4|fixed-tsit5|fixed-dopri5|fixed-dopri8 (default auto)")
+    g.add_argument("--tol", type=float,
+                   help="--method auto: target spin error at t1 in rad/s (default 1e-6); picks method and steps")
     g.add_argument("--rtol", type=float, default=1e-8, help="adaptive methods: relative tolerance (default 1e-8)")
     g.add_argument("--atol", type=float, default=1e-10,
                    help="adaptive methods: absolute tolerance, rad/s and 1 (default 1e-10)")
@@ -42,6 +73,11 @@ def register(sub) -> None:
                         "(default per method)")
     g.add_argument("--friction-limit", type=float,
                    help="flag lanes needing a friction coefficient (dimensionless) above this as invalid")
+    g = p.add_argument_group("where to run (default: here, on every local device)")
+    g.add_argument("--workers", type=int, metavar="N",
+                   help="start a local Dask cluster of N worker processes on this machine and run the chunks there")
+    g.add_argument("--scheduler", metavar="ADDRESS",
+                   help="run the chunks on an existing Dask scheduler, e.g. tcp://HOST:8786")
     g = p.add_argument_group("second axis: a body parameter")
     g.add_argument("--param", choices=PARAMS, help="sweep this body parameter too (solid ellipsoid rebuilt per value)")
     g.add_argument("--pmin", type=float, help="lowest value of --param (SI)")
@@ -117,13 +153,16 @@ def run(args) -> int:
     window = tuple(c.parse_floats(args.window, "--window", 2, "s (TA,TB)")) if args.window else None
     c.make_parent(out)
     args.resume_dir = out + ".parts"  # what an interruption keeps (see main)
+    if args.tol is not None and args.method != "auto":
+        raise ValueError(f"--tol picks the method: use it with --method auto, not --method {args.method}")
+    executor, close = _executor(args)
     try:
         ds = rj.sweep(
             body, freqs, accel_amplitude=args.accel, displacement_amplitude=args.displacement, t1=args.t1,
-            window=window, drag=c.drag_from_args(args), method=args.method, rtol=args.rtol, atol=args.atol,
-            steps_per_period=args.steps_per_period, friction_limit=args.friction_limit,
+            window=window, drag=c.drag_from_args(args), method=args.method, tol=args.tol, rtol=args.rtol,
+            atol=args.atol, steps_per_period=args.steps_per_period, friction_limit=args.friction_limit,
             chunk_size=args.chunk_size, output=out, resume=not args.no_resume, progress=not args.quiet,
-            body_dim=args.param or "body",
+            body_dim=args.param or "body", executor=executor,
         )
     except (OSError, ValueError) as e:
         unreadable = "xarray's currently installed IO backends" in str(e) or (
@@ -136,6 +175,8 @@ def run(args) -> int:
             f"an earlier output of this sweep could not be read ({why}); delete {out!r} and {out + '.parts'!r} "
             "or rerun with --no-resume"
         ) from e
+    finally:
+        close()
     label = c.body_label(args) + (f", {args.param} from {args.pmin:g} to {args.pmax:g}" if args.param else "")
     ds.attrs["body_label"] = label
     if out.lower().endswith(".nc"):  # record which body the user named (the file holds its numbers already)
