@@ -10,6 +10,7 @@ import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
+from ._constants import G
 from ._body import Rattleback
 from ._dissipation import AbstractDissipation
 from ._excitation import AbstractExcitation
@@ -24,13 +25,13 @@ class Model(eqx.Module):
     - `base`: an `AbstractExcitation` (platform acceleration), or `None` for a fixed platform.
     - `drag`: an `AbstractDissipation` (e.g. `QuadraticDrag`, `SpinLoad`,
         `Dissipations((...))`), or `None` for the conservative model.
-    - `g`: gravitational acceleration in m/s^2 (default 9.81).
+    - `g`: gravitational acceleration in m/s^2 (default `rattlejax.G` = 9.81).
     """
 
     body: Rattleback
     base: AbstractExcitation | None = None
     drag: AbstractDissipation | None = None
-    g: Float[Array, ""] = eqx.field(default=9.81, converter=lambda x: jnp.asarray(x, jnp.float64))
+    g: Float[Array, ""] = eqx.field(default=G, converter=lambda x: jnp.asarray(x, jnp.float64))
 
     def g_app(self, t: Float[ArrayLike, ""]) -> Float[Array, ""]:
         """Apparent gravity $g + a(t)$ in the platform frame (m/s^2)."""

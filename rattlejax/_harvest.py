@@ -33,7 +33,7 @@ from ._integrate import ADAPTIVE_SOLVERS, SUCCESSFUL, UNROLL, Adaptive, Fixed, i
 from ._runner import run_lanes
 from ._simulate import upright_state
 from ._sweep import DEFAULT_STEPS_PER_PERIOD, body_mode_hz, lane_step_estimate, parse_method
-from ._validate import check_body, check_finite, check_state
+from ._validate import check_body, check_excitation, check_finite, check_state
 
 
 def _harvest_field(t, z, args):
@@ -259,6 +259,7 @@ def harvest(
         _check_load(load, load_fraction)
         if not (isinstance(max_steps, int) and max_steps > 0):
             raise ValueError(f"max_steps must be a positive int, got {max_steps!r}")
+        check_excitation(base, g=None)
         peak = np.asarray(base.peak_accel())
         if np.any(~(peak < float(g))):
             raise ValueError(

@@ -32,7 +32,7 @@ from scipy.optimize import least_squares
 from ._body import Rattleback
 from ._constants import G
 from ._dynamics import Model
-from ._linear import _lambda_squared, _spin_sensitivity, jacobian, upright_spin_state
+from ._linear import lambda_squared, spin_sensitivity, jacobian, upright_spin_state
 from ._validate import check_body, check_int, check_positive
 
 PARAMETER_NAMES = ("mass", "a1", "a2", "a3", "delta", "com_offset", "I11", "I22", "I33")
@@ -202,8 +202,8 @@ def _spin_block_eigs(body, g, spin):
 
 @jax.jit
 def _coupled_is_fast_jit(body, g):
-    l2a, l2b, _ = _lambda_squared(body, g)  # l2b is the faster (more negative) root
-    sens = _spin_sensitivity(body, g, jnp.stack([l2b, l2a]))  # one Jacobian for both, as mode_frequencies
+    l2a, l2b, _ = lambda_squared(body, g)  # l2b is the faster (more negative) root
+    sens = spin_sensitivity(body, g, jnp.stack([l2b, l2a]))  # one Jacobian for both, as mode_frequencies
     return jnp.abs(sens[0]) >= jnp.abs(sens[1])
 
 
@@ -245,7 +245,7 @@ def _evaluate(struct, obs_value, obs_hw, p: dict, inertia: str, g, coupled_fast)
                 res.append((v - val) / hw)
                 continue
             if rest is None:
-                l2a, l2b, _ = _lambda_squared(body, g)
+                l2a, l2b, _ = lambda_squared(body, g)
                 rest = (-jnp.real(l2b), -jnp.real(l2a))  # omega^2 of (fast, slow)
             w2 = jnp.where(fast, rest[0], rest[1])
             if part == "freq_hz":

@@ -126,7 +126,7 @@ def jacobian_analytic(body: Rattleback, g: float = G) -> Float[Array, "6 6"]:
     return J
 
 
-def _lambda_squared(body: Rattleback, g):
+def lambda_squared(body: Rattleback, g):
     """The two roots $\\lambda^2$ of the biquadratic (paper eq. characteristic)."""
     Ju = _restoring_block(body, g)
     j11, j12, j21, j22 = Ju[..., 0, 0], Ju[..., 0, 1], Ju[..., 1, 0], Ju[..., 1, 1]
@@ -149,7 +149,7 @@ def rest_eigenvalues(body: Rattleback, g: float = G) -> Float[Array, "6"]:
     """
     _check_body_g(body, g)
     _check_single(body, "rest_eigenvalues")
-    l2a, l2b, _ = _lambda_squared(body, jnp.asarray(g, jnp.float64))
+    l2a, l2b, _ = lambda_squared(body, jnp.asarray(g, jnp.float64))
     # l2b = (tr - disc)/2 is the more negative root: the faster mode comes first.
     la, lb = jnp.sqrt(l2b + 0j), jnp.sqrt(l2a + 0j)
     z = jnp.zeros_like(la)
@@ -157,7 +157,7 @@ def rest_eigenvalues(body: Rattleback, g: float = G) -> Float[Array, "6"]:
 
 
 @jax.jit
-def _spin_sensitivity(body: Rattleback, g, lam2):
+def spin_sensitivity(body: Rattleback, g, lam2):
     r"""$\partial\,\mathrm{Re}\,\lambda/\partial\omega_3$ at rest, for the mode with $\lambda^2$ = `lam2`.
 
     First-order perturbation of the eigenvalue $\lambda = \sqrt{\lambda^2}$ (upper root)
@@ -243,11 +243,11 @@ def mode_frequencies(
         m = modes(body, 0.0, g=g)
         return m.freq_coupled_hz, m.freq_uncoupled_hz
     g = jnp.asarray(g, jnp.float64)
-    l2a, l2b, _ = _lambda_squared(body, g)
+    l2a, l2b, _ = lambda_squared(body, g)
     fa = jnp.sqrt(-jnp.real(l2a)) / (2 * jnp.pi)
     fb = jnp.sqrt(-jnp.real(l2b)) / (2 * jnp.pi)
     # The label is a discrete choice: no gradient flows through the sensitivities.
-    sens = _spin_sensitivity(jax.lax.stop_gradient(body), g, jax.lax.stop_gradient(jnp.stack([l2a, l2b])))
+    sens = spin_sensitivity(jax.lax.stop_gradient(body), g, jax.lax.stop_gradient(jnp.stack([l2a, l2b])))
     a_coupled = jnp.abs(sens[0]) >= jnp.abs(sens[1])
     return jnp.where(a_coupled, fa, fb), jnp.where(a_coupled, fb, fa)
 

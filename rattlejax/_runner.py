@@ -63,7 +63,10 @@ def compute_chunk(lane_fn, cfg, ndev, lanes, shared, per_chunk) -> dict:
 
 
 def _fit_devices(ndev: int, size: int) -> int:
-    while ndev > 1 and size % ndev:
+    """Most devices (<= `ndev`) that split a chunk of `size` lanes evenly, two or more lanes
+    each: a vmap of one lane compiles to scalar code whose last bits can differ from the
+    vectorised code of wider chunks, and a lane's result must not depend on its chunk."""
+    while ndev > 1 and (size % ndev or size // ndev < 2):
         ndev -= 1
     return max(ndev, 1)
 
@@ -73,12 +76,14 @@ def _take(tree, idx):
 
 
 def chunk_layout(cost, n_lanes: int, chunk_size: int, ndev: int, sort_lanes: bool = True):
-    """Lane order and chunk size: lanes sorted by `cost`, chunks of `C` lanes (a multiple of
-    the device count, at most `chunk_size`, and no larger than the batch needs)."""
+    """Lane order, chunk size, chunk count and devices: lanes sorted by `cost`, chunks of `C`
+    lanes (a multiple of the devices used, at most `chunk_size` unless that is 1, and no
+    larger than the batch needs), two or more lanes per device."""
     order = np.argsort(np.asarray(cost), kind="stable") if sort_lanes else np.arange(n_lanes)
-    C = min(int(chunk_size), n_lanes)
+    C = max(min(int(chunk_size), n_lanes), 2)  # at least two lanes a chunk (see `_fit_devices`)
+    ndev = _fit_devices(ndev, int(-(-C // ndev) * ndev))
     C = int(-(-C // ndev) * ndev)
-    return order, C, -(-n_lanes // C)
+    return order, C, -(-n_lanes // C), ndev
 
 
 def run_lanes(
@@ -131,7 +136,7 @@ def run_lanes(
     if not 1 <= ndev <= nd_avail:
         raise ValueError(f"devices must be between 1 and {nd_avail} (local devices), got {devices!r}")
     cost = np.zeros(n_lanes) if cost is None else cost
-    order, C, n_chunks = chunk_layout(cost, n_lanes, chunk_size, ndev, sort_lanes)
+    order, C, n_chunks, ndev = chunk_layout(cost, n_lanes, chunk_size, ndev, sort_lanes)
     if store is not None:
         store.open(n_chunks, C)
     results = dict(store.load_done()) if store is not None else {}

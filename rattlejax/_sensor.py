@@ -33,7 +33,7 @@ from ._linear import predicted_resonance_hz
 from ._presets import PRESETS
 from ._runner import run_lanes
 from ._simulate import upright_state
-from ._validate import check_body
+from ._validate import check_body, check_excitation
 
 
 class SensorArray(eqx.Module):
@@ -319,6 +319,7 @@ def read_array(
     on `body`.
     """
     ts = _check_times(t_read)
+    check_excitation(base, g=None)
     peak = float(np.max(np.asarray(base.peak_accel())))
     if not peak < array.g:
         raise ValueError(f"base acceleration peak must be below g ({array.g} m/s^2), got {peak!r}")

@@ -323,7 +323,12 @@ def sweep(
         check_nonnegative("displacement_amplitude", A0, "m")
         amp = A0 * (2 * np.pi * freqs) ** 2
     else:
-        amp = np.broadcast_to(np.asarray(accel_amplitude, np.float64), freqs.shape).copy()
+        amp_in = np.asarray(accel_amplitude, np.float64)
+        if amp_in.ndim > 1 or (amp_in.ndim == 1 and amp_in.size not in (1, F)):
+            raise ValueError(
+                f"accel_amplitude must be a scalar or one value per frequency, shape ({F},), got shape {amp_in.shape}"
+            )
+        amp = np.broadcast_to(amp_in, freqs.shape).copy()
         check_finite("accel_amplitude", amp)
     bad = ~(np.abs(amp) < g)
     if bad.any():
@@ -361,7 +366,7 @@ def sweep(
     if y0 is None:
         y0 = np.asarray(upright_state())
     y0 = np.asarray(y0, np.float64)
-    check_state(y0)
+    check_state(y0, batched=True)
     grid = (B, F) if batched else (F,)
     try:
         y0_lanes = np.broadcast_to(y0, grid + (6,))

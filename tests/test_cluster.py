@@ -35,7 +35,9 @@ def _same(a, b):
     a, b = a.copy(), b.copy()
     for ds in (a, b):
         ds.attrs.pop("computed_with")
-    assert a.identical(b)  # every variable, coordinate and attribute, bit for bit
+    diff = [(k, float(abs(a[k] - b[k]).max())) for k in a.data_vars if not a[k].identical(b[k])]
+    diff += [k for k in set(a.attrs) | set(b.attrs) if str(a.attrs.get(k)) != str(b.attrs.get(k))]
+    assert a.identical(b), diff  # every variable, coordinate and attribute, bit for bit
 
 
 def test_cluster_equals_local(paper1, client, local):

@@ -60,7 +60,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 # Mistakes a user can make: bad values, bad or missing files. Anything else is a bug and
 # keeps its traceback.
-_USER_ERRORS = (ValueError, TypeError, OSError)
+_USER_ERRORS = (ValueError, TypeError, OSError, RuntimeError)  # RuntimeError: a solve that failed
 
 
 def _describe(e: BaseException) -> str:

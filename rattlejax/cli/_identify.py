@@ -67,7 +67,7 @@ def register(subparsers) -> None:
                    "e.g. a2=0.01,a3=0.01,delta=0.2 (SI units)")
     p.add_argument("--predict", metavar="ID,...", help="observations to report as predictions instead of fitting "
                    "them, by the ids the output lists (e.g. n0.5-c-im,n0.5-u-re)")
-    p.add_argument("--g", type=float, default=9.81, help="gravity in m/s^2 (default 9.81)")
+    p.add_argument("--g", type=float, default=rj.G, help=f"gravity in m/s^2 (default {rj.G})")
     c.add_out_option(p, "write the identified body (readable by --body) and the fit to this file (.json)", None)
     c.add_json_option(p)
     c.add_body_options(p)

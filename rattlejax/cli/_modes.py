@@ -19,7 +19,7 @@ def register(subparsers) -> None:
     )
     c.add_body_options(p)
     p.add_argument("--spin", type=float, default=0.0, help="spin rate n of the linearisation state in rad/s (default 0)")
-    p.add_argument("--g", type=float, default=9.81, help="gravity in m/s^2 (default 9.81)")
+    p.add_argument("--g", type=float, default=rj.G, help=f"gravity in m/s^2 (default {rj.G})")
     c.add_json_option(p)
     c.add_out_option(p, "also write the result as JSON to this file (.json)", None)
     p.set_defaults(func=run)

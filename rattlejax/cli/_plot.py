@@ -102,7 +102,7 @@ def _predicted_hz(ds):
     v = {k: float(ds[k]) for k in keys}
     body = rj.Rattleback(v["mass"], [v["a1"], v["a2"], v["a3"]], [v["I11"], v["I22"], v["I33"]], v["delta"],
                          v["com_offset"])
-    f = float(rj.predicted_resonance_hz(body, float(ds.attrs.get("g", 9.81))))
+    f = float(rj.predicted_resonance_hz(body, float(ds.attrs.get("g", rj.G))))
     return f if f == f else None
 
 
