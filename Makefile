@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: run test bench docs clean
+.PHONY: run test lint bench docs clean
 
 $(STAMP): pyproject.toml
 	test -d $(VENV) || $(PY) -m venv $(VENV)
@@ -17,6 +17,12 @@ run: $(STAMP)
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
+
+# ruff (lint + format) and pyright over the package, tests, scripts and benchmarks
+lint: $(STAMP)
+	$(BIN)/ruff check rattlejax tests scripts benchmarks docs/hooks.py
+	$(BIN)/ruff format --check rattlejax tests scripts benchmarks docs/hooks.py
+	$(BIN)/pyright
 
 # the numba anchor of the benchmarks needs the bench extra
 BENCH_STAMP := $(VENV)/.installed-bench

@@ -184,6 +184,8 @@ _EXPORTS: dict[str, str] = {
     "harvest_dataset": "_harvest",
     "harvested_power": "_harvest",
     "optimal_load": "_harvest",
+    "HarvesterDesign": "_harvest_design",
+    "design_harvester": "_harvest_design",
     "FrequencyEstimate": "_sensor",
     "SensorArray": "_sensor",
     "array_response": "_sensor",
@@ -208,7 +210,7 @@ _EXPORTS: dict[str, str] = {
     "frame_times": "_animate",
 }
 
-__all__ = list(_EXPORTS)
+__all__ = list(_EXPORTS)  # pyright: ignore[reportUnsupportedDunderAll]
 
 
 def __getattr__(name: str):
@@ -345,6 +347,7 @@ if _typing.TYPE_CHECKING:
         harvested_power as harvested_power,
         optimal_load as optimal_load,
     )
+    from ._harvest_design import HarvesterDesign as HarvesterDesign, design_harvester as design_harvester
     from ._sensor import (
         FrequencyEstimate as FrequencyEstimate,
         SensorArray as SensorArray,

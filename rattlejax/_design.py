@@ -367,7 +367,8 @@ def check_design(x, constraints: DesignConstraints, free: Sequence[str] = PARAMS
 
     for n, v in (("a1", a1), ("a2", a2), ("a3", a3)):
         if n in free:
-            bound(n, v, *getattr(c, n), "m")
+            lo, hi = getattr(c, n)
+            bound(n, v, lo, hi, "m")
     bound("delta", delta, 0.0 if "delta" not in free else c.delta[0], math.pi / 4 if "delta" not in free else c.delta[1], "rad")
     if "h" in free:
         bound("h/a3", h / a3, *c.h_frac)
@@ -512,7 +513,7 @@ def _prepare(target_hz, init, free, fixed, constraints):
         base[6:9] = 0.2
     if fixed is not None:
         if isinstance(fixed, dict):
-            items = {_normalise_names([k], "fixed")[0]: float(v) for k, v in fixed.items()}
+            items = {_normalise_names([k], "fixed")[0]: float(v) for k, v in fixed.items()}  # pyright: ignore[reportGeneralTypeIssues]
         else:
             items = {n: None for n in _normalise_names(fixed, "fixed")}
         both = set(items) & set(free)

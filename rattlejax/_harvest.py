@@ -33,7 +33,7 @@ from ._integrate import ADAPTIVE_SOLVERS, SUCCESSFUL, UNROLL, Adaptive, Fixed, i
 from ._runner import run_lanes
 from ._simulate import upright_state
 from ._sweep import DEFAULT_STEPS_PER_PERIOD, body_mode_hz, lane_step_estimate, parse_method
-from ._validate import check_body, check_excitation, check_finite, check_state
+from ._validate import check_body, check_excitation, check_finite, check_state, is_traced
 
 
 def _harvest_field(t, z, args):
@@ -169,7 +169,7 @@ def _run_batch(cfg, lanes, shared, n_loop):
 
 
 def _is_traced(*xs):
-    return any(isinstance(leaf, jax.core.Tracer) for x in xs for leaf in jax.tree_util.tree_leaves(x))
+    return is_traced(*xs)
 
 
 def _check_times(t1, t_avg):

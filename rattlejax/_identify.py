@@ -78,7 +78,7 @@ def printed(text: str | float) -> tuple[float, float]:
     if not d.is_finite():
         raise ValueError(f"printed number must be finite, got {text!r}")
     exp = d.as_tuple().exponent
-    return float(d), 0.5 * 10.0**exp
+    return float(d), 0.5 * 10.0**exp  # pyright: ignore[reportOperatorIssue]  # finite: an int exponent
 
 
 @dataclasses.dataclass(frozen=True)

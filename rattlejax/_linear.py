@@ -242,7 +242,7 @@ def mode_frequencies(
     if method == "autodiff":
         m = modes(body, 0.0, g=g)
         return m.freq_coupled_hz, m.freq_uncoupled_hz
-    g = jnp.asarray(g, jnp.float64)
+    g = jnp.asarray(g, jnp.float64)  # pyright: ignore[reportAssignmentType]
     l2a, l2b, _ = lambda_squared(body, g)
     fa = jnp.sqrt(-jnp.real(l2a)) / (2 * jnp.pi)
     fb = jnp.sqrt(-jnp.real(l2b)) / (2 * jnp.pi)

@@ -17,6 +17,8 @@ from __future__ import annotations
 
 import typing
 
+import xarray as xr
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -247,7 +249,7 @@ def array_response(
     rtol: float = 1e-8,
     atol: float = 1e-10,
     max_steps: int = 200_000,
-) -> tuple[np.ndarray, np.ndarray]:
+) -> xr.Dataset:
     """Spin of every rattleback of the bank under sinusoidal bases, at the read-out times.
 
     One vmapped solve over all (frequency, body) lanes, from rest at the initial
@@ -302,7 +304,7 @@ def read_array(
     rtol: float = 1e-8,
     atol: float = 1e-10,
     max_steps: int = 200_000,
-) -> tuple[np.ndarray, np.ndarray]:
+) -> xr.Dataset:
     """Spin of every rattleback of the bank under one base excitation (any waveform).
 
     **Arguments:**

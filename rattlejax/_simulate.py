@@ -12,7 +12,7 @@ from jaxtyping import Array, ArrayLike, Float
 from ._constants import PAPER_TILT
 from ._dynamics import Model, spin_rate, vector_field
 from ._integrate import STATUS_MEANINGS, SUCCESSFUL, Adaptive, Outcome, default_dtmax, integrate
-from ._validate import check_model, check_state, check_times
+from ._validate import check_model, check_state, check_times, is_traced
 
 
 def upright_state(
@@ -91,7 +91,7 @@ def prepare_times(t0, t1, ts, n_save, validate: bool = True):
             raise ValueError(f"n_save must be an int >= 2, got {n_save!r}")
         ts = jnp.linspace(t0, t1, n_save)
     ts = jnp.asarray(ts, dtype=jnp.float64)
-    if validate and not isinstance(ts, jax.core.Tracer):
+    if validate and not is_traced(ts):
         tsn = np.asarray(ts)
         if tsn.ndim != 1 or tsn.size < 1:
             raise ValueError(f"ts must be a non-empty 1-D array of times in s, got shape {tsn.shape}")
@@ -113,7 +113,7 @@ def check_solver_options(rtol, atol, max_steps) -> None:
 
 def raise_on_failure(out: Outcome, max_steps: int) -> None:
     """`RuntimeError` with the lane status's message when a concrete solve failed."""
-    if isinstance(out.status, jax.core.Tracer):
+    if is_traced(out.status):
         return
     code = int(out.status)
     if code != SUCCESSFUL:

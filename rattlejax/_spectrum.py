@@ -159,7 +159,7 @@ def find_peaks(
     f = np.asarray(spectrum.freqs_hz, dtype=np.float64)
     if amp.ndim != 1:
         raise ValueError(f"find_peaks takes one spectrum (1-D amplitude), got shape {amp.shape}")
-    if not (0.0 <= as_real("min_rel_height", min_rel_height) < 1.0):
+    if not (0.0 <= as_real("min_rel_height", min_rel_height) < 1.0):  # pyright: ignore[reportOperatorIssue]
         raise ValueError(f"min_rel_height must be in [0, 1), got {min_rel_height!r}")
     df = f[1] - f[0]
     sep = 3.0 * float(spectrum.bin_hz) if min_separation_hz is None else float(min_separation_hz)

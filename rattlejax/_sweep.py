@@ -315,9 +315,10 @@ def sweep(
     if not (np.isscalar(g) or np.ndim(g) == 0) or not float(g) > 0:
         raise ValueError(f"g must be a scalar > 0 m/s^2, got {g!r}")
     g = float(g)
-    t1 = float(t1) if np.ndim(t1) == 0 else None
-    if t1 is None or not np.isfinite(t1) or t1 <= 0:
+    t1_in = float(t1) if np.ndim(t1) == 0 else None
+    if t1_in is None or not np.isfinite(t1_in) or t1_in <= 0:
         raise ValueError("t1 must be a finite scalar > 0 s")
+    t1 = t1_in
     if displacement_amplitude is not None:
         A0 = np.broadcast_to(np.asarray(displacement_amplitude, np.float64), freqs.shape)
         check_nonnegative("displacement_amplitude", A0, "m")

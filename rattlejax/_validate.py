@@ -20,6 +20,7 @@ import numbers
 import warnings
 
 import jax
+from jax.core import Tracer
 import numpy as np
 
 
@@ -32,7 +33,7 @@ class UnstableUprightWarning(UserWarning):
 
 def is_traced(*trees) -> bool:
     """Whether any leaf of `trees` is a JAX tracer (the call runs under `jit`/`vmap`/`grad`)."""
-    return any(isinstance(leaf, jax.core.Tracer) for leaf in jax.tree_util.tree_leaves(trees))
+    return any(isinstance(leaf, Tracer) for leaf in jax.tree_util.tree_leaves(trees))
 
 
 def _unit(unit: str) -> str:

@@ -41,7 +41,7 @@ def run(args) -> int:
     rj.check_body(body, warn_unstable=False)  # an unstable rest is reported below, from its eigenvalues
     m = rj.modes(body, args.spin, g=args.g)
     fc, fu = (float(f) for f in rj.mode_frequencies(body, args.g))
-    eig = np.asarray(m.eigenvalues)
+    eig = np.asarray(m.eigenvalues, dtype=np.complex128)
     # A real eigenvalue with a positive real part: the upright state diverges without oscillating.
     scale = max(float(np.max(np.abs(eig))), 1e-300)
     real = eig[np.abs(eig.imag) <= 1e-9 * scale]

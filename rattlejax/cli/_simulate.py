@@ -74,7 +74,7 @@ def run(args) -> int:
     y0 = rj.upright_state(tilt=tilt, omega=omega)
     sol = rj.simulate(model, y0, args.t1, n_save=args.n_save, rtol=args.rtol, atol=args.atol)
     cols = rj.solution_table(sol, model)
-    amp = 0.0 if model.base is None else float(model.base.accel_amplitude)  # the amplitude actually used
+    amp = 0.0 if model.base is None else float(model.base.accel_amplitude)  # pyright: ignore[reportAttributeAccessIssue]  # a Sinusoid here
     attrs = {"command": "rattlejax simulate", "body": label, "accel_amplitude_m_s2": amp,
              "freq_hz": args.freq if model.base is not None else 0.0, "drag": args.drag}
     c.make_parent(out)
