@@ -482,9 +482,9 @@ def render(R):
         if p:  # lanes/s and ratio from the alternating re-timing of the two
             a = (a[0], f"{p['rattlejax_lanes_per_s']:.3g}", a[2])
             b = (b[0], f"{p['numba_lanes_per_s']:.3g}", b[2])
-            ratio = f"**{p['ratio_rattlejax_numba']:.2f}**"
+            ratio = f"**{p['ratio_rattlejax_numba']:.2g}**"
         else:
-            ratio = f"**{e['ratio_rattlejax_numba']:.2f}**" if e["ratio_rattlejax_numba"] else "-"
+            ratio = f"**{e['ratio_rattlejax_numba']:.2g}**" if e["ratio_rattlejax_numba"] else "-"
         lines.append(f"| {e['band']:.0e} | {a[0]} | {a[1]} | {a[2]} | {b[0]} | {b[1]} | {b[2]} | {ratio} "
                      f"| {c[0]} | {c[1]} |")
     d = next((r for r in R["rows"] if r["tool"] == "rattlejax" and r["method"] == "default"), None)
