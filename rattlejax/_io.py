@@ -59,7 +59,7 @@ _LONG = {
     "num_rejected_steps": "rejected adaptive steps",
     "peak_w1": "max |w1| (roll rate, body axis b1) over the run (fixed-step: every step; adaptive: sampled)",
     "peak_w2": "max |w2| (pitch rate, body axis b2) over the run (fixed-step: every step; adaptive: sampled)",
-    "min_normal_force": "min normal contact force over the run (<= 0: lift-off); fixed-step methods take it at every step, adaptive ones at stats_per_period samples per period of the highest frequency, so a brief lift-off between samples can be missed",
+    "min_normal_force": "min normal contact force over the run (<= 0: lift-off); fixed-step methods take it at every step, adaptive ones at stats_rate_hz samples per second, so a brief lift-off between samples can be missed",
     "max_friction_demand": "max tangential/normal contact force over the run (friction coefficient needed; sampled like min_normal_force)",
     "lift_off": "min_normal_force <= 0: the rolling contact model is invalid",
     "invalid": "lift_off, or friction demand above friction_limit",

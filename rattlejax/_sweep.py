@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import typing
+import warnings
 
 import equinox as eqx
 import jax
@@ -83,8 +84,6 @@ class _Lanes(eqx.Module):
     amp: jax.Array
     y0: jax.Array
     n_steps: jax.Array  # fixed-step paths only (ignored by the adaptive path)
-    n_stats: jax.Array  # adaptive path: sample points of the diagnostics, from the lane's own frequency
-    n_window: jax.Array  # adaptive path: sample points of the window mean
 
 
 class _Shared(eqx.Module):
@@ -122,8 +121,9 @@ def _lane(cfg: _Cfg, lane: _Lanes, shared: _Shared, n_loop):
         t1=shared.t1,
         args=model,
         stepping=stepping,
-        extrema=Extrema(_contact_stats, ("max", "max", "min", "max"), lane.n_stats, cfg.n_stats),
-        window_mean=WindowMean(_spin, shared.window, lane.n_window, cfg.n_window) if has_window else None,
+        # one sample grid for every lane (a batched grid costs several times the solve)
+        extrema=Extrema(_contact_stats, ("max", "max", "min", "max"), cfg.n_stats, cfg.n_stats),
+        window_mean=WindowMean(_spin, shared.window, cfg.n_window, cfg.n_window) if has_window else None,
         max_steps=cfg.max_steps,
     )
     stats = out.extrema
@@ -221,7 +221,7 @@ def sweep(
     max_steps: int | None = None,
     steps_per_period: float | None = None,
     dt_max: float | None = None,
-    stats_per_period: float = 8.0,
+    stats_rate_hz: float = 400.0,
     friction_limit: float | None = None,
     chunk_size: int = 256,
     sort_lanes: bool = True,
@@ -268,10 +268,12 @@ def sweep(
     - `steps_per_period`, `dt_max`: fixed-step size rule: `dt = 1/(steps_per_period *
         max(f, f_body))`, with `f_body` the body's fastest rest mode (Hz), and `dt <=
         dt_max` (s) when given. Default steps per period: `DEFAULT_STEPS_PER_PERIOD`.
-    - `stats_per_period`: adaptive path: the peak rates and contact force are sampled
-        this many times per period of each lane's own base frequency (and the window
-        mean likewise), so a lane's results never depend on the other lanes of the
-        sweep (the fixed path takes them at every step).
+    - `stats_rate_hz`: adaptive path: the peak rates and contact force are sampled at
+        this rate (samples per second, default 400: 10 per period at 40 Hz) on one grid
+        from 0 to `t1`, and the window mean likewise over the window; the grid depends on
+        this argument and the horizon only, never on the other lanes of the sweep (the
+        fixed path takes them at every step). A warning says when it is below 4 samples
+        per period of the highest frequency.
     - `friction_limit`: a lane whose friction demand ever exceeds this is `invalid`.
     - `chunk_size`: most lanes per compiled chunk (rounded up to a multiple of the device
         count; a sweep with fewer lanes is one chunk of its own size).
@@ -350,7 +352,7 @@ def sweep(
     core, adaptive, steps_per_period = parse_method(method, steps_per_period)
     for name, val in (("rtol", rtol), ("atol", atol), ("dtmax_periods", dtmax_periods),
                       ("steps_per_period", steps_per_period), ("dt_max", 1.0 if dt_max is None else dt_max),
-                      ("stats_per_period", stats_per_period)):
+                      ("stats_rate_hz", stats_rate_hz)):
         if not (np.ndim(val) == 0 and np.isfinite(val) and val > 0):
             raise ValueError(f"{name} must be a finite scalar > 0, got {val!r}")
     if window is not None:
@@ -390,17 +392,21 @@ def sweep(
     L = B * F
     bi, fi = np.divmod(np.arange(L), F)
     lane_freq = freqs[fi]
-    n_stats_lane = np.zeros(L, np.int64)
-    n_window_lane = np.zeros(L, np.int64)
+    n_stats = n_window = 0
     if adaptive:
         cost = lane_freq
         n_steps_lane = np.zeros(L, np.int64)
         if max_steps is None:
             max_steps = int(max(16 * t1 * fmax / dtmax_periods, 20000))
-        # diagnostics sampled on a grid set by each lane's own frequency
-        n_stats_lane = np.ceil(stats_per_period * t1 * lane_freq).astype(np.int64) + 1
+        n_stats = int(np.ceil(stats_rate_hz * t1 - 1e-9)) + 1
         if window is not None:
-            n_window_lane = np.ceil(stats_per_period * (window_arr[1] - window_arr[0]) * lane_freq).astype(np.int64) + 2
+            n_window = int(np.ceil(stats_rate_hz * (window_arr[1] - window_arr[0]) - 1e-9)) + 2
+        if stats_rate_hz < 4 * fmax:
+            warnings.warn(
+                f"stats_rate_hz = {stats_rate_hz:g} samples/s is below 4 per period of the highest frequency "
+                f"{fmax:g} Hz: peak rates, contact force and window means are coarsely sampled; raise stats_rate_hz",
+                stacklevel=2,
+            )
     else:
         fb = body_mode_hz(leaves, g)[bi]
         n_steps_lane = lane_step_estimate(lane_freq, fb, t1=t1, steps_per_period=steps_per_period, dt_max=dt_max,
@@ -417,8 +423,7 @@ def sweep(
         max_steps = 0
     if not (isinstance(max_steps, (int, np.integer)) and max_steps >= 1) and adaptive:
         raise ValueError(f"max_steps must be a positive int, got {max_steps!r}")
-    cfg = _Cfg(core, adaptive, int(n_stats_lane.max()), int(n_window_lane.max()), int(max_steps), drag is not None,
-               window is not None)
+    cfg = _Cfg(core, adaptive, n_stats, n_window, int(max_steps), drag is not None, window is not None)
 
     shared = _Shared(
         drag=drag,
@@ -436,7 +441,7 @@ def sweep(
         window=list(map(float, window_arr)) if window is not None else "none",
         friction_limit=float(friction_limit) if friction_limit is not None else "none",
         dtmax_periods=float(dtmax_periods), steps_per_period=float(steps_per_period), dt_max="none" if dt_max is None else float(dt_max),
-        stats_per_period=float(stats_per_period), max_steps=int(max_steps),
+        stats_rate_hz=float(stats_rate_hz), max_steps=int(max_steps),
     )
     labels = dict(body_dim=body_dim, body_coords={k: np.asarray(v).tolist() for k, v in (body_coords or {}).items()},
                   displacement_amplitude=None if displacement_amplitude is None else np.asarray(displacement_amplitude).tolist())
@@ -452,8 +457,6 @@ def sweep(
         amp=amp[fi],
         y0=y0_flat,
         n_steps=n_steps_lane,
-        n_stats=n_stats_lane,
-        n_window=n_window_lane,
     )
     flat, computed = run_lanes(
         _lane, cfg, lanes, shared, n_lanes=L, cost=cost,

@@ -80,7 +80,7 @@ def test_diagnostics_agree_between_paths(paper1):
     """Peak rates and contact extremes: diffrax SaveAt(fn=contact_force) sampling vs the
     fast path's fused stage-1 contact force at every step (two implementations)."""
     kw = dict(t1=2.0, progress=False, chunk_size=2)
-    a = rj.sweep(paper1, [12.0, 19.0], method="tsit5", stats_per_period=40, **kw)
+    a = rj.sweep(paper1, [12.0, 19.0], method="tsit5", stats_rate_hz=800.0, **kw)
     b = rj.sweep(paper1, [12.0, 19.0], method="fixed-tsit5", steps_per_period=60, **kw)
     for k in ("peak_w1", "peak_w2", "min_normal_force", "max_friction_demand"):
         # both are maxima over samples (40 per period vs every step): equal to sampling error
