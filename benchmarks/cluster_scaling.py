@@ -58,14 +58,24 @@ def main() -> None:
 
     ref = timed("here, all local devices")
     for n in (1, 2):
-        with distributed.LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
-                                      silence_logs=40, env={"JAX_NUM_CPU_DEVICES": "1"}) as cluster, \
-                distributed.Client(cluster) as client:
+        with (
+            distributed.LocalCluster(
+                n_workers=n,
+                threads_per_worker=1,
+                processes=True,
+                dashboard_address=None,
+                silence_logs=40,
+                env={"JAX_NUM_CPU_DEVICES": "1"},
+            ) as cluster,
+            distributed.Client(cluster) as client,
+        ):
             ds = timed(f"Dask, {n} worker process{'es' if n > 1 else ''}", executor=client)
             assert np.array_equal(ds.spin.values, ref.spin.values), "cluster result differs from the local one"
     per_worker = rows[1][1]
-    print(f"a million-lane study at {per_worker:.0f} lanes/s per worker: "
-          f"{1e6 / per_worker / 3600:.1f} worker-hours ({1e6 / per_worker / 3600 / 64:.2f} h on 64 workers)")
+    print(
+        f"a million-lane study at {per_worker:.0f} lanes/s per worker: "
+        f"{1e6 / per_worker / 3600:.1f} worker-hours ({1e6 / per_worker / 3600 / 64:.2f} h on 64 workers)"
+    )
 
 
 if __name__ == "__main__":

@@ -143,9 +143,19 @@ def lane_params(body, freqs_hz, accel_amplitude=3.0, g=9.81, phase=0.0) -> np.nd
     a = leaf(body.semi_axes, (3,))
     I = leaf(body.inertia_matrix, (3, 3))
     cols = [
-        leaf(body.mass), a[:, 0] ** 2, a[:, 1] ** 2, a[:, 2] ** 2,
-        I[:, 0, 0], I[:, 0, 1], I[:, 1, 1], I[:, 2, 2], leaf(body.com_offset),
-        leaf(g), leaf(accel_amplitude), 2 * np.pi * f, leaf(phase),
+        leaf(body.mass),
+        a[:, 0] ** 2,
+        a[:, 1] ** 2,
+        a[:, 2] ** 2,
+        I[:, 0, 0],
+        I[:, 0, 1],
+        I[:, 1, 1],
+        I[:, 2, 2],
+        leaf(body.com_offset),
+        leaf(g),
+        leaf(accel_amplitude),
+        2 * np.pi * f,
+        leaf(phase),
     ]
     return np.ascontiguousarray(np.stack(cols, axis=-1))
 
@@ -189,8 +199,13 @@ def check_rhs(n_cases=200, seed=0):
         a1 = rng.uniform(0.02, 0.08)
         a2 = rng.uniform(0.3, 0.6) * a1
         a3 = rng.uniform(0.6, 0.95) * a2
-        body = rj.Rattleback(rng.uniform(1e-4, 1e-1), [a1, a2, a3],
-                             rng.uniform(1e-7, 1e-4, 3), rng.uniform(-0.6, 0.6), rng.uniform(-0.3, 0.3) * a3)
+        body = rj.Rattleback(
+            rng.uniform(1e-4, 1e-1),
+            [a1, a2, a3],
+            rng.uniform(1e-7, 1e-4, 3),
+            rng.uniform(-0.6, 0.6),
+            rng.uniform(-0.3, 0.3) * a3,
+        )
         A, f, ph, g = rng.uniform(0, 9), rng.uniform(0.5, 40), rng.uniform(-3, 3), rng.uniform(5, 15)
         u = rng.normal(size=3)
         u /= np.linalg.norm(u)

@@ -70,19 +70,32 @@ SCIPY_RTOLS = (1e-6, 1e-8, 1e-10)
 def parse_args(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--lanes", type=int, default=None, help="frequencies in the timed sweeps (default 1024)")
-    p.add_argument("--quick", action="store_true",
-                   help="smoke run: 8 lanes, t1 = 0.5 s, one configuration per method (numbers meaningless)")
+    p.add_argument(
+        "--quick",
+        action="store_true",
+        help="smoke run: 8 lanes, t1 = 0.5 s, one configuration per method (numbers meaningless)",
+    )
     p.add_argument("--t1", type=float, default=None, help="horizon and read-out time in s (default 10)")
     p.add_argument("--repeat", type=int, default=None, help="timed runs per configuration, best kept (default 2)")
-    p.add_argument("--methods", default=None,
-                   help=f"comma-separated rattlejax methods (default {','.join(DEFAULT_METHODS)}; "
-                        f"known: {','.join(RJ_CONFIGS)})")
-    p.add_argument("--scipy-lanes", type=int, default=None,
-                   help=f"lanes for the scipy loop, taken from the {N_ERR_LANES} error lanes (default all)")
+    p.add_argument(
+        "--methods",
+        default=None,
+        help=f"comma-separated rattlejax methods (default {','.join(DEFAULT_METHODS)}; known: {','.join(RJ_CONFIGS)})",
+    )
+    p.add_argument(
+        "--scipy-lanes",
+        type=int,
+        default=None,
+        help=f"lanes for the scipy loop, taken from the {N_ERR_LANES} error lanes (default all)",
+    )
     p.add_argument("--no-numba", action="store_true", help="skip the numba anchor")
     p.add_argument("--no-scipy", action="store_true", help="skip the scipy loop")
-    p.add_argument("--host-devices", type=int, default=None,
-                   help="split the CPU into N XLA host devices (sets XLA_FLAGS before jax starts)")
+    p.add_argument(
+        "--host-devices",
+        type=int,
+        default=None,
+        help="split the CPU into N XLA host devices (sets XLA_FLAGS before jax starts)",
+    )
     p.add_argument("--out", default=HERE, help="folder for results.md and results.json (default benchmarks/)")
     a = p.parse_args(argv)
     a.lanes = a.lanes or (8 if a.quick else 1024)
@@ -156,8 +169,10 @@ def machine_info():
         widest_simd=_simd(),
         platform=platform.platform(),
         python=platform.python_version(),
-        versions={k: _version(k) for k in ("rattlejax", "jax", "jaxlib", "diffrax", "equinox", "numpy", "scipy",
-                                           "numba", "llvmlite")},
+        versions={
+            k: _version(k)
+            for k in ("rattlejax", "jax", "jaxlib", "diffrax", "equinox", "numpy", "scipy", "numba", "llvmlite")
+        },
         jax_devices=f"{len(devs)} x {devs[0].platform}",
         xla_flags=os.environ.get("XLA_FLAGS", ""),
         load_average_start=list(os.getloadavg()),
@@ -231,9 +246,12 @@ def _best_of(fn, repeat, watch=None):
                 extra_compile[k] = extra_compile.get(k, 0.0) + v
     best = min(times)
     return out, dict(
-        s=best, runs_s=times, first_call_s=first,
+        s=best,
+        runs_s=times,
+        first_call_s=first,
         compile_s=max(first - best, 0.0) if (compiled is None or compiled) else 0.0,
-        compile_phases=compiled or {}, compiled_during_timed_runs=extra_compile,
+        compile_phases=compiled or {},
+        compiled_during_timed_runs=extra_compile,
     )
 
 
@@ -245,18 +263,21 @@ def task(args):
 
     freqs = np.linspace(F_LO, F_HI, args.lanes)
     err_idx = np.unique(np.round(np.linspace(0, args.lanes - 1, min(N_ERR_LANES, args.lanes))).astype(int))
-    return dict(body=rj.PRESETS["paper-I"], freqs=freqs, err_idx=err_idx, t1=float(args.t1),
-                y0=np.asarray(rj.upright_state()))
+    return dict(
+        body=rj.PRESETS["paper-I"], freqs=freqs, err_idx=err_idx, t1=float(args.t1), y0=np.asarray(rj.upright_state())
+    )
 
 
 def reference(T, watch):
     import rattlejax as rj
 
     f = T["freqs"][T["err_idx"]]
-    ds, info = _best_of(lambda: rj.sweep(T["body"], f, t1=T["t1"], method="dopri8", rtol=1e-12, atol=1e-14,
-                                         progress=False), 1, watch)
-    return np.asarray(ds.spin.values, np.float64), dict(method="rattlejax.sweep dopri8, rtol 1e-12, atol 1e-14",
-                                                        lanes=int(f.size), freqs_hz=f.tolist(), **info)
+    ds, info = _best_of(
+        lambda: rj.sweep(T["body"], f, t1=T["t1"], method="dopri8", rtol=1e-12, atol=1e-14, progress=False), 1, watch
+    )
+    return np.asarray(ds.spin.values, np.float64), dict(
+        method="rattlejax.sweep dopri8, rtol 1e-12, atol 1e-14", lanes=int(f.size), freqs_hz=f.tolist(), **info
+    )
 
 
 #: (tool, method, setting) -> a callable that reruns that configuration (for the paired timing)
@@ -283,15 +304,16 @@ def run_rattlejax(T, ref, args, watch, log):
     for m in args.methods:
         cfgs = RJ_CONFIGS[m]
         if args.quick:
-            cfgs = cfgs[len(cfgs) // 2:len(cfgs) // 2 + 1]
+            cfgs = cfgs[len(cfgs) // 2 : len(cfgs) // 2 + 1]
         configs += [(m, label, dict(method=m, **kw)) for label, kw in cfgs]
     if "dopri8" not in args.methods:
         configs = configs[1:]  # the default is the adaptive dopri8: measured only with it
     for method, label, kw in configs:
         row = dict(tool="rattlejax", method=method, setting=label, kwargs=kw)
         try:
-            ds, info = _best_of(lambda: rj.sweep(T["body"], T["freqs"], t1=T["t1"], progress=False, **kw),
-                                args.repeat, watch)
+            ds, info = _best_of(
+                lambda: rj.sweep(T["body"], T["freqs"], t1=T["t1"], progress=False, **kw), args.repeat, watch
+            )
         except Exception as e:  # a configuration the sweep rejects or fails on: report it, keep going
             row["error"] = _short_error(e)
             row["error_full"] = str(e)[-4000:]
@@ -300,12 +322,19 @@ def run_rattlejax(T, ref, args, watch, log):
             continue
         _TIMERS[_key(row)] = lambda kw=kw: rj.sweep(T["body"], T["freqs"], t1=T["t1"], progress=False, **kw)
         spin = np.asarray(ds.spin.values, np.float64)
-        row.update(info, lanes=int(spin.size), lanes_per_s=spin.size / info["s"],
-                   max_err=float(np.max(np.abs(spin[T["err_idx"]] - ref))),
-                   steps_per_lane=float(np.mean(ds.num_steps.values)), failed=int(np.sum(ds.failed.values)))
+        row.update(
+            info,
+            lanes=int(spin.size),
+            lanes_per_s=spin.size / info["s"],
+            max_err=float(np.max(np.abs(spin[T["err_idx"]] - ref))),
+            steps_per_lane=float(np.mean(ds.num_steps.values)),
+            failed=int(np.sum(ds.failed.values)),
+        )
         rows.append(row)
-        log(f"rattlejax {method:13s} {label:13s} {row['lanes_per_s']:9.1f} lanes/s  err {row['max_err']:.1e}  "
-            f"compile {row['compile_s']:.1f} s")
+        log(
+            f"rattlejax {method:13s} {label:13s} {row['lanes_per_s']:9.1f} lanes/s  err {row['max_err']:.1e}  "
+            f"compile {row['compile_s']:.1f} s"
+        )
     return rows
 
 
@@ -315,7 +344,6 @@ class NumbaAnchor:
 
     def __init__(self, T, ref, args, log):
         import numba
-
         import numba_baseline as nb
 
         self.nb, self.T, self.ref, self.args, self.log = nb, T, ref, args, log
@@ -344,10 +372,21 @@ class NumbaAnchor:
             spin, info = _best_of(lambda: nb.spin_kernel(self.P, self.Y0, n, T["t1"]), max(1, self.args.repeat // 2))
             rate = f.size / info["s"]
             if first_pass:
-                row = {**info, **dict(tool="numba", method="DOP853 fixed", setting=f"spp {spp}", threads=self.threads,
-                                      lanes=int(f.size), max_err=float(np.max(np.abs(spin[T["err_idx"]] - self.ref))),
-                                      steps_per_lane=float(n.mean()), failed=0, compile_s=self.compile_s,
-                                      pass_lanes_per_s=[])}
+                row = {
+                    **info,
+                    **dict(
+                        tool="numba",
+                        method="DOP853 fixed",
+                        setting=f"spp {spp}",
+                        threads=self.threads,
+                        lanes=int(f.size),
+                        max_err=float(np.max(np.abs(spin[T["err_idx"]] - self.ref))),
+                        steps_per_lane=float(n.mean()),
+                        failed=0,
+                        compile_s=self.compile_s,
+                        pass_lanes_per_s=[],
+                    ),
+                }
                 self.rows.append(row)
             else:
                 row = self.rows[j]
@@ -357,20 +396,26 @@ class NumbaAnchor:
             _TIMERS[_key(row)] = lambda n=n: nb.spin_kernel(self.P, self.Y0, n, T["t1"])
             row["lanes_per_s"] = f.size / row["s"]
             row["ns_per_rhs_per_thread"] = row["s"] * self.threads / (nb.N_STAGES * n.sum()) * 1e9
-            self.log(f"numba         spp {spp:<9d} {rate:9.1f} lanes/s  err {row['max_err']:.1e}  "
-                     f"({info['s'] * self.threads / (nb.N_STAGES * n.sum()) * 1e9:.0f} ns per RHS per thread)")
+            self.log(
+                f"numba         spp {spp:<9d} {rate:9.1f} lanes/s  err {row['max_err']:.1e}  "
+                f"({info['s'] * self.threads / (nb.N_STAGES * n.sum()) * 1e9:.0f} ns per RHS per thread)"
+            )
         return self.rows
 
     def summary(self):
-        return dict(threads=self.threads, rhs_max_rel_diff=self.rhs_diff, rhs_check_s=self.check_s,
-                    compile_s=self.compile_s, body_mode_hz=self.fb,
-                    passes=len(self.rows[0]["pass_lanes_per_s"]) if self.rows else 0)
+        return dict(
+            threads=self.threads,
+            rhs_max_rel_diff=self.rhs_diff,
+            rhs_check_s=self.check_s,
+            compile_s=self.compile_s,
+            body_mode_hz=self.fb,
+            passes=len(self.rows[0]["pass_lanes_per_s"]) if self.rows else 0,
+        )
 
 
 def run_scipy(T, ref, args, log):
-    from scipy_baseline import make_rhs, scipy_lane
-
     import jax.numpy as jnp
+    from scipy_baseline import make_rhs, scipy_lane
 
     import rattlejax as rj
 
@@ -378,8 +423,9 @@ def run_scipy(T, ref, args, log):
     y = np.array([0.3, -0.2, 5.0, 0.05, 0.03, -np.sqrt(1 - 0.05**2 - 0.03**2)])
     m = rj.Model(body, rj.Sinusoid(AMPLITUDE, 19.0))
     want = np.asarray(rj.vector_field(0.37, jnp.asarray(y), m))
-    rhs_diff = float(np.max(np.abs(np.array(make_rhs(body, AMPLITUDE, 19.0)(0.37, list(y))) - want))
-                     / np.max(np.abs(want)))
+    rhs_diff = float(
+        np.max(np.abs(np.array(make_rhs(body, AMPLITUDE, 19.0)(0.37, list(y))) - want)) / np.max(np.abs(want))
+    )
     n_l = args.scipy_lanes or (1 if args.quick else len(T["err_idx"]))
     pick = np.unique(np.round(np.linspace(0, len(T["err_idx"]) - 1, min(n_l, len(T["err_idx"])))).astype(int))
     rows = []
@@ -388,18 +434,38 @@ def run_scipy(T, ref, args, log):
         t = time.perf_counter()
         errs, nfev, bad = [], [], 0
         for j in pick:
-            s, nf, st = scipy_lane(body, T["freqs"][T["err_idx"][j]], method="DOP853", rtol=rtol, atol=rtol * 1e-2,
-                                   t1=T["t1"], y0=T["y0"], accel_amplitude=AMPLITUDE, dtmax_periods=None)
+            s, nf, st = scipy_lane(
+                body,
+                T["freqs"][T["err_idx"][j]],
+                method="DOP853",
+                rtol=rtol,
+                atol=rtol * 1e-2,
+                t1=T["t1"],
+                y0=T["y0"],
+                accel_amplitude=AMPLITUDE,
+                dtmax_periods=None,
+            )
             errs.append(abs(s - ref[j]))
             nfev.append(nf)
             bad += int(st != 0)
         el = time.perf_counter() - t
-        row = dict(tool="scipy", method="DOP853 adaptive", setting=f"rtol {rtol:.0e}", s=el, lanes=int(pick.size),
-                   lanes_per_s=pick.size / el, max_err=float(max(errs)), nfev_per_lane=float(np.mean(nfev)),
-                   failed=bad, compile_s=0.0)
+        row = dict(
+            tool="scipy",
+            method="DOP853 adaptive",
+            setting=f"rtol {rtol:.0e}",
+            s=el,
+            lanes=int(pick.size),
+            lanes_per_s=pick.size / el,
+            max_err=float(max(errs)),
+            nfev_per_lane=float(np.mean(nfev)),
+            failed=bad,
+            compile_s=0.0,
+        )
         rows.append(row)
-        log(f"scipy         rtol {rtol:<8.0e} {row['lanes_per_s']:9.2f} lanes/s  err {row['max_err']:.1e}  "
-            f"({pick.size} lanes)")
+        log(
+            f"scipy         rtol {rtol:<8.0e} {row['lanes_per_s']:9.2f} lanes/s  err {row['max_err']:.1e}  "
+            f"({pick.size} lanes)"
+        )
     return rows, dict(rhs_max_rel_diff=rhs_diff, lanes=int(pick.size))
 
 
@@ -412,8 +478,15 @@ def frontier(rows, bands=BANDS):
     for band in bands:
         entry = dict(band=band)
         for tool in ("rattlejax", "numba", "scipy"):
-            ok = [r for r in rows if r["tool"] == tool and "lanes_per_s" in r and not r.get("failed")
-                  and np.isfinite(r["max_err"]) and r["max_err"] <= band]
+            ok = [
+                r
+                for r in rows
+                if r["tool"] == tool
+                and "lanes_per_s" in r
+                and not r.get("failed")
+                and np.isfinite(r["max_err"])
+                and r["max_err"] <= band
+            ]
             entry[tool] = max(ok, key=lambda r: r["lanes_per_s"]) if ok else None
         rj_, nb_ = entry["rattlejax"], entry["numba"]
         entry["ratio_rattlejax_numba"] = rj_["lanes_per_s"] / nb_["lanes_per_s"] if rj_ and nb_ else None
@@ -437,10 +510,17 @@ def paired(front, repeat, log):
                 fn()
                 acc.append(time.perf_counter() - t)
         L = a["lanes"]
-        e["paired"] = dict(rattlejax_lanes_per_s=L / min(ta), numba_lanes_per_s=L / min(tb),
-                           ratio_rattlejax_numba=min(tb) / min(ta), rattlejax_runs_s=ta, numba_runs_s=tb)
-        log(f"paired at {e['band']:.0e}: rattlejax {L / min(ta):.1f}, numba {L / min(tb):.1f} lanes/s, "
-            f"ratio {min(tb) / min(ta):.2f}")
+        e["paired"] = dict(
+            rattlejax_lanes_per_s=L / min(ta),
+            numba_lanes_per_s=L / min(tb),
+            ratio_rattlejax_numba=min(tb) / min(ta),
+            rattlejax_runs_s=ta,
+            numba_runs_s=tb,
+        )
+        log(
+            f"paired at {e['band']:.0e}: rattlejax {L / min(ta):.1f}, numba {L / min(tb):.1f} lanes/s, "
+            f"ratio {min(tb) / min(ta):.2f}"
+        )
     return front
 
 
@@ -462,7 +542,8 @@ def render(R):
         f"Versions: python {M['python']}, " + ", ".join(f"{k} {x}" for k, x in v.items() if x) + ".",
         f"JAX devices: {M['jax_devices']}" + (f" (XLA_FLAGS={M['xla_flags']})" if M["xla_flags"] else "") + ".",
         f"Source: commit {M['source']['commit']}"
-        + (" with uncommitted changes under rattlejax/" if M["source"]["rattlejax_modified"] else "") + ".",
+        + (" with uncommitted changes under rattlejax/" if M["source"]["rattlejax_modified"] else "")
+        + ".",
         f"Command: `{R['command']}`; total {R['total_s']:.0f} s.",
         "",
         f"Task: paper-I, base {AMPLITUDE:g} m/s^2, conservative, {R['lanes']} frequencies {F_LO}-{F_HI} Hz, spin at "
@@ -485,23 +566,33 @@ def render(R):
             ratio = f"**{p['ratio_rattlejax_numba']:.2g}**"
         else:
             ratio = f"**{e['ratio_rattlejax_numba']:.2g}**" if e["ratio_rattlejax_numba"] else "-"
-        lines.append(f"| {e['band']:.0e} | {a[0]} | {a[1]} | {a[2]} | {b[0]} | {b[1]} | {b[2]} | {ratio} "
-                     f"| {c[0]} | {c[1]} |")
+        lines.append(
+            f"| {e['band']:.0e} | {a[0]} | {a[1]} | {a[2]} | {b[0]} | {b[1]} | {b[2]} | {ratio} | {c[0]} | {c[1]} |"
+        )
     d = next((r for r in R["rows"] if r["tool"] == "rattlejax" and r["method"] == "default"), None)
     nbinfo = R.get("numba", {})
-    lines += ["", "rattlejax and numba lanes/s in this table come from re-timing the two configurations of each "
-              "band alternately in the same minute (their ratio is the one to quote on a shared machine); "
-              "the table below has the first measurement of every configuration."]
+    lines += [
+        "",
+        "rattlejax and numba lanes/s in this table come from re-timing the two configurations of each "
+        "band alternately in the same minute (their ratio is the one to quote on a shared machine); "
+        "the table below has the first measurement of every configuration.",
+    ]
     if d is not None and "lanes_per_s" in d:
-        lines.append(f"rattlejax with no options (`rattlejax.sweep(body, freqs)`): {d['lanes_per_s']:.3g} lanes/s "
-                     f"at error {d['max_err']:.1e}.")
+        lines.append(
+            f"rattlejax with no options (`rattlejax.sweep(body, freqs)`): {d['lanes_per_s']:.3g} lanes/s "
+            f"at error {d['max_err']:.1e}."
+        )
     elif d is not None:
-        lines.append(f"rattlejax with no options (`rattlejax.sweep(body, freqs)`) failed: {str(d.get('error')).rstrip('.')}.")
+        lines.append(
+            f"rattlejax with no options (`rattlejax.sweep(body, freqs)`) failed: {str(d.get('error')).rstrip('.')}."
+        )
     if "threads" in nbinfo:
-        lines.append(f"numba anchor: {nbinfo['threads']} threads; its right-hand side equals "
-                     f"`rattlejax.vector_field` to {nbinfo['rhs_max_rel_diff']:.1e} (relative, random states and "
-                     f"bodies); compile {nbinfo['compile_s']:.1f} s; timed before and after the rattlejax runs, "
-                     "the best of both passes kept.")
+        lines.append(
+            f"numba anchor: {nbinfo['threads']} threads; its right-hand side equals "
+            f"`rattlejax.vector_field` to {nbinfo['rhs_max_rel_diff']:.1e} (relative, random states and "
+            f"bodies); compile {nbinfo['compile_s']:.1f} s; timed before and after the rattlejax runs, "
+            "the best of both passes kept."
+        )
     elif nbinfo.get("skipped"):
         lines.append(f"numba anchor skipped ({nbinfo['skipped']}).")
     lines += [
@@ -520,8 +611,10 @@ def render(R):
         extra = f" ({r['lanes']} lanes)" if r["tool"] == "scipy" else ""
         if len(r.get("pass_lanes_per_s", ())) > 1:
             extra = " (passes: " + " / ".join(f"{x:.3g}" for x in r["pass_lanes_per_s"]) + " lanes/s)"
-        lines.append(f"| {r['tool']} | {cfg}{extra} | {r['lanes_per_s']:.3g} | {r['max_err']:.1e} | {steps} "
-                     f"| {r.get('compile_s', 0.0):.1f} | {r.get('failed', 0)} |")
+        lines.append(
+            f"| {r['tool']} | {cfg}{extra} | {r['lanes_per_s']:.3g} | {r['max_err']:.1e} | {steps} "
+            f"| {r.get('compile_s', 0.0):.1f} | {r.get('failed', 0)} |"
+        )
     lines.append("")
     return "\n".join(lines)
 
@@ -531,15 +624,21 @@ def main(argv=None):
     if args.host_devices:
         if "jax" in sys.modules:
             raise SystemExit("--host-devices must be given before jax is imported (run this file directly)")
-        os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") +
-                                   f" --xla_force_host_platform_device_count={args.host_devices}").strip()
+        os.environ["XLA_FLAGS"] = (
+            os.environ.get("XLA_FLAGS", "") + f" --xla_force_host_platform_device_count={args.host_devices}"
+        ).strip()
     t_start = time.perf_counter()
 
     def log(msg):
         print(msg, file=sys.stderr, flush=True)
 
-    R = dict(machine=machine_info(), lanes=args.lanes, t1=args.t1, repeat=args.repeat,
-             command="python benchmarks/run.py " + " ".join(argv if argv is not None else sys.argv[1:]))
+    R = dict(
+        machine=machine_info(),
+        lanes=args.lanes,
+        t1=args.t1,
+        repeat=args.repeat,
+        command="python benchmarks/run.py " + " ".join(argv if argv is not None else sys.argv[1:]),
+    )
     log(f"{R['machine']['cores']} cores, {R['machine']['cpu_model']}, load {R['machine']['load_average_start']}")
     watch = _CompileWatch()
     T = task(args)

@@ -114,8 +114,20 @@ def make_rhs_numpy(body, accel_amplitude, freq_hz, g=9.81):
     return rhs
 
 
-def scipy_lane(body, freq_hz, *, method="DOP853", rtol=1e-8, atol=1e-10, t1=10.0, y0=None,
-               accel_amplitude=3.0, dtmax_periods=0.1, drag=None, rhs_style="python"):
+def scipy_lane(
+    body,
+    freq_hz,
+    *,
+    method="DOP853",
+    rtol=1e-8,
+    atol=1e-10,
+    t1=10.0,
+    y0=None,
+    accel_amplitude=3.0,
+    dtmax_periods=0.1,
+    drag=None,
+    rhs_style="python",
+):
     """Spin at t1, the number of RHS evaluations and the solver status for one lane.
 
     `dtmax_periods` caps the step at that fraction of the forcing period; `None` for no cap.
@@ -127,7 +139,6 @@ def scipy_lane(body, freq_hz, *, method="DOP853", rtol=1e-8, atol=1e-10, t1=10.0
     else:
         rhs = make_rhs(body, accel_amplitude, freq_hz, drag=drag)
     max_step = np.inf if dtmax_periods is None else dtmax_periods / freq_hz
-    sol = solve_ivp(rhs, (0.0, t1), np.asarray(y0, dtype=float), method=method, rtol=rtol, atol=atol,
-                    max_step=max_step)
+    sol = solve_ivp(rhs, (0.0, t1), np.asarray(y0, dtype=float), method=method, rtol=rtol, atol=atol, max_step=max_step)
     y = sol.y[:, -1]
     return -(y[0] * y[3] + y[1] * y[4] + y[2] * y[5]), sol.nfev, sol.status

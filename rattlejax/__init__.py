@@ -26,7 +26,8 @@ import os as _os
 import sys as _sys
 import typing as _typing
 import warnings as _warnings
-from importlib.metadata import PackageNotFoundError as _PNF, version as _version
+from importlib.metadata import PackageNotFoundError as _PNF
+from importlib.metadata import version as _version
 
 try:
     __version__ = _version("rattlejax")
@@ -71,7 +72,11 @@ def _all_cpu_cores() -> None:
         return
     want = _os.environ.get("RATTLEJAX_CPU_DEVICES", "").strip()
     try:
-        n = int(want) if want else (len(_os.sched_getaffinity(0)) if hasattr(_os, "sched_getaffinity") else _os.cpu_count())
+        n = (
+            int(want)
+            if want
+            else (len(_os.sched_getaffinity(0)) if hasattr(_os, "sched_getaffinity") else _os.cpu_count())
+        )
     except ValueError:
         raise ValueError(f"RATTLEJAX_CPU_DEVICES must be a positive integer, got {want!r}") from None
     if n and n > 1:
@@ -231,147 +236,131 @@ def __dir__() -> list[str]:
 if _typing.TYPE_CHECKING:
     # The same names, imported eagerly, for type checkers and documentation tools.
     # --- model ---
-    from ._attitude import (
-        AttitudeSolution as AttitudeSolution,
-        attitude_state as attitude_state,
-        attitude_vector_field as attitude_vector_field,
-        bounding_radius as bounding_radius,
-        footprint_radius as footprint_radius,
-        ground_track_report as ground_track_report,
-        heading_angle as heading_angle,
-        simulate_attitude as simulate_attitude,
-    )
+    # --- I/O ---
+    from ._animate import animate as animate
+    from ._animate import film_strip as film_strip
+    from ._animate import frame_times as frame_times
+    from ._attitude import AttitudeSolution as AttitudeSolution
+    from ._attitude import attitude_state as attitude_state
+    from ._attitude import attitude_vector_field as attitude_vector_field
+    from ._attitude import bounding_radius as bounding_radius
+    from ._attitude import footprint_radius as footprint_radius
+    from ._attitude import ground_track_report as ground_track_report
+    from ._attitude import heading_angle as heading_angle
+    from ._attitude import simulate_attitude as simulate_attitude
     from ._body import Rattleback as Rattleback
-    from ._dissipation import (
-        AbstractDissipation as AbstractDissipation,
-        Dissipations as Dissipations,
-        QuadraticDrag as QuadraticDrag,
-        SpinLoad as SpinLoad,
-        ViscousTorque as ViscousTorque,
-        paper_drag as paper_drag,
-    )
-    from ._dynamics import (
-        ContactForce as ContactForce,
-        Model as Model,
-        com_height as com_height,
-        contact_force as contact_force,
-        contact_vector as contact_vector,
-        dissipated_power as dissipated_power,
-        energy as energy,
-        injected_power as injected_power,
-        spin_rate as spin_rate,
-        vector_field as vector_field,
-    )
-    from ._excitation import AbstractExcitation as AbstractExcitation, Sinusoid as Sinusoid
-    from ._presets import PAPER_DELTA as PAPER_DELTA, PRESETS as PRESETS, get_preset as get_preset
-    from ._simulate import Solution as Solution, simulate as simulate, upright_state as upright_state
-    from ._constants import G as G, PAPER_TILT as PAPER_TILT
-    from ._integrate import (
-        FIXED_METHODS as FIXED_METHODS,
-        Adaptive as Adaptive,
-        Extrema as Extrema,
-        Fixed as Fixed,
-        LaneStatus as LaneStatus,
-        Outcome as Outcome,
-        WindowMean as WindowMean,
-        default_dtmax as default_dtmax,
-        integrate as integrate,
-    )
-    from ._validate import UnstableUprightWarning as UnstableUprightWarning, check_body as check_body
-    from ._waveforms import (
-        MultiTone as MultiTone,
-        PeriodicWave as PeriodicWave,
-        RandomVibration as RandomVibration,
-        RecordedAccel as RecordedAccel,
-        read_accel_csv as read_accel_csv,
-    )
+    from ._bodyio import body_from_dict as body_from_dict
+    from ._bodyio import body_to_dict as body_to_dict
+    from ._bodyio import load_body as load_body
+    from ._bodyio import save_body as save_body
+    from ._constants import PAPER_TILT as PAPER_TILT
+    from ._constants import G as G
+
+    # --- design ---
+    from ._design import DesignConstraints as DesignConstraints
+    from ._design import DesignResult as DesignResult
+    from ._design import LinearDesign as LinearDesign
+    from ._design import PeakDesign as PeakDesign
+    from ._design import Verification as Verification
+    from ._design import design_for_resonance as design_for_resonance
+    from ._design import peak_estimate as peak_estimate
+    from ._design import refine_simulated_peak as refine_simulated_peak
+    from ._design import resonance_width as resonance_width
+    from ._design import verification_sweep as verification_sweep
+    from ._design import width_estimate as width_estimate
+    from ._dissipation import AbstractDissipation as AbstractDissipation
+    from ._dissipation import Dissipations as Dissipations
+    from ._dissipation import QuadraticDrag as QuadraticDrag
+    from ._dissipation import SpinLoad as SpinLoad
+    from ._dissipation import ViscousTorque as ViscousTorque
+    from ._dissipation import paper_drag as paper_drag
+    from ._dynamics import ContactForce as ContactForce
+    from ._dynamics import Model as Model
+    from ._dynamics import com_height as com_height
+    from ._dynamics import contact_force as contact_force
+    from ._dynamics import contact_vector as contact_vector
+    from ._dynamics import dissipated_power as dissipated_power
+    from ._dynamics import energy as energy
+    from ._dynamics import injected_power as injected_power
+    from ._dynamics import spin_rate as spin_rate
+    from ._dynamics import vector_field as vector_field
+    from ._excitation import AbstractExcitation as AbstractExcitation
+    from ._excitation import Sinusoid as Sinusoid
+
+    # --- applications ---
+    from ._harvest import HarvestResult as HarvestResult
+    from ._harvest import OptimalLoad as OptimalLoad
+    from ._harvest import coil_load as coil_load
+    from ._harvest import harvest as harvest
+    from ._harvest import harvest_dataset as harvest_dataset
+    from ._harvest import harvested_power as harvested_power
+    from ._harvest import optimal_load as optimal_load
+    from ._harvest_design import HarvesterDesign as HarvesterDesign
+    from ._harvest_design import design_harvester as design_harvester
 
     # --- analysis ---
-    from ._identify import (
-        INERTIA_MODELS as INERTIA_MODELS,
-        PARAMETER_NAMES as IDENTIFY_PARAMETERS,
-        Identification as Identification,
-        Observation as Observation,
-        body_from_parameters as body_from_parameters,
-        eigenvalue as eigenvalue_observation,
-        identify as identify,
-        printed as printed,
-        table as table_observation,
-    )
-    from ._linear import (
-        Modes as Modes,
-        characteristic_eigenvalues as characteristic_eigenvalues,
-        jacobian as jacobian,
-        jacobian_analytic as jacobian_analytic,
-        mode_frequencies as mode_frequencies,
-        modes as modes,
-        predicted_resonance_hz as predicted_resonance_hz,
-        rest_eigenvalues as rest_eigenvalues,
-        upright_spin_state as upright_spin_state,
-    )
-    from ._spectrum import (
-        Peaks as Peaks,
-        Spectrum as Spectrum,
-        amplitude_spectrum as amplitude_spectrum,
-        find_peaks as find_peaks,
-        rate_spectra as rate_spectra,
-    )
+    from ._identify import INERTIA_MODELS as INERTIA_MODELS
+    from ._identify import PARAMETER_NAMES as IDENTIFY_PARAMETERS
+    from ._identify import Identification as Identification
+    from ._identify import Observation as Observation
+    from ._identify import body_from_parameters as body_from_parameters
+    from ._identify import eigenvalue as eigenvalue_observation
+    from ._identify import identify as identify
+    from ._identify import printed as printed
+    from ._identify import table as table_observation
+    from ._integrate import FIXED_METHODS as FIXED_METHODS
 
     # --- batch ---
     from ._integrate import STATUS_MEANINGS as STATUS_MEANINGS
-    from ._runner import LaneFailure as LaneFailure, run_lanes as run_lanes
+    from ._integrate import Adaptive as Adaptive
+    from ._integrate import Extrema as Extrema
+    from ._integrate import Fixed as Fixed
+    from ._integrate import LaneStatus as LaneStatus
+    from ._integrate import Outcome as Outcome
+    from ._integrate import WindowMean as WindowMean
+    from ._integrate import default_dtmax as default_dtmax
+    from ._integrate import integrate as integrate
+    from ._linear import Modes as Modes
+    from ._linear import characteristic_eigenvalues as characteristic_eigenvalues
+    from ._linear import jacobian as jacobian
+    from ._linear import jacobian_analytic as jacobian_analytic
+    from ._linear import mode_frequencies as mode_frequencies
+    from ._linear import modes as modes
+    from ._linear import predicted_resonance_hz as predicted_resonance_hz
+    from ._linear import rest_eigenvalues as rest_eigenvalues
+    from ._linear import upright_spin_state as upright_spin_state
+    from ._presets import PAPER_DELTA as PAPER_DELTA
+    from ._presets import PRESETS as PRESETS
+    from ._presets import get_preset as get_preset
+    from ._runner import LaneFailure as LaneFailure
+    from ._runner import run_lanes as run_lanes
+    from ._sensor import FrequencyEstimate as FrequencyEstimate
+    from ._sensor import SensorArray as SensorArray
+    from ._sensor import array_response as array_response
+    from ._sensor import calibrate_bias as calibrate_bias
+    from ._sensor import characterise_sensor as characterise_sensor
+    from ._sensor import design_sensor_array as design_sensor_array
+    from ._sensor import estimate_frequency as estimate_frequency
+    from ._sensor import read_sensor_array as read_sensor_array
+    from ._sensor import scaled_body as scaled_body
+    from ._sensor import sensor_array_from_bodies as sensor_array_from_bodies
+    from ._sensor import sensor_baseline_spins as sensor_baseline_spins
+    from ._simulate import Solution as Solution
+    from ._simulate import simulate as simulate
+    from ._simulate import upright_state as upright_state
+    from ._spectrum import Peaks as Peaks
+    from ._spectrum import Spectrum as Spectrum
+    from ._spectrum import amplitude_spectrum as amplitude_spectrum
+    from ._spectrum import find_peaks as find_peaks
+    from ._spectrum import rate_spectra as rate_spectra
     from ._sweep import sweep as sweep
-
-    # --- design ---
-    from ._design import (
-        DesignConstraints as DesignConstraints,
-        DesignResult as DesignResult,
-        LinearDesign as LinearDesign,
-        PeakDesign as PeakDesign,
-        Verification as Verification,
-        design_for_resonance as design_for_resonance,
-        peak_estimate as peak_estimate,
-        refine_simulated_peak as refine_simulated_peak,
-        resonance_width as resonance_width,
-        verification_sweep as verification_sweep,
-        width_estimate as width_estimate,
-    )
-
-    # --- applications ---
-    from ._harvest import (
-        HarvestResult as HarvestResult,
-        OptimalLoad as OptimalLoad,
-        coil_load as coil_load,
-        harvest as harvest,
-        harvest_dataset as harvest_dataset,
-        harvested_power as harvested_power,
-        optimal_load as optimal_load,
-    )
-    from ._harvest_design import HarvesterDesign as HarvesterDesign, design_harvester as design_harvester
-    from ._sensor import (
-        FrequencyEstimate as FrequencyEstimate,
-        SensorArray as SensorArray,
-        array_response as array_response,
-        calibrate_bias as calibrate_bias,
-        characterise_sensor as characterise_sensor,
-        design_sensor_array as design_sensor_array,
-        estimate_frequency as estimate_frequency,
-        read_sensor_array as read_sensor_array,
-        scaled_body as scaled_body,
-        sensor_array_from_bodies as sensor_array_from_bodies,
-        sensor_baseline_spins as sensor_baseline_spins,
-    )
-
-    # --- I/O ---
-    from ._animate import animate as animate, film_strip as film_strip, frame_times as frame_times
-    from ._bodyio import (
-        body_from_dict as body_from_dict,
-        body_to_dict as body_to_dict,
-        load_body as load_body,
-        save_body as save_body,
-    )
-    from ._timeseries import (
-        plot_run as plot_solution_table,
-        solution_table as solution_table,
-        write_table as write_solution_table,
-    )
+    from ._timeseries import plot_run as plot_solution_table
+    from ._timeseries import solution_table as solution_table
+    from ._timeseries import write_table as write_solution_table
+    from ._validate import UnstableUprightWarning as UnstableUprightWarning
+    from ._validate import check_body as check_body
+    from ._waveforms import MultiTone as MultiTone
+    from ._waveforms import PeriodicWave as PeriodicWave
+    from ._waveforms import RandomVibration as RandomVibration
+    from ._waveforms import RecordedAccel as RecordedAccel
+    from ._waveforms import read_accel_csv as read_accel_csv

@@ -168,13 +168,23 @@ class _Scene:
             arts += ax.plot(cx, cy, 0 * cx, color="tab:blue", lw=0.9, zorder=1)
         X, Y, Z = self._to_plot(i, self.hull)
         arts.append(
-            ax.plot_surface(X, Y, Z, facecolors=self._colors(i, self.hull_n, _HULL, self.hull_stripe), shade=False, linewidth=0, zorder=2)
+            ax.plot_surface(
+                X,
+                Y,
+                Z,
+                facecolors=self._colors(i, self.hull_n, _HULL, self.hull_stripe),
+                shade=False,
+                linewidth=0,
+                zorder=2,
+            )
         )
         deck_n = np.zeros_like(self.deck)
         deck_n[2] = -1.0  # deck faces up (b3 points down)
         X, Y, Z = self._to_plot(i, self.deck)
         arts.append(
-            ax.plot_surface(X, Y, Z, facecolors=self._colors(i, deck_n, _DECK, self.deck_stripe), shade=False, linewidth=0, zorder=3)
+            ax.plot_surface(
+                X, Y, Z, facecolors=self._colors(i, deck_n, _DECK, self.deck_stripe), shade=False, linewidth=0, zorder=3
+            )
         )
         if show_text:
             arts.append(

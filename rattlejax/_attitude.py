@@ -73,7 +73,7 @@ from ._validate import check_model, check_state
 N_ATTITUDE_STATE = 15
 
 
-def attitude_vector_field(t: Float[ArrayLike, ""], z: Float[Array, "15"], model: Model) -> Float[Array, "15"]:
+def attitude_vector_field(t: Float[ArrayLike, ""], z: Float[Array, 15], model: Model) -> Float[Array, 15]:
     r"""Time derivative of the extended state $(\omega, \hat u, \hat x_1, \hat y_1, X, Y, \phi)$.
 
     The $(\omega, \hat u)$ part is `rattlejax.vector_field(t, z[:6], model)`; the rest is
@@ -108,12 +108,12 @@ def attitude_vector_field(t: Float[ArrayLike, ""], z: Float[Array, "15"], model:
 
 
 def attitude_state(
-    y0: Float[ArrayLike, "6"],
+    y0: Float[ArrayLike, 6],
     body: Rattleback,
     *,
     heading: float = 0.0,
     contact: tuple[float, float] | ArrayLike = (0.0, 0.0),
-) -> Float[Array, "15"]:
+) -> Float[Array, 15]:
     r"""Extend a 6-state $(\omega, \hat u)$ to the 15-state of `attitude_vector_field`.
 
     The horizontal axes are built from the heading: $\hat x_1$ is the horizontal
@@ -162,7 +162,7 @@ def attitude_state(
     return jnp.asarray(np.concatenate([y0, x1, y1, com, [0.0]]))
 
 
-def heading_angle(x1: Float[Array, "... 3"], y1: Float[Array, "... 3"]) -> Float[Array, "..."]:
+def heading_angle(x1: Float[Array, "... 3"], y1: Float[Array, "... 3"]) -> Float[Array, ...]:
     r"""Heading of the body, wrapped to $(-\pi, \pi]$ (rad).
 
     The angle of the horizontal projection of $b_1$, about the downward vertical from
@@ -286,7 +286,7 @@ def _core_norm(x):
 
 def simulate_attitude(
     model: Model,
-    y0: Float[ArrayLike, "6"],
+    y0: Float[ArrayLike, 6],
     t1: float,
     *,
     heading0: float = 0.0,
@@ -359,8 +359,13 @@ def simulate_attitude(
         jnp.asarray(t0, dtype=jnp.float64),
         jnp.asarray(t1, dtype=jnp.float64),
         ts,
-        Adaptive(rtol, atol, dtmax, diffrax.Dopri8() if solver is None else solver,
-                 _core_norm if error_control == "core" else optx.rms_norm),
+        Adaptive(
+            rtol,
+            atol,
+            dtmax,
+            diffrax.Dopri8() if solver is None else solver,
+            _core_norm if error_control == "core" else optx.rms_norm,
+        ),
         max_steps,
         None,
     )

@@ -73,8 +73,8 @@ class Rattleback(eqx.Module):
     """
 
     mass: Float[Array, ""]
-    semi_axes: Float[Array, "3"]
-    principal_inertia: Float[Array, "3"]
+    semi_axes: Float[Array, 3]
+    principal_inertia: Float[Array, 3]
     delta: Float[Array, ""]
     com_offset: Float[Array, ""]
 
@@ -108,7 +108,7 @@ class Rattleback(eqx.Module):
         semi_axes: ArrayLike,
         delta: ArrayLike,
         com_offset: ArrayLike = 0.0,
-    ) -> "Rattleback":
+    ) -> Rattleback:
         r"""A homogeneous solid ellipsoid: $I_{11} = M(a_2^2 + a_3^2)/5$, and cyclically.
 
         A homogeneous ellipsoid has its inertia axes along its geometric axes; a
@@ -151,7 +151,7 @@ class Rattleback(eqx.Module):
         semi_axes: ArrayLike,
         inertia: ArrayLike,
         com_offset: ArrayLike = 0.0,
-    ) -> "Rattleback":
+    ) -> Rattleback:
         r"""A body from its full inertia tensor about the centre of mass, in body axes.
 
         This is the form Kane & Levinson (1982) and Garcia & Hubbard (1988) give:
@@ -225,7 +225,7 @@ class Rattleback(eqx.Module):
         return self.semi_axes[..., 2] - self.com_offset
 
     @property
-    def radii_of_curvature(self) -> Float[Array, "2"]:
+    def radii_of_curvature(self) -> Float[Array, 2]:
         """Radii of curvature of the surface at the upright contact point, $(a_1^2/a_3, a_2^2/a_3)$ (m).
 
         The upright rest state is stable when both exceed `com_height`.

@@ -53,8 +53,7 @@ def body_to_dict(body: Rattleback) -> dict:
         raise TypeError(f"body must be a rattlejax.Rattleback, got {type(body).__name__}")
     if np.ndim(body.mass) != 0:
         raise ValueError(
-            f"body_to_dict takes a single body, got a batch of shape {np.shape(body.mass)}; "
-            "write one file per body"
+            f"body_to_dict takes a single body, got a batch of shape {np.shape(body.mass)}; write one file per body"
         )
     return {
         "format": FORMAT,
@@ -122,7 +121,9 @@ def body_from_dict(d: dict, *, source: str = "body") -> Rattleback:
         )
     missing = [k for k in _REQUIRED if k not in d]
     if missing:
-        raise ValueError(f"{source}: the body lacks the keys {', '.join(missing)} (has {', '.join(sorted(d)) or 'none'})")
+        raise ValueError(
+            f"{source}: the body lacks the keys {', '.join(missing)} (has {', '.join(sorted(d)) or 'none'})"
+        )
     return Rattleback(
         _number(d, "mass", source),
         _triple(d, "semi_axes", source),
@@ -187,5 +188,7 @@ def load_body(path: str | os.PathLike) -> Rattleback:
     try:
         d = json.loads(text)
     except json.JSONDecodeError as e:
-        raise ValueError(f"body file {name!r} is not valid JSON ({e.msg} at line {e.lineno}, column {e.colno})") from None
+        raise ValueError(
+            f"body file {name!r} is not valid JSON ({e.msg} at line {e.lineno}, column {e.colno})"
+        ) from None
     return body_from_dict(d, source=f"body file {name!r}")

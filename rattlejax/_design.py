@@ -38,7 +38,7 @@ import dataclasses
 import functools
 import math
 import types
-from typing import Mapping, Sequence
+from collections.abc import Mapping, Sequence
 
 import diffrax
 import equinox as eqx
@@ -52,9 +52,9 @@ from ._constants import G
 from ._dissipation import QuadraticDrag
 from ._dynamics import Model, spin_rate
 from ._excitation import Sinusoid
+from ._integrate import SUCCESSFUL, Adaptive, integrate
 from ._linear import mode_frequencies, predicted_resonance_hz, rest_eigenvalues
 from ._presets import PRESETS
-from ._integrate import SUCCESSFUL, Adaptive, integrate
 from ._simulate import upright_state
 from ._sweep import sweep
 from ._validate import check_body, check_model
@@ -139,8 +139,12 @@ class DesignConstraints:
     def arrays(self) -> dict:
         """The numeric bounds as float64 arrays (traced, so new values do not recompile)."""
         inf = np.inf
-        lo = np.array([self.a1[0], self.a2[0], self.h_frac[0], self.a3[0], self.delta[0], self.mass[0]] + [self.k[0]] * 3)
-        hi = np.array([self.a1[1], self.a2[1], self.h_frac[1], self.a3[1], self.delta[1], self.mass[1]] + [self.k[1]] * 3)
+        lo = np.array(
+            [self.a1[0], self.a2[0], self.h_frac[0], self.a3[0], self.delta[0], self.mass[0]] + [self.k[0]] * 3
+        )
+        hi = np.array(
+            [self.a1[1], self.a2[1], self.h_frac[1], self.a3[1], self.delta[1], self.mass[1]] + [self.k[1]] * 3
+        )
         r21 = self.a2_over_a1 or (0.0, inf)
         r32 = self.a3_over_a2 or (0.0, inf)
         return dict(
@@ -246,8 +250,11 @@ def _decode(z, base, free: tuple, cons: dict, density_mode: bool):
             a3_ref_lo = jnp.where(a3_known, vals["a3"], lo[_IDX["a3"]])
             a3_ref_hi = jnp.where(a3_known, vals["a3"], hi[_IDX["a3"]])
             lcands = [lo[i], r21[0] * vals["a1"], stab, a3_ref_lo / r32[1]]
-            ucands = [hi[i], _times(r21[1], vals["a1"]),
-                      jnp.where(r32[0] > 0, a3_ref_hi / jnp.maximum(r32[0], _TINY), inf)]
+            ucands = [
+                hi[i],
+                _times(r21[1], vals["a1"]),
+                jnp.where(r32[0] > 0, a3_ref_hi / jnp.maximum(r32[0], _TINY), inf),
+            ]
             llab = [0, 2, 3, 2]
             ulab = [1, 2, 2]
         elif n == "h":
@@ -369,7 +376,13 @@ def check_design(x, constraints: DesignConstraints, free: Sequence[str] = PARAMS
         if n in free:
             lo, hi = getattr(c, n)
             bound(n, v, lo, hi, "m")
-    bound("delta", delta, 0.0 if "delta" not in free else c.delta[0], math.pi / 4 if "delta" not in free else c.delta[1], "rad")
+    bound(
+        "delta",
+        delta,
+        0.0 if "delta" not in free else c.delta[0],
+        math.pi / 4 if "delta" not in free else c.delta[1],
+        "rad",
+    )
     if "h" in free:
         bound("h/a3", h / a3, *c.h_frac)
     elif not abs(h) < a3:
@@ -378,8 +391,8 @@ def check_design(x, constraints: DesignConstraints, free: Sequence[str] = PARAMS
         bound("mass", M, *c.mass, "kg")
     if c.inertia == "free":
         for j in range(3):
-            if f"k{j+1}" in free:
-                bound(f"k{j+1}", x[6 + j], *c.k)
+            if f"k{j + 1}" in free:
+                bound(f"k{j + 1}", x[6 + j], *c.k)
     if c.a2_over_a1 is not None:
         bound("a2/a1", a2 / a1, *c.a2_over_a1)
     if c.a3_over_a2 is not None:
@@ -462,8 +475,10 @@ class LinearDesign:
     g: float
 
     def __repr__(self) -> str:
-        return (f"LinearDesign(target {self.target_hz:.6g} Hz: predicted resonance {self.predicted_hz:.6g} Hz, "
-                f"{_describe_peak(self.peak_hz)}; {_describe_body(self.body)})")
+        return (
+            f"LinearDesign(target {self.target_hz:.6g} Hz: predicted resonance {self.predicted_hz:.6g} Hz, "
+            f"{_describe_peak(self.peak_hz)}; {_describe_body(self.body)})"
+        )
 
 
 def _normalise_names(names, what):
@@ -604,8 +619,9 @@ def _one_start(z0, base, cons, label, log_target, lr, *, g, free, inertia, densi
 @functools.partial(jax.jit, static_argnames=("g", "free", "inertia", "density_mode", "steps", "n_polish"))
 def _linear_run(z0, base, cons, labels, log_target, lrs, *, g, free, inertia, density_mode, steps, n_polish):
     """Every start of the linear stage at once (vmapped); one compile per static configuration."""
-    one = functools.partial(_one_start, g=g, free=free, inertia=inertia, density_mode=density_mode, steps=steps,
-                            n_polish=n_polish)
+    one = functools.partial(
+        _one_start, g=g, free=free, inertia=inertia, density_mode=density_mode, steps=steps, n_polish=n_polish
+    )
     return jax.vmap(one, in_axes=(0, None, None, 0, None, 0))(z0, base, cons, labels, log_target, lrs)
 
 
@@ -764,8 +780,9 @@ def _run_linear(z0, base, ca, target, lr, free, cons, g: float, steps: int):
     gj = jnp.asarray(g, jnp.float64)
     x0 = _decode_batch(jnp.asarray(z0), jbase, free, ca, density_mode)
     _, labels = _true_resonance_batch(x0, gj, cons.inertia)
-    run = functools.partial(_linear_run, g=g, free=free, inertia=cons.inertia, density_mode=density_mode,
-                            steps=steps, n_polish=_N_POLISH)
+    run = functools.partial(
+        _linear_run, g=g, free=free, inertia=cons.inertia, density_mode=density_mode, steps=steps, n_polish=_N_POLISH
+    )
     # Start 0 (the initial body) takes only Gauss-Newton steps, a minimum-norm path from
     # `init`; the random starts run adam first.
     lrs = jnp.full((z0.shape[0],), lr, dtype=jnp.float64).at[0].set(0.0)
@@ -797,7 +814,9 @@ def _active_from_sigmoid(free, sig, Li, Ui, eps=1e-4, pushing=False):
 
 def _raise_infeasible(target, free, cons, xs, fs, rel, feasible, sig, Li, Ui, fixed_viol, tol):
     if fixed_viol and not feasible.any():
-        raise ValueError("the fixed parameters violate a constraint no free parameter can repair: " + "; ".join(fixed_viol))
+        raise ValueError(
+            "the fixed parameters violate a constraint no free parameter can repair: " + "; ".join(fixed_viol)
+        )
     fin = np.where(np.isfinite(fs), rel, np.inf)
     best = int(np.argmin(fin))
     f = fs[best]
@@ -809,7 +828,8 @@ def _raise_infeasible(target, free, cons, xs, fs, rel, feasible, sig, Li, Ui, fi
     raise ValueError(
         f"target_hz = {target:.6g} Hz is not reachable with free = {', '.join(free)} under these constraints: "
         f"the closest design ({vals}) predicts {f:.6g} Hz (relative error {rel[best]:.3g} > tol {tol:g}); "
-        f"the target lies {side} every reachable predicted resonance. Binding: " + "; ".join(binding)
+        f"the target lies {side} every reachable predicted resonance. Binding: "
+        + "; ".join(binding)
         + ". Relax that bound or free another parameter."
     )
 
@@ -824,8 +844,16 @@ def _lane_spin(body, freq_hz, accel, drag, t1, n_avg, rtol, adjoint):
     model = Model(body, base=Sinusoid(accel, freq_hz), drag=drag)
     y0 = upright_state()
     ts = jnp.linspace(0.75 * t1, t1, n_avg)
-    out = integrate(y0, t1=t1, args=model, stepping=Adaptive(rtol, rtol * 1e-2, 0.1 / freq_hz, diffrax.Tsit5()),
-                    ts=ts, save_fn=_spin, max_steps=50_000, adjoint=adjoint)
+    out = integrate(
+        y0,
+        t1=t1,
+        args=model,
+        stepping=Adaptive(rtol, rtol * 1e-2, 0.1 / freq_hz, diffrax.Tsit5()),
+        ts=ts,
+        save_fn=_spin,
+        max_steps=50_000,
+        adjoint=adjoint,
+    )
     return jnp.mean(out.ys), out.status == SUCCESSFUL
 
 
@@ -957,9 +985,11 @@ class PeakDesign:
     report: dict
 
     def __repr__(self) -> str:
-        return (f"PeakDesign(target {self.target_hz:.6g} Hz: predicted resonance {self.predicted_hz:.6g} Hz, "
-                f"{_describe_peak(self.peak_hz)}, objective {self.report['objective']!r}; "
-                f"{_describe_body(self.body)})")
+        return (
+            f"PeakDesign(target {self.target_hz:.6g} Hz: predicted resonance {self.predicted_hz:.6g} Hz, "
+            f"{_describe_peak(self.peak_hz)}, objective {self.report['objective']!r}; "
+            f"{_describe_body(self.body)})"
+        )
 
 
 @dataclasses.dataclass(frozen=True, repr=False)
@@ -1051,8 +1081,10 @@ class DesignResult:
         ]
         for name, d in self.stages.items():
             mark = "*" if name == self.stage else " "
-            lines.append(f"{mark} {name:9s}  predicted resonance {d.predicted_hz:.6g} Hz, {_describe_peak(d.peak_hz)}; "
-                         f"{_describe_body(d.body)}")
+            lines.append(
+                f"{mark} {name:9s}  predicted resonance {d.predicted_hz:.6g} Hz, {_describe_peak(d.peak_hz)}; "
+                f"{_describe_body(d.body)}"
+            )
         return "\n".join(lines)
 
     def __repr__(self) -> str:
@@ -1175,8 +1207,18 @@ def refine_simulated_peak(
     opt = optax.chain(optax.clip_by_global_norm(max_step_norm), optax.sgd(1.0))
     state = opt.init(z)
     history = []
-    args = (base, ca, grid, jnp.asarray(accel_amplitude), sim_drag, jnp.asarray(t1), jnp.asarray(temperature), jnp.asarray(rtol),
-            jnp.asarray(width_level))
+    args = (
+        base,
+        ca,
+        grid,
+        jnp.asarray(accel_amplitude),
+        sim_drag,
+        jnp.asarray(t1),
+        jnp.asarray(temperature),
+        jnp.asarray(rtol),
+        jnp.asarray(width_level),
+    )
+
     def evaluate(zz):
         val, jac, ok, spins = est(zz, *args)
         if not bool(np.all(np.asarray(ok))):
@@ -1185,8 +1227,16 @@ def refine_simulated_peak(
 
     def record(val, jac, accepted=True):
         r = (val[0] - target) / target
-        history.append(dict(peak_hz=float(val[0]), loss=float(r**2), grad_norm=float(np.linalg.norm(jac[0] / target)),
-                            peak_spin=float(np.exp(val[1])), width_hz=float(np.exp(val[2])), accepted=accepted))
+        history.append(
+            dict(
+                peak_hz=float(val[0]),
+                loss=float(r**2),
+                grad_norm=float(np.linalg.norm(jac[0] / target)),
+                peak_spin=float(np.exp(val[1])),
+                width_hz=float(np.exp(val[2])),
+                accepted=accepted,
+            )
+        )
 
     climb = objective in ("spin", "bandwidth") and len(free) > 1
     kc = 1 if objective == "spin" else 2  # row of the climbed quantity (log spin, log width)
@@ -1371,13 +1421,29 @@ def verification_sweep(
     # the conservative and the paper-drag verifications.
     drag = QuadraticDrag(0.0, 0.0) if drag is None else drag
     ds = sweep(
-        body, f, accel_amplitude=accel_amplitude, t1=float(t1), drag=drag, method="dopri8", rtol=rtol,
-        atol=rtol * 1e-2, chunk_size=int(f.size), progress=False,
+        body,
+        f,
+        accel_amplitude=accel_amplitude,
+        t1=float(t1),
+        drag=drag,
+        method="dopri8",
+        rtol=rtol,
+        atol=rtol * 1e-2,
+        chunk_size=int(f.size),
+        progress=False,
     )
     s = np.asarray(ds["spin"].values, dtype=np.float64)
     ok = ~np.asarray(ds["failed"].values, dtype=bool)
     s = np.where(ok, s, np.nan)
     peak = float(f[np.nanargmax(s)]) if np.any(ok) else float("nan")
     ok.setflags(write=False)
-    return Verification(_readonly(f), _readonly(s), ok, peak, float(f[1] - f[0]), float(t1),
-                        f"rattlejax.sweep dopri8 rtol={rtol:g}", resonance_width(f, s, width_level))
+    return Verification(
+        _readonly(f),
+        _readonly(s),
+        ok,
+        peak,
+        float(f[1] - f[0]),
+        float(t1),
+        f"rattlejax.sweep dopri8 rtol={rtol:g}",
+        resonance_width(f, s, width_level),
+    )

@@ -24,8 +24,8 @@ class AbstractDissipation(eqx.Module):
 
     @abc.abstractmethod
     def __call__(
-        self, w: Float[Array, "3"], u: Float[Array, "3"], v: Float[Array, "3"]
-    ) -> tuple[Float[Array, "3"], Float[Array, "3"]]:
+        self, w: Float[Array, 3], u: Float[Array, 3], v: Float[Array, 3]
+    ) -> tuple[Float[Array, 3], Float[Array, 3]]:
         """Return `(force, torque)` in body axes."""
 
 
@@ -43,8 +43,8 @@ class QuadraticDrag(AbstractDissipation):
     `docs/paper_errata.md` and `PAPER_DRAG_SI` / `PAPER_DRAG_CGS`.
     """
 
-    dv: Float[Array, "3"]
-    dw: Float[Array, "3"]
+    dv: Float[Array, 3]
+    dw: Float[Array, 3]
 
     def __init__(self, dv: ArrayLike, dw: ArrayLike):
         self.dv = _f64(dv) * jnp.ones(3)
@@ -62,7 +62,7 @@ class ViscousTorque(AbstractDissipation):
     - `c`: $(c_1, c_2, c_3)$ in N m s (a scalar is broadcast).
     """
 
-    c: Float[Array, "3"]
+    c: Float[Array, 3]
 
     def __init__(self, c: ArrayLike):
         self.c = _f64(c) * jnp.ones(3)

@@ -10,8 +10,8 @@ import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
-from ._constants import G
 from ._body import Rattleback
+from ._constants import G
 from ._dissipation import AbstractDissipation
 from ._excitation import AbstractExcitation
 
@@ -67,7 +67,7 @@ def _solve_sym3(S, b):
     return jnp.stack([x0, x1, x2]) / det
 
 
-def contact_vector(u: Float[Array, "3"], body: Rattleback) -> Float[Array, "3"]:
+def contact_vector(u: Float[Array, 3], body: Rattleback) -> Float[Array, 3]:
     r"""Vector $r$ from the centre of mass to the contact point, body axes (m).
 
     $r = p(u) - (0, 0, h)$ with $p(u) = -k(u_1a_1^2, u_2a_2^2, u_3a_3^2)$ and
@@ -111,7 +111,7 @@ def _accelerations(t, y, model):
     return wdot, udot, r, rdot, v, f_d
 
 
-def vector_field(t: Float[ArrayLike, ""], y: Float[Array, "6"], model: Model) -> Float[Array, "6"]:
+def vector_field(t: Float[ArrayLike, ""], y: Float[Array, 6], model: Model) -> Float[Array, 6]:
     r"""Time derivative of the state, for one state and one model (paper eq. omgdot).
 
     $$I\dot\omega + M r\times(\dot\omega\times r) = M r\times\big(\dot r\times\omega
@@ -137,7 +137,7 @@ def vector_field(t: Float[ArrayLike, ""], y: Float[Array, "6"], model: Model) ->
     return jnp.concatenate([wdot, udot])
 
 
-def spin_rate(y: Float[Array, "6"]) -> Float[Array, ""]:
+def spin_rate(y: Float[Array, 6]) -> Float[Array, ""]:
     r"""Spin rate about the vertical $n = -\omega\cdot\hat u$ (rad/s, paper section 3).
 
     Positive for the preferred (stable) spin direction of the presets.
@@ -145,12 +145,12 @@ def spin_rate(y: Float[Array, "6"]) -> Float[Array, ""]:
     return -jnp.dot(y[:3], y[3:])
 
 
-def com_height(y: Float[Array, "6"], body: Rattleback) -> Float[Array, ""]:
+def com_height(y: Float[Array, 6], body: Rattleback) -> Float[Array, ""]:
     """Height of the centre of mass above the platform, $-r\\cdot\\hat u$ (m)."""
     return -jnp.dot(contact_vector(y[3:], body), y[3:])
 
 
-def energy(y: Float[Array, "6"], model: Model) -> Float[Array, ""]:
+def energy(y: Float[Array, 6], model: Model) -> Float[Array, ""]:
     r"""Total mechanical energy in the platform frame (J).
 
     $E = \tfrac12 M|v|^2 + \tfrac12\omega\cdot I\omega + M g z$, with $v = r\times\omega$
@@ -176,7 +176,7 @@ class ContactForce(eqx.Module):
     - `lift_off`: boolean, `normal <= 0`: the rolling model is not valid there.
     """
 
-    force: Float[Array, "3"]
+    force: Float[Array, 3]
     normal: Float[Array, ""]
     tangential: Float[Array, ""]
     friction_demand: Float[Array, ""]
@@ -194,7 +194,7 @@ def _contact_force_vector(t, y, model, accelerations):
 
 
 def contact_force(
-    t: Float[ArrayLike, ""], y: Float[Array, "6"], model: Model, ydot: Float[Array, "6"] | None = None
+    t: Float[ArrayLike, ""], y: Float[Array, 6], model: Model, ydot: Float[Array, 6] | None = None
 ) -> ContactForce:
     r"""Contact force from Newton's law, $f = M\,dv/dt + M g_{app}\hat u - f_d$ (paper eq. newton).
 
@@ -225,7 +225,7 @@ def contact_force(
     return ContactForce(f, fn, ft, mu, lift)
 
 
-def dissipated_power(y: Float[Array, "6"], model: Model) -> Float[Array, ""]:
+def dissipated_power(y: Float[Array, 6], model: Model) -> Float[Array, ""]:
     """Power the dissipation does on the body, `f_d @ v + tau_d @ w` (W, <= 0 for a passive load)."""
     if model.drag is None:
         return jnp.zeros(())
@@ -234,7 +234,7 @@ def dissipated_power(y: Float[Array, "6"], model: Model) -> Float[Array, ""]:
     return jnp.dot(f_d, v) + jnp.dot(tau_d, w)
 
 
-def injected_power(t: Float[ArrayLike, ""], y: Float[Array, "6"], model: Model) -> Float[Array, ""]:
+def injected_power(t: Float[ArrayLike, ""], y: Float[Array, 6], model: Model) -> Float[Array, ""]:
     r"""Power the moving platform injects into the body, $-M a(t)\,\dot z$ (W).
 
     With this and `dissipated_power`, $dE/dt$ = injected + dissipated, where $E$ is `energy`.

@@ -59,7 +59,7 @@ class Sinusoid(AbstractExcitation):
     @classmethod
     def from_displacement(
         cls, displacement_amplitude: ArrayLike, freq_hz: ArrayLike, phase: ArrayLike = 0.0
-    ) -> "Sinusoid":
+    ) -> Sinusoid:
         r"""Sinusoid given by the platform's displacement amplitude $A_0$ (m).
 
         The acceleration amplitude is $A_0 (2\pi f)^2$; the platform position is

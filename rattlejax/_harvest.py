@@ -32,7 +32,7 @@ from ._excitation import AbstractExcitation, Sinusoid
 from ._integrate import ADAPTIVE_SOLVERS, SUCCESSFUL, UNROLL, Adaptive, Fixed, integrate, lane_dtmax
 from ._runner import run_lanes
 from ._simulate import upright_state
-from ._sweep import DEFAULT_STEPS_PER_PERIOD, body_mode_hz, lane_step_estimate, parse_method
+from ._sweep import body_mode_hz, lane_step_estimate, parse_method
 from ._validate import check_body, check_excitation, check_finite, check_state, is_traced
 
 
@@ -127,8 +127,15 @@ def _lane(cfg: _Cfg, lane: _Lane, shared: _Shared, n_loop=None) -> dict:
         stepping = Fixed(lane.n_steps, cfg.method.removeprefix("fixed-"), n_loop)
     else:
         stepping = Adaptive(shared.rtol, shared.atol, lane.dtmax, ADAPTIVE_SOLVERS[cfg.method]())
-    out = integrate(z0, t1=t1, args=(model, e0), stepping=stepping, field=_harvest_field,
-                    ts=jnp.stack([t1 - t_avg, t1]), max_steps=cfg.max_steps)
+    out = integrate(
+        z0,
+        t1=t1,
+        args=(model, e0),
+        stepping=stepping,
+        field=_harvest_field,
+        ts=jnp.stack([t1 - t_avg, t1]),
+        max_steps=cfg.max_steps,
+    )
     za, zb = out.ys[0], out.ys[1]
     window = out.ts[1] - out.ts[0]  # the fixed path starts the window at a grid point
     ok = out.status == SUCCESSFUL
@@ -201,7 +208,7 @@ def harvest(
     t_avg: float,
     load_fraction: Float[ArrayLike, "*batch"] = 1.0,
     drag: AbstractDissipation | None = None,
-    y0: Float[ArrayLike, "6"] | None = None,
+    y0: Float[ArrayLike, 6] | None = None,
     rtol: float = 1e-8,
     atol: float = 1e-10,
     dtmax: float | None = None,
@@ -288,10 +295,12 @@ def harvest(
             raise ValueError("the fixed-step harvester needs concrete inputs (its step counts are chosen on the host)")
         f_lane = np.where(np.isfinite(np.asarray(dt)), 0.1 / np.asarray(dt), 0.0)
         f_body = body_mode_hz({k: np.asarray(getattr(body, k))[None] for k in _BODY_FIELDS}, float(g))
-        n_steps = jnp.asarray(lane_step_estimate(f_lane, f_body, t1=float(t1), steps_per_period=spp, dt_max=None,
-                                                 multiple=UNROLL[core]))
-    lanes = _Lane(bases, jnp.broadcast_to(load, shape).reshape(n), jnp.broadcast_to(load_fraction, shape).reshape(n),
-                  dt, n_steps)
+        n_steps = jnp.asarray(
+            lane_step_estimate(f_lane, f_body, t1=float(t1), steps_per_period=spp, dt_max=None, multiple=UNROLL[core])
+        )
+    lanes = _Lane(
+        bases, jnp.broadcast_to(load, shape).reshape(n), jnp.broadcast_to(load_fraction, shape).reshape(n), dt, n_steps
+    )
     cfg = _Cfg(core if adaptive else f"fixed-{core}", max_steps, drag is not None)
     out = _run_batch(cfg, lanes, _shared(body, drag, y0, t1, t_avg, rtol, atol, g), jnp.max(n_steps))
     return jax.tree_util.tree_map(lambda x: x.reshape(shape), HarvestResult(**out))
@@ -483,8 +492,16 @@ def optimal_load(
     for r in range(n_refine + 1):
         p = np.asarray(
             harvested_power(
-                body, freq_hz, accel_amplitude=accel_amplitude, load=grid, t1=t1, t_avg=t_avg,
-                load_fraction=load_fraction, drag=drag, rtol=rtol, atol=atol,
+                body,
+                freq_hz,
+                accel_amplitude=accel_amplitude,
+                load=grid,
+                t1=t1,
+                t_avg=t_avg,
+                load_fraction=load_fraction,
+                drag=drag,
+                rtol=rtol,
+                atol=atol,
             )
         )
         loads_all.append(grid)
@@ -590,9 +607,18 @@ def harvest_dataset(
     lanes = _Lane(Sinusoid(aa, ff, np.zeros(n)), cc, np.full(n, float(load_fraction)), 0.1 / ff, n_steps)
     cfg = _Cfg(core if adaptive else f"fixed-{core}", max_steps, drag is not None)
     flat, computed = run_lanes(
-        _lane, cfg, lanes, _shared(body, drag, y0, t1, t_avg, rtol, atol, g), n_lanes=n,
-        cost=ff if adaptive else n_steps, per_chunk=lambda idx: np.asarray(n_steps[idx].max()),
-        chunk_size=chunk_size, devices=devices, progress=progress, desc="harvest", executor=executor,
+        _lane,
+        cfg,
+        lanes,
+        _shared(body, drag, y0, t1, t_avg, rtol, atol, g),
+        n_lanes=n,
+        cost=ff if adaptive else n_steps,
+        per_chunk=lambda idx: np.asarray(n_steps[idx].max()),
+        chunk_size=chunk_size,
+        devices=devices,
+        progress=progress,
+        desc="harvest",
+        executor=executor,
     )
     dims = ("freq", "accel_amplitude", "load")
     flat.pop("ok")
@@ -602,8 +628,13 @@ def harvest_dataset(
         data,
         coords={"freq": f, "accel_amplitude": A, "load": c},
         attrs={
-            "t1": float(t1), "t_avg": float(t_avg), "load_fraction": float(load_fraction), "g": float(g),
-            "method": method, "rtol": float(rtol), "atol": float(atol),
+            "t1": float(t1),
+            "t_avg": float(t_avg),
+            "load_fraction": float(load_fraction),
+            "g": float(g),
+            "method": method,
+            "rtol": float(rtol),
+            "atol": float(atol),
             "initial_state": json.dumps(np.asarray(y0, float).tolist()),
             "drag": _io.describe(drag),
             "body": json.dumps({k: np.asarray(getattr(body, k), float).tolist() for k in _BODY_FIELDS}),
@@ -611,10 +642,24 @@ def harvest_dataset(
             **_io.software_attrs(),
         },
     )
-    units = {"power": "W", "absorbed_power": "W", "injected_power": "W", "dissipated_power": "W",
-             "mean_spin": "rad/s", "final_spin": "rad/s", "work_injected": "J", "work_load": "J",
-             "work_dissipated": "J", "energy_change": "J", "bookkeeping_residual": "J", "efficiency": "1",
-             "num_steps": "1", "freq": "Hz", "accel_amplitude": "m/s^2", "load": "N m s"}
+    units = {
+        "power": "W",
+        "absorbed_power": "W",
+        "injected_power": "W",
+        "dissipated_power": "W",
+        "mean_spin": "rad/s",
+        "final_spin": "rad/s",
+        "work_injected": "J",
+        "work_load": "J",
+        "work_dissipated": "J",
+        "energy_change": "J",
+        "bookkeeping_residual": "J",
+        "efficiency": "1",
+        "num_steps": "1",
+        "freq": "Hz",
+        "accel_amplitude": "m/s^2",
+        "load": "N m s",
+    }
     for k, doc in _LONG_NAMES.items():
         ds[k].attrs["long_name"] = doc
         if k in units:

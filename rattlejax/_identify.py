@@ -32,7 +32,7 @@ from scipy.optimize import least_squares
 from ._body import Rattleback
 from ._constants import G
 from ._dynamics import Model
-from ._linear import lambda_squared, spin_sensitivity, jacobian, upright_spin_state
+from ._linear import jacobian, lambda_squared, spin_sensitivity, upright_spin_state
 from ._validate import check_body, check_int, check_positive
 
 PARAMETER_NAMES = ("mass", "a1", "a2", "a3", "delta", "com_offset", "I11", "I22", "I33")
@@ -40,8 +40,17 @@ INERTIA_MODELS = ("solid_ellipsoid", "semi_ellipsoid", "principal")
 _MODES = ("coupled", "uncoupled", "fast", "slow")
 _PARTS = ("imag", "real", "freq_hz")
 _POSITIVE = ("mass", "a1", "a2", "a3", "I11", "I22", "I33")
-_UNITS = {"mass": "kg", "a1": "m", "a2": "m", "a3": "m", "delta": "rad", "com_offset": "m",
-          "I11": "kg m^2", "I22": "kg m^2", "I33": "kg m^2"}
+_UNITS = {
+    "mass": "kg",
+    "a1": "m",
+    "a2": "m",
+    "a3": "m",
+    "delta": "rad",
+    "com_offset": "m",
+    "I11": "kg m^2",
+    "I22": "kg m^2",
+    "I33": "kg m^2",
+}
 
 
 def _is_real(x) -> bool:
@@ -113,7 +122,9 @@ class Observation:
             if not isinstance(getattr(self, name), str):
                 raise TypeError(f"Observation {name} must be a string, got {getattr(self, name)!r}")
         if not (math.isfinite(self.value) and math.isfinite(self.half_width) and self.half_width > 0):
-            raise ValueError(f"Observation needs a finite value and half_width > 0, got {self.value!r}, {self.half_width!r}")
+            raise ValueError(
+                f"Observation needs a finite value and half_width > 0, got {self.value!r}, {self.half_width!r}"
+            )
         if self.kind != "eigenvalue" and self.kind not in PARAMETER_NAMES:
             raise ValueError(f"kind must be 'eigenvalue' or one of {PARAMETER_NAMES}, got {self.kind!r}")
         if self.mode not in _MODES:
@@ -282,7 +293,9 @@ def _compiled(struct, free, inertia):
     pos = tuple(k in _POSITIVE for k in free)
 
     def f(y, data):
-        return _evaluate(struct, data["value"], data["hw"], _params_of(y, data, free, pos), inertia, data["g"], data["cf"])
+        return _evaluate(
+            struct, data["value"], data["hw"], _params_of(y, data, free, pos), inertia, data["g"], data["cf"]
+        )
 
     @jax.jit
     def value_and_jac(y, data):
@@ -347,9 +360,11 @@ class Identification:
 
     def summary(self) -> str:
         """A plain-text report."""
-        lines = [f"inertia model {self.inertia}; free {', '.join(self.free)}; "
-                 f"{self.n_fitted} fitted numbers, {len(self.predicted)} predictions; "
-                 f"consistent={self.consistent}, converged={self.converged}"]
+        lines = [
+            f"inertia model {self.inertia}; free {', '.join(self.free)}; "
+            f"{self.n_fitted} fitted numbers, {len(self.predicted)} predictions; "
+            f"consistent={self.consistent}, converged={self.converged}"
+        ]
         if not self.admissible:
             lines.append(f"  WARNING: the identified body is not physically possible: {self.admissibility}")
         for k in self.free:
@@ -442,7 +457,11 @@ def identify(
     if len(set(free)) != len(free):
         raise ValueError(f"free names a parameter twice: {free}")
     for o in observations + predict:
-        if o.kind != "eigenvalue" and o.kind not in used and not (o.kind == "com_offset" and inertia == "semi_ellipsoid"):
+        if (
+            o.kind != "eigenvalue"
+            and o.kind not in used
+            and not (o.kind == "com_offset" and inertia == "semi_ellipsoid")
+        ):
             raise ValueError(
                 f"the table entry {o.kind!r} is not a parameter of the inertia model {inertia!r} "
                 f"(it uses {', '.join(used)})"
@@ -558,7 +577,8 @@ def identify(
 
     def rows(obs_list, offset):
         return tuple(
-            (o, float(v), (float(v) - o.value) / o.half_width) for o, v in zip(obs_list, vals[offset : offset + len(obs_list)])
+            (o, float(v), (float(v) - o.value) / o.half_width)
+            for o, v in zip(obs_list, vals[offset : offset + len(obs_list)])
         )
 
     body = body_from_parameters(p, inertia)

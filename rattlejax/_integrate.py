@@ -214,7 +214,9 @@ def _reduce(ops, vals):
 
 
 def _merge(ops, acc, new):
-    return jnp.stack([jnp.maximum(acc[i], new[i]) if op == "max" else jnp.minimum(acc[i], new[i]) for i, op in enumerate(ops)])
+    return jnp.stack(
+        [jnp.maximum(acc[i], new[i]) if op == "max" else jnp.minimum(acc[i], new[i]) for i, op in enumerate(ops)]
+    )
 
 
 def _ordered_mean(vals, n):
@@ -268,7 +270,9 @@ def integrate(
     t0 = jnp.asarray(t0, jnp.float64)
     t1 = jnp.asarray(t1, jnp.float64)
     if isinstance(stepping, Adaptive):
-        return _integrate_adaptive(y0, t0, t1, args, stepping, field, ts, save_fn, extrema, window_mean, max_steps, adjoint)
+        return _integrate_adaptive(
+            y0, t0, t1, args, stepping, field, ts, save_fn, extrema, window_mean, max_steps, adjoint
+        )
     if isinstance(stepping, Fixed):
         return _integrate_fixed(y0, t0, t1, args, stepping, field, ts, save_fn, extrema, window_mean)
     raise TypeError(f"stepping must be rattlejax Adaptive(...) or Fixed(...), got {type(stepping).__name__}")

@@ -239,8 +239,12 @@ class ChunkStore:
     def write(self, c: int, out: dict) -> None:
         if self.csv:
             return
-        ds = xr.Dataset({k: (("lane_in_chunk",) + tuple(f"d{i}" for i in range(1, np.ndim(v))), np.asarray(v))
-                         for k, v in out.items()})
+        ds = xr.Dataset(
+            {
+                k: (("lane_in_chunk",) + tuple(f"d{i}" for i in range(1, np.ndim(v))), np.asarray(v))
+                for k, v in out.items()
+            }
+        )
         p = self._chunk_path(c)
         tmp = f"{p}.{os.getpid()}.tmp"
         ds.to_netcdf(tmp, engine="h5netcdf")
@@ -258,8 +262,22 @@ class ChunkStore:
         shutil.rmtree(self.parts, ignore_errors=True)
 
 
-def build_dataset(flat, computed, batched, B, F, freqs, amp, leaves, meta, friction_limit, has_window,
-                  body_dim, body_coords, displacement_amplitude) -> xr.Dataset:
+def build_dataset(
+    flat,
+    computed,
+    batched,
+    B,
+    F,
+    freqs,
+    amp,
+    leaves,
+    meta,
+    friction_limit,
+    has_window,
+    body_dim,
+    body_coords,
+    displacement_amplitude,
+) -> xr.Dataset:
     """Arrange flat per-lane results (lane = body * F + freq) as an `xarray.Dataset`."""
     shape = (B, F) if batched else (F,)
     dims = (body_dim, "freq") if batched else ("freq",)
@@ -320,7 +338,6 @@ def build_dataset(flat, computed, batched, B, F, freqs, amp, leaves, meta, frict
         if k in _LONG:
             ds[k].attrs["long_name"] = _LONG[k]
     ds.attrs.update({k: (json.dumps(v) if isinstance(v, (list, dict)) else v) for k, v in meta.items()})
-    from . import __version__
 
     ds.attrs.update(software_attrs())
     ds.attrs["model"] = "Nanda, Singla & Karami (2016) rolling rattleback, platform a(t) = A cos(2 pi f t)"

@@ -24,7 +24,15 @@ from jaxtyping import Array, ArrayLike, Bool, Complex, Float
 from ._body import Rattleback
 from ._constants import G
 from ._dynamics import Model, vector_field
-from ._validate import check_body, check_finite, check_model, check_positive, check_scalar, check_state, check_trailing_shape
+from ._validate import (
+    check_body,
+    check_finite,
+    check_model,
+    check_positive,
+    check_scalar,
+    check_state,
+    check_trailing_shape,
+)
 
 
 def _check_body_g(body, g):
@@ -51,7 +59,7 @@ def _check_single(body, fn: str):
         )
 
 
-def jacobian(model: Model, y: Float[Array, "6"], t: float = 0.0) -> Float[Array, "6 6"]:
+def jacobian(model: Model, y: Float[Array, 6], t: float = 0.0) -> Float[Array, "6 6"]:
     """The 6x6 Jacobian $\\partial F/\\partial y$ of `vector_field` at state `y`, by `jax.jacfwd`.
 
     **Arguments:**
@@ -91,9 +99,7 @@ def _restoring_block(body: Rattleback, g):
     p2 = i2 + M * c**2
     det2 = p1 * p2 - i12**2
     s = M * g / det2
-    return s * jnp.stack(
-        [jnp.stack([-i12 * beta, p2 * alpha], -1), jnp.stack([p1 * beta, -i12 * alpha], -1)], -2
-    )
+    return s * jnp.stack([jnp.stack([-i12 * beta, p2 * alpha], -1), jnp.stack([p1 * beta, -i12 * alpha], -1)], -2)
 
 
 def jacobian_analytic(body: Rattleback, g: float = G) -> Float[Array, "6 6"]:
@@ -136,7 +142,7 @@ def lambda_squared(body: Rattleback, g):
     return 0.5 * (tr + disc), 0.5 * (tr - disc), det
 
 
-def rest_eigenvalues(body: Rattleback, g: float = G) -> Float[Array, "6"]:
+def rest_eigenvalues(body: Rattleback, g: float = G) -> Float[Array, 6]:
     """The six eigenvalues at upright rest from the closed form (paper eq. eigenequation).
 
     Ordered $(0, +\\lambda_a, -\\lambda_a, +\\lambda_b, -\\lambda_b, 0)$ with $|\\lambda_a| \\ge |\\lambda_b|$;
@@ -294,7 +300,7 @@ class Modes(eqx.Module):
     - `jacobian`: the 6x6 Jacobian it came from.
     """
 
-    eigenvalues: Complex[Array, "6"]
+    eigenvalues: Complex[Array, 6]
     eigenvectors: Complex[Array, "6 6"]
     freq_coupled_hz: Float[Array, ""]
     freq_uncoupled_hz: Float[Array, ""]
@@ -312,7 +318,7 @@ class Modes(eqx.Module):
         return 2.0 * self.freq_coupled_hz
 
 
-def upright_spin_state(spin: Float[ArrayLike, ""] = 0.0) -> Float[Array, "6"]:
+def upright_spin_state(spin: Float[ArrayLike, ""] = 0.0) -> Float[Array, 6]:
     """The upright state spinning steadily at `spin` rad/s: $(0, 0, n, 0, 0, -1)$.
 
     Upright steady spin is an equilibrium of the conservative model for any `spin`.
@@ -330,7 +336,7 @@ def modes(
     model_or_body: Model | Rattleback,
     spin: Float[ArrayLike, ""] = 0.0,
     *,
-    state: Float[ArrayLike, "6"] | None = None,
+    state: Float[ArrayLike, 6] | None = None,
     g: float = G,
     t: float = 0.0,
 ) -> Modes:
@@ -416,6 +422,7 @@ def _modes_impl(model, y, t):
     coupled_is_fast = jnp.abs(s_fast) >= jnp.abs(s_slow)
     i_c = jnp.where(coupled_is_fast, i_fast, i_slow)
     i_u = jnp.where(coupled_is_fast, i_slow, i_fast)
+
     # conjugate partners: the eigenvalue nearest conj(lam_i), other than lam_i itself.
     def partner(i):
         d = jnp.abs(lam - jnp.conj(lam[i]))
@@ -448,7 +455,7 @@ def _osc_freq(lam, i):
     return jnp.where(im > 1e-9 * jnp.max(jnp.abs(lam)), im, jnp.nan) / (2 * jnp.pi)
 
 
-def characteristic_eigenvalues(J: Float[Array, "6 6"]) -> Complex[Array, "4"]:
+def characteristic_eigenvalues(J: Float[Array, "6 6"]) -> Complex[Array, 4]:
     r"""The four roots of the biquadratic (paper eq. characteristic) built from any Jacobian
     of the structure of eq. jacobian: $\lambda^4 - (J_{u_1}^{(2)} - J_{u_2}^{(1)})\lambda^2
     + (J_{u_1}^{(1)} J_{u_2}^{(2)} - J_{u_2}^{(1)} J_{u_1}^{(2)}) = 0$, with the entries read

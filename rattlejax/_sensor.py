@@ -17,16 +17,15 @@ from __future__ import annotations
 
 import typing
 
-import xarray as xr
-
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
+import xarray as xr
 from jaxtyping import Array, ArrayLike, Float
 
 from ._body import Rattleback
-from ._constants import G, PAPER_TILT
+from ._constants import PAPER_TILT, G
 from ._dissipation import AbstractDissipation
 from ._dynamics import Model, spin_rate
 from ._excitation import AbstractExcitation, Sinusoid
@@ -72,7 +71,9 @@ def scaled_body(body: Rattleback, scale: float) -> Rattleback:
     s = float(scale)
     if not (np.isfinite(s) and s > 0):
         raise ValueError(f"scale must be > 0, got {scale!r}")
-    return Rattleback(body.mass * s**3, body.semi_axes * s, body.principal_inertia * s**5, body.delta, body.com_offset * s)
+    return Rattleback(
+        body.mass * s**3, body.semi_axes * s, body.principal_inertia * s**5, body.delta, body.com_offset * s
+    )
 
 
 def design_array(
@@ -194,8 +195,15 @@ def _spin(t, y, model):
 def _lane(cfg: _Cfg, lane: _Lane, shared: _Shared, _=None) -> dict:
     """One body of the bank on one base: its spin at the read-out times."""
     model = Model(lane.body, lane.base, shared.drag if cfg.has_drag else None, shared.g)
-    out = integrate(shared.y0, t1=shared.ts[-1], args=model, stepping=Adaptive(shared.rtol, shared.atol, lane.dtmax),
-                    ts=shared.ts, save_fn=_spin, max_steps=cfg.max_steps)
+    out = integrate(
+        shared.y0,
+        t1=shared.ts[-1],
+        args=model,
+        stepping=Adaptive(shared.rtol, shared.atol, lane.dtmax),
+        ts=shared.ts,
+        save_fn=_spin,
+        max_steps=cfg.max_steps,
+    )
     ok = out.status == SUCCESSFUL
     return dict(spin=jnp.where(ok, out.ys, jnp.nan), status=out.status)
 
@@ -209,22 +217,45 @@ def _run(array, bodies, bases, dtmax, dims, coords, *, drag, tilt, ts, rtol, ato
     n = int(np.shape(dtmax)[0])
     f = lambda x: jnp.asarray(x, jnp.float64)  # noqa: E731
     shared = _Shared(drag, upright_state(tilt), f(ts), f(rtol), f(atol), f(array.g))
-    flat, _ = run_lanes(_lane, _Cfg(int(max_steps), drag is not None), _Lane(bodies, bases, np.asarray(dtmax)), shared,
-                        n_lanes=n, cost=-np.asarray(dtmax), progress=False, desc="sensor")
+    flat, _ = run_lanes(
+        _lane,
+        _Cfg(int(max_steps), drag is not None),
+        _Lane(bodies, bases, np.asarray(dtmax)),
+        shared,
+        n_lanes=n,
+        cost=-np.asarray(dtmax),
+        progress=False,
+        desc="sensor",
+    )
     shape = tuple(len(coords[d]) for d in dims)
     status = flat["status"].reshape(shape)
     ds = xr.Dataset(
         {
-            "spin": (dims + ("t_read",), flat["spin"].reshape(shape + (ts.size,)),
-                     {"units": "rad/s", "long_name": "spin rate n = -w.u at the read-out time"}),
+            "spin": (
+                dims + ("t_read",),
+                flat["spin"].reshape(shape + (ts.size,)),
+                {"units": "rad/s", "long_name": "spin rate n = -w.u at the read-out time"},
+            ),
             "status": (dims, status, _io.status_attrs()),
             "failed": (dims, status != SUCCESSFUL, {"long_name": "lane failed; its spin is NaN"}),
         },
-        coords={**coords, "t_read": ("t_read", ts, {"units": "s", "long_name": "read-out time"}),
-                "resonance_hz": ("body", np.asarray(array.resonances_hz),
-                                 {"units": "Hz", "long_name": "predicted spin resonance of the body"})},
-        attrs={"g": float(array.g), "tilt": list(map(float, tilt)), "rtol": float(rtol), "atol": float(atol),
-               "drag": "none" if drag is None else repr(drag), "computed_with": _io.provenance(None)},
+        coords={
+            **coords,
+            "t_read": ("t_read", ts, {"units": "s", "long_name": "read-out time"}),
+            "resonance_hz": (
+                "body",
+                np.asarray(array.resonances_hz),
+                {"units": "Hz", "long_name": "predicted spin resonance of the body"},
+            ),
+        },
+        attrs={
+            "g": float(array.g),
+            "tilt": list(map(float, tilt)),
+            "rtol": float(rtol),
+            "atol": float(atol),
+            "drag": "none" if drag is None else repr(drag),
+            "computed_with": _io.provenance(None),
+        },
     )
     if "freq" in ds.coords:
         ds["freq"].attrs.update(units="Hz", long_name="base frequency")
@@ -289,8 +320,20 @@ def array_response(
     bodies = jax.tree_util.tree_map(lambda x: np.tile(np.asarray(x), (nf,) + (1,) * (np.ndim(x) - 1)), array.bodies)
     ff = np.repeat(f, K)
     bases = Sinusoid(np.full(nf * K, A), ff, np.zeros(nf * K))
-    return _run(array, bodies, bases, 0.1 / ff, ("freq", "body"), {"freq": f, "body": np.arange(K)}, drag=drag,
-                tilt=tilt, ts=ts, rtol=rtol, atol=atol, max_steps=max_steps)
+    return _run(
+        array,
+        bodies,
+        bases,
+        0.1 / ff,
+        ("freq", "body"),
+        {"freq": f, "body": np.arange(K)},
+        drag=drag,
+        tilt=tilt,
+        ts=ts,
+        rtol=rtol,
+        atol=atol,
+        max_steps=max_steps,
+    )
 
 
 def read_array(
@@ -330,8 +373,20 @@ def read_array(
     K = array.size
     bases = jax.tree_util.tree_map(lambda x: np.broadcast_to(np.asarray(x), (K,) + np.shape(x)), base)
     bodies = jax.tree_util.tree_map(np.asarray, array.bodies)
-    return _run(array, bodies, bases, np.full(K, dtmax), ("body",), {"body": np.arange(K)}, drag=drag, tilt=tilt,
-                ts=ts, rtol=rtol, atol=atol, max_steps=max_steps)
+    return _run(
+        array,
+        bodies,
+        bases,
+        np.full(K, dtmax),
+        ("body",),
+        {"body": np.arange(K)},
+        drag=drag,
+        tilt=tilt,
+        ts=ts,
+        rtol=rtol,
+        atol=atol,
+        max_steps=max_steps,
+    )
 
 
 class FrequencyEstimate(eqx.Module):
@@ -440,8 +495,9 @@ def baseline_spins(
     Spin rates (rad/s), shape (K, n_times), NaN on a failed lane.
     """
     fmax = float(np.max(np.asarray(array.resonances_hz)))
-    ds = read_array(array, Sinusoid(0.0, fmax), t_read=t_read, drag=drag, tilt=tilt, rtol=rtol, atol=atol,
-                    max_steps=max_steps)
+    ds = read_array(
+        array, Sinusoid(0.0, fmax), t_read=t_read, drag=drag, tilt=tilt, rtol=rtol, atol=atol, max_steps=max_steps
+    )
     return ds["spin"].values
 
 
@@ -468,8 +524,9 @@ def calibrate_bias(
     if not (isinstance(n_scan, int) and n_scan >= 3):
         raise ValueError(f"n_scan must be an int >= 3, got {n_scan!r}")
     k = array.size // 2
-    mid = SensorArray(jax.tree_util.tree_map(lambda x: x[k : k + 1], array.bodies), array.resonances_hz[k : k + 1],
-                      array.g)
+    mid = SensorArray(
+        jax.tree_util.tree_map(lambda x: x[k : k + 1], array.bodies), array.resonances_hz[k : k + 1], array.g
+    )
     f0 = float(array.resonances_hz[k])
     fs = f0 * np.linspace(span[0], span[1], n_scan)
     n = array_response(mid, fs, accel_amplitude=accel_amplitude, t_read=[t_read], drag=drag)["spin"].values
@@ -592,9 +649,14 @@ def characterise(
             "spacing": (("K",), spacing),
         },
         coords={"K": Ks, "accel_amplitude": amps, "t_read": ts, "test_freq_hz": ftest},
-        attrs={"f_lo_hz": float(f_lo), "f_hi_hz": float(f_hi), "threshold_rad_s": float(threshold),
-               "tilt": list(map(float, tilt)), "method": method,
-               "detection": "|n - n0| > threshold, n0 the zero-amplitude spin from the same initial state"},
+        attrs={
+            "f_lo_hz": float(f_lo),
+            "f_hi_hz": float(f_hi),
+            "threshold_rad_s": float(threshold),
+            "tilt": list(map(float, tilt)),
+            "method": method,
+            "detection": "|n - n0| > threshold, n0 the zero-amplitude spin from the same initial state",
+        },
     )
 
 

@@ -18,7 +18,7 @@ from ._validate import check_model, check_state, check_times, is_traced
 def upright_state(
     tilt: tuple[float, float] | ArrayLike = PAPER_TILT,
     omega: tuple[float, float, float] | ArrayLike = (0.0, 0.0, 0.0),
-) -> Float[Array, "6"]:
+) -> Float[Array, 6]:
     r"""The paper's initial condition: a slightly tilted upright body.
 
     $u = (t_1, t_2, -\sqrt{1 - t_1^2 - t_2^2})$, which for the default tilt is the
@@ -78,8 +78,9 @@ class Solution(eqx.Module):
 @eqx.debug.assert_max_traces(max_traces=None)  # counts traces; tests assert one per structure
 def solve_trajectory(field, args, y0, t0, t1, ts, stepping, max_steps, adjoint):
     """The jitted trajectory solve behind `simulate` and `simulate_attitude`."""
-    return integrate(y0, t0=t0, t1=t1, args=args, stepping=stepping, field=field, ts=ts, max_steps=max_steps,
-                     adjoint=adjoint)
+    return integrate(
+        y0, t0=t0, t1=t1, args=args, stepping=stepping, field=field, ts=ts, max_steps=max_steps, adjoint=adjoint
+    )
 
 
 def prepare_times(t0, t1, ts, n_save, validate: bool = True):
@@ -124,7 +125,7 @@ def raise_on_failure(out: Outcome, max_steps: int) -> None:
 
 def simulate(
     model: Model,
-    y0: Float[ArrayLike, "6"],
+    y0: Float[ArrayLike, 6],
     t1: float,
     *,
     t0: float = 0.0,

@@ -22,10 +22,9 @@ from ._body import Rattleback
 from ._constants import G
 from ._dynamics import Model, contact_force, spin_rate
 from ._excitation import Sinusoid
+from ._integrate import ADAPTIVE_SOLVERS as ADAPTIVE_METHODS
 from ._integrate import (
-    ADAPTIVE_SOLVERS as ADAPTIVE_METHODS,
     FIXED_METHODS,
-    STATUS_MEANINGS as STATUS_MEANINGS,
     UNROLL,
     Adaptive,
     Extrema,
@@ -33,6 +32,7 @@ from ._integrate import (
     WindowMean,
     integrate,
 )
+from ._integrate import STATUS_MEANINGS as STATUS_MEANINGS
 from ._runner import run_lanes
 from ._simulate import upright_state
 from ._validate import check_body, check_finite, check_nonnegative, check_state
@@ -60,6 +60,7 @@ def method_for_tol(tol: float) -> tuple[str, float | None, float | None]:
         return "dopri8", None, float(tol) / 2
     spp = 8.0 * (2 * 5.8e-7 / float(tol)) ** (1 / 8)
     return "fixed-dopri8", float(np.clip(spp, 4.0, 40.0)), None
+
 
 _BODY_FIELDS = ("mass", "semi_axes", "principal_inertia", "delta", "com_offset")
 
@@ -162,9 +163,7 @@ def _as_body_batch(body):
     nd = np.ndim(body.mass)
     if nd > 1:
         raise ValueError(f"body may carry at most one batch axis, got mass of shape {np.shape(body.mass)}")
-    shapes = {
-        "mass": (), "semi_axes": (3,), "principal_inertia": (3,), "delta": (), "com_offset": ()
-    }
+    shapes = {"mass": (), "semi_axes": (3,), "principal_inertia": (3,), "delta": (), "com_offset": ()}
     batch = np.shape(body.mass)
     for name, tail in shapes.items():
         s = np.shape(getattr(body, name))
@@ -188,8 +187,9 @@ def body_mode_hz(leaves: dict, g: float) -> np.ndarray:
     return np.where(np.isfinite(f), f, 0.0)
 
 
-def lane_step_estimate(freqs_hz, body_hz, *, t1: float, steps_per_period: float, dt_max: float | None,
-                       multiple: int = 1):
+def lane_step_estimate(
+    freqs_hz, body_hz, *, t1: float, steps_per_period: float, dt_max: float | None, multiple: int = 1
+):
     """Number of fixed steps of a lane: `ceil(t1 / dt)` with
     `dt = 1 / (steps_per_period * max(f, f_body))` (and `<= dt_max` when given), where `f`
     is the base frequency and `f_body` the body's fastest rest mode, both in Hz, rounded up
@@ -350,9 +350,14 @@ def sweep(
     elif tol is not None:
         raise ValueError(f"tol picks the method and its steps: pass method='auto' with it, not method={method!r}")
     core, adaptive, steps_per_period = parse_method(method, steps_per_period)
-    for name, val in (("rtol", rtol), ("atol", atol), ("dtmax_periods", dtmax_periods),
-                      ("steps_per_period", steps_per_period), ("dt_max", 1.0 if dt_max is None else dt_max),
-                      ("stats_rate_hz", stats_rate_hz)):
+    for name, val in (
+        ("rtol", rtol),
+        ("atol", atol),
+        ("dtmax_periods", dtmax_periods),
+        ("steps_per_period", steps_per_period),
+        ("dt_max", 1.0 if dt_max is None else dt_max),
+        ("stats_rate_hz", stats_rate_hz),
+    ):
         if not (np.ndim(val) == 0 and np.isfinite(val) and val > 0):
             raise ValueError(f"{name} must be a finite scalar > 0, got {val!r}")
     if window is not None:
@@ -409,8 +414,9 @@ def sweep(
             )
     else:
         fb = body_mode_hz(leaves, g)[bi]
-        n_steps_lane = lane_step_estimate(lane_freq, fb, t1=t1, steps_per_period=steps_per_period, dt_max=dt_max,
-                                          multiple=UNROLL[core])
+        n_steps_lane = lane_step_estimate(
+            lane_freq, fb, t1=t1, steps_per_period=steps_per_period, dt_max=dt_max, multiple=UNROLL[core]
+        )
         cost = n_steps_lane.astype(np.float64)
         if window is not None:
             dt_lane = t1 / n_steps_lane
@@ -437,14 +443,26 @@ def sweep(
     y0_flat = np.asarray(y0_lanes, np.float64).reshape(L, 6)
 
     meta = dict(
-        method=method, requested_method=requested, tol="none" if tol is None else float(tol), rtol=float(rtol), atol=float(atol), t1=t1, g=g,
+        method=method,
+        requested_method=requested,
+        tol="none" if tol is None else float(tol),
+        rtol=float(rtol),
+        atol=float(atol),
+        t1=t1,
+        g=g,
         window=list(map(float, window_arr)) if window is not None else "none",
         friction_limit=float(friction_limit) if friction_limit is not None else "none",
-        dtmax_periods=float(dtmax_periods), steps_per_period=float(steps_per_period), dt_max="none" if dt_max is None else float(dt_max),
-        stats_rate_hz=float(stats_rate_hz), max_steps=int(max_steps),
+        dtmax_periods=float(dtmax_periods),
+        steps_per_period=float(steps_per_period),
+        dt_max="none" if dt_max is None else float(dt_max),
+        stats_rate_hz=float(stats_rate_hz),
+        max_steps=int(max_steps),
     )
-    labels = dict(body_dim=body_dim, body_coords={k: np.asarray(v).tolist() for k, v in (body_coords or {}).items()},
-                  displacement_amplitude=None if displacement_amplitude is None else np.asarray(displacement_amplitude).tolist())
+    labels = dict(
+        body_dim=body_dim,
+        body_coords={k: np.asarray(v).tolist() for k, v in (body_coords or {}).items()},
+        displacement_amplitude=None if displacement_amplitude is None else np.asarray(displacement_amplitude).tolist(),
+    )
     key = _io.sweep_key({**meta, "labels": labels}, leaves, freqs, amp, y0_flat, drag)
     store = _io.ChunkStore(output, key, resume=resume) if output is not None else None
     if store is not None and store.final_ready():
@@ -459,23 +477,48 @@ def sweep(
         n_steps=n_steps_lane,
     )
     flat, computed = run_lanes(
-        _lane, cfg, lanes, shared, n_lanes=L, cost=cost,
+        _lane,
+        cfg,
+        lanes,
+        shared,
+        n_lanes=L,
+        cost=cost,
         per_chunk=lambda idx: np.asarray(n_steps_lane[idx].max()),
-        chunk_size=chunk_size, sort_lanes=sort_lanes, devices=devices, store=store, progress=progress, desc="sweep",
+        chunk_size=chunk_size,
+        sort_lanes=sort_lanes,
+        devices=devices,
+        store=store,
+        progress=progress,
+        desc="sweep",
         executor=executor,
     )
 
     # ---------------- assemble ----------------
     ds = _io.build_dataset(
-        flat, computed, batched, B, F, freqs, amp, leaves, meta, friction_limit, window is not None,
-        body_dim, body_coords, displacement_amplitude,
+        flat,
+        computed,
+        batched,
+        B,
+        F,
+        freqs,
+        amp,
+        leaves,
+        meta,
+        friction_limit,
+        window is not None,
+        body_dim,
+        body_coords,
+        displacement_amplitude,
     )
     ds.attrs["sweep_key"] = key
     ds.attrs["drag"] = _io.describe(drag)
     y0_u = np.unique(y0_flat, axis=0)
     ds.attrs["initial_state"] = json.dumps(y0_u[0].tolist() if len(y0_u) == 1 else "per lane (see the call)")
-    ds.attrs["solver"] = (f"{method}: adaptive diffrax PID, rtol {float(rtol):g}, atol {float(atol):g}" if adaptive
-                          else f"{method}: {steps_per_period:g} steps per period of max(f, fastest body mode)")
+    ds.attrs["solver"] = (
+        f"{method}: adaptive diffrax PID, rtol {float(rtol):g}, atol {float(atol):g}"
+        if adaptive
+        else f"{method}: {steps_per_period:g} steps per period of max(f, fastest body mode)"
+    )
     ds.attrs["computed_with"] = _io.provenance(executor, devices)
     if store is not None:
         store.finish(ds, complete=bool(computed.all()))

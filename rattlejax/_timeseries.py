@@ -36,8 +36,17 @@ def solution_table(sol: Solution, model: Model) -> dict[str, np.ndarray]:
 
 
 UNITS = {
-    "t": "s", "w1": "rad/s", "w2": "rad/s", "w3": "rad/s", "u1": "1", "u2": "1", "u3": "1",
-    "spin": "rad/s", "energy": "J", "normal_force": "N", "friction_demand": "1",
+    "t": "s",
+    "w1": "rad/s",
+    "w2": "rad/s",
+    "w3": "rad/s",
+    "u1": "1",
+    "u2": "1",
+    "u3": "1",
+    "spin": "rad/s",
+    "energy": "J",
+    "normal_force": "N",
+    "friction_demand": "1",
 }
 
 

@@ -20,8 +20,8 @@ import numbers
 import warnings
 
 import jax
-from jax.core import Tracer
 import numpy as np
+from jax.core import Tracer
 
 
 class UnstableUprightWarning(UserWarning):
@@ -112,9 +112,7 @@ def as_real(name: str, x, unit: str = ""):
         kind = {"b": "booleans", "c": "complex numbers", "U": "strings", "S": "bytes", "O": "objects"}.get(
             a.dtype.kind, str(a.dtype)
         )
-        raise TypeError(
-            f"{name} must be a real number or an array of real numbers{_in(unit)}, got {kind}: {_fmt(a)}"
-        )
+        raise TypeError(f"{name} must be a real number or an array of real numbers{_in(unit)}, got {kind}: {_fmt(a)}")
     return a.astype(np.float64)
 
 
@@ -143,7 +141,9 @@ def check_trailing_shape(name: str, x, trailing: tuple, what: str = "", *, batch
         ok = shape == tuple(trailing)
     if not ok:
         batch = f", or (..., {', '.join(map(str, trailing))}) for a batch" if batched else ""
-        raise ValueError(f"{name} must have shape {tuple(trailing)}{' ' + what if what else ''}{batch}, got shape {shape}")
+        raise ValueError(
+            f"{name} must have shape {tuple(trailing)}{' ' + what if what else ''}{batch}, got shape {shape}"
+        )
 
 
 def check_scalar(name: str, x, unit: str = ""):
@@ -324,8 +324,10 @@ def check_state(y0, *, batched: bool = False, name: str = "y0", tol: float = 1e-
     else:
         ok = shape == (6,)
     if not ok:
-        hint = "" if batched else (
-            "; one state per call (use jax.vmap or rattlejax.sweep for a batch)" if shape[-1:] == (6,) else ""
+        hint = (
+            ""
+            if batched
+            else ("; one state per call (use jax.vmap or rattlejax.sweep for a batch)" if shape[-1:] == (6,) else "")
         )
         raise ValueError(
             f"{name} must have shape {'(..., 6)' if batched else '(6,)'} (w1, w2, w3 in rad/s, then the unit "
@@ -350,7 +352,9 @@ def check_times(t0, t1):
         check_finite(name, t, "s")
     a, b = as_real("t0", t0), as_real("t1", t1)
     if a is not None and b is not None and not b > a:
-        raise ValueError(f"t1 must be > t0, got t0={float(a)!r} s, t1={float(b)!r} s (valid range: t1 > {float(a)!r} s)")
+        raise ValueError(
+            f"t1 must be > t0, got t0={float(a)!r} s, t1={float(b)!r} s (valid range: t1 > {float(a)!r} s)"
+        )
 
 
 def check_save_times(ts, t0, t1, *, name: str = "ts"):

@@ -20,7 +20,6 @@ from jaxtyping import Array, ArrayLike, Float
 from ._excitation import AbstractExcitation
 from ._validate import as_real, check_bool, check_int, check_positive
 
-
 #: Most tones a `RandomVibration` may hold (band width x period): a bound on memory and on
 #: the time its peak bound takes to compute.
 MAX_TONES = 100_000
@@ -196,7 +195,9 @@ class PeriodicWave(AbstractExcitation):
         if A is None:
             raise ValueError(f"accel_amplitude must be a single number in m/s^2, got shape {np.shape(accel_amplitude)}")
         if A == 0:
-            raise ValueError("accel_amplitude must be non-zero (m/s^2): use no excitation (base=None) for a fixed platform")
+            raise ValueError(
+                "accel_amplitude must be non-zero (m/s^2): use no excitation (base=None) for a fixed platform"
+            )
         k = np.arange(1, n_harmonics + 1)
         amps = np.where(k % 2 == 1, A / k, 0.0)
         if sigma:
@@ -457,7 +458,7 @@ class RecordedAccel(AbstractExcitation):
         accel_column: str = "accel",
         periodic: bool = False,
         remove_mean: bool = True,
-    ) -> "RecordedAccel":
+    ) -> RecordedAccel:
         """Load a record from a CSV file with a header row naming the time (s) and acceleration (m/s^2) columns.
 
         **Arguments:**
@@ -473,8 +474,11 @@ class RecordedAccel(AbstractExcitation):
         `ValueError` for a missing file, missing columns (the message lists the header
         found), non-numeric cells, non-increasing times, or fewer than 4 rows.
         """
-        return cls(*read_accel_csv(path, time_column=time_column, accel_column=accel_column),
-                   periodic=periodic, remove_mean=remove_mean)
+        return cls(
+            *read_accel_csv(path, time_column=time_column, accel_column=accel_column),
+            periodic=periodic,
+            remove_mean=remove_mean,
+        )
 
     @property
     def duration(self):
@@ -542,11 +546,13 @@ def read_accel_csv(path, *, time_column: str = "time", accel_column: str = "acce
                     rows.append((reader.line_num, r))
     except UnicodeDecodeError as e:
         raise ValueError(
-            f"CSV file {path!r} is not a text file (byte {e.object[e.start:e.start + 1]!r} at offset {e.start} is not "
+            f"CSV file {path!r} is not a text file (byte {e.object[e.start : e.start + 1]!r} at offset {e.start} is not "
             "UTF-8): give a CSV text file with a header row, e.g. 'time,accel'"
         ) from None
     except csv.Error as e:
-        raise ValueError(f"CSV file {path!r} cannot be read as CSV ({e}); is it a text file with a header row?") from None
+        raise ValueError(
+            f"CSV file {path!r} cannot be read as CSV ({e}); is it a text file with a header row?"
+        ) from None
     except OSError as e:
         raise ValueError(f"cannot read CSV file {path!r}: {e.strerror or e}") from None
     if not rows:

@@ -13,7 +13,6 @@ import json
 import os
 
 import jax.numpy as jnp
-import numpy as np
 
 import rattlejax as rj
 
@@ -45,12 +44,24 @@ def main():
     sol = rj.simulate_attitude(model, y0, float(times[-1]), n_save=4 * (len(times) - 1) + 1)
     report("spin reversal, paper-I, conservative, 1.5 s", sol, body)
     if not args.numbers:
-        out = rj.animate(sol, body, os.path.join(FIG, "spin_reversal.gif"), fps=fps, slowdown=slow, dpi=70,
-                         title="paper-I spun the wrong way: spin reversal (3.3x slowed)")
+        out = rj.animate(
+            sol,
+            body,
+            os.path.join(FIG, "spin_reversal.gif"),
+            fps=fps,
+            slowdown=slow,
+            dpi=70,
+            title="paper-I spun the wrong way: spin reversal (3.3x slowed)",
+        )
         print("wrote", out["path"], out["n_frames"], "frames", os.path.getsize(out["path"]) // 1024, "KiB")
-        fs = rj.film_strip(sol, body, os.path.join(FIG, "spin_reversal_filmstrip.png"),
-                           times=[0.0, 0.15, 0.3, 0.45, 0.6, 0.9, 1.5], dpi=110,
-                           title="paper-I, initial spin -5 rad/s: reversal (conservative model)")
+        fs = rj.film_strip(
+            sol,
+            body,
+            os.path.join(FIG, "spin_reversal_filmstrip.png"),
+            times=[0.0, 0.15, 0.3, 0.45, 0.6, 0.9, 1.5],
+            dpi=110,
+            title="paper-I, initial spin -5 rad/s: reversal (conservative model)",
+        )
         print("wrote", fs["path"])
 
     # 2. Spin-up from rest on the platform at resonance (19 Hz, 3 m/s^2), 2 s at 2.5x slowed.
@@ -60,8 +71,15 @@ def main():
     sol = rj.simulate_attitude(model, rj.upright_state(), float(times[-1]), n_save=4 * (len(times) - 1) + 1)
     report("spin-up at 19 Hz, 3 m/s^2, paper-I, conservative, 2 s", sol, body)
     if not args.numbers:
-        out = rj.animate(sol, body, os.path.join(FIG, "spin_up_resonance.gif"), fps=fps, slowdown=slow, dpi=70,
-                         title="paper-I on a platform at 19 Hz, 3 m/s^2 (2.5x slowed)")
+        out = rj.animate(
+            sol,
+            body,
+            os.path.join(FIG, "spin_up_resonance.gif"),
+            fps=fps,
+            slowdown=slow,
+            dpi=70,
+            title="paper-I on a platform at 19 Hz, 3 m/s^2 (2.5x slowed)",
+        )
         print("wrote", out["path"], out["n_frames"], "frames", os.path.getsize(out["path"]) // 1024, "KiB")
 
     if args.figures:
@@ -80,8 +98,10 @@ def main():
         model = rj.Model(body, rj.Sinusoid(3.0, f))
         sol = rj.simulate_attitude(model, rj.upright_state(), 10.0, n_save=10001)
         rep = rj.ground_track_report(sol, body)
-        print(f"    f = {f:4.1f} Hz: n(10 s) = {rep['final_spin']:+.3f} rad/s, contact {1e3 * rep['contact_radius']:.2f} mm, "
-              f"COM {1e3 * rep['com_radius']:.2f} mm, body {1e3 * rep['footprint_radius']:.2f} mm")
+        print(
+            f"    f = {f:4.1f} Hz: n(10 s) = {rep['final_spin']:+.3f} rad/s, contact {1e3 * rep['contact_radius']:.2f} mm, "
+            f"COM {1e3 * rep['com_radius']:.2f} mm, body {1e3 * rep['footprint_radius']:.2f} mm"
+        )
 
 
 if __name__ == "__main__":

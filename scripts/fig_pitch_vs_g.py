@@ -47,8 +47,13 @@ def main():
     ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(os.path.join(a.out, "pitch_vs_g.png"))
-    np.savetxt(os.path.join(a.out, "pitch_vs_g.csv"), np.column_stack([ts, pitch, gapp]), delimiter=",",
-               header="t_s,u1_pitch_rad,g_app_m_s2", comments="")
+    np.savetxt(
+        os.path.join(a.out, "pitch_vs_g.csv"),
+        np.column_stack([ts, pitch, gapp]),
+        delimiter=",",
+        header="t_s,u1_pitch_rad,g_app_m_s2",
+        comments="",
+    )
     res = dict(base_hz=a.freq, pitch_hz=f_pitch, ratio=f_pitch / a.freq)
     with open(os.path.join(a.out, "pitch_vs_g.json"), "w") as f:
         json.dump(res, f, indent=2)

@@ -29,22 +29,35 @@ def main():
     freqs = np.linspace(0.5, 38.0, n)
     kw = dict(method="fixed-dopri8", steps_per_period=12, chunk_size=256)
     cons = rj.sweep(body, freqs, output=os.path.join(a.out, "resonance_paper1_conservative.nc"), **kw)
-    drag = rj.sweep(body, freqs, drag=rj.paper_drag("cgs"), output=os.path.join(a.out, "resonance_paper1_drag_cgs.nc"), **kw)
+    drag = rj.sweep(
+        body, freqs, drag=rj.paper_drag("cgs"), output=os.path.join(a.out, "resonance_paper1_drag_cgs.nc"), **kw
+    )
     # the literal SI table is stiff (drag time scale ~1e-4 s): explicit fixed steps blow up there
     # (flagged as failed, status 10), so this reading uses the adaptive solver
-    si = rj.sweep(body, freqs[:: max(1, n // 16)], drag=rj.paper_drag("si"), method="dopri8", max_steps=2_000_000,
-                  chunk_size=16, progress=False)
+    si = rj.sweep(
+        body,
+        freqs[:: max(1, n // 16)],
+        drag=rj.paper_drag("si"),
+        method="dopri8",
+        max_steps=2_000_000,
+        chunk_size=16,
+        progress=False,
+    )
     fpred = float(rj.predicted_resonance_hz(body))
     summary = {}
     for name, ds in (("conservative", cons), ("drag_cgs", drag), ("drag_si", si)):
         i = int(np.nanargmax(ds.spin.values))
-        summary[name] = dict(peak_hz=float(ds.freq[i]), peak_spin=float(ds.spin[i]),
-                             failed=int(ds.failed.sum()), invalid=int(ds.invalid.sum()),
-                             max_abs_spin=float(np.nanmax(np.abs(ds.spin.values))))
+        summary[name] = dict(
+            peak_hz=float(ds.freq[i]),
+            peak_spin=float(ds.spin[i]),
+            failed=int(ds.failed.sum()),
+            invalid=int(ds.invalid.sum()),
+            max_abs_spin=float(np.nanmax(np.abs(ds.spin.values))),
+        )
     summary["predicted_resonance_hz"] = fpred
     fig, ax = plt.subplots(figsize=(6.4, 4.2), dpi=120)
     ax.plot(freqs, cons.spin, label="conservative (Fig. spinresonance1)")
-    ax.plot(freqs, drag.spin, label='paper drag, cgs reading (Fig. spinresonance2)')
+    ax.plot(freqs, drag.spin, label="paper drag, cgs reading (Fig. spinresonance2)")
     ax.axvline(fpred, color="0.5", ls="--", lw=0.8, label=f"predicted 2 f_coupled = {fpred:.2f} Hz")
     ax.axvline(19.0, color="C3", ls=":", lw=0.8, label="paper: ~19 Hz, 11.5 rad/s")
     ax.set_xlabel("base frequency (Hz)")

@@ -34,8 +34,12 @@ def main():
     for t1 in (10.0, 30.0):
         ds = rj.sweep(body, freqs, t1=t1, output=os.path.join(a.out, f"resonance_paper2_t{int(t1)}.nc"), **kw)
         i = int(np.nanargmax(ds.spin.values))
-        summary[f"t1={t1:g}"] = dict(peak_hz=float(ds.freq[i]), peak_spin=float(ds.spin[i]), failed=int(ds.failed.sum()),
-                                     invalid=int(ds.invalid.sum()))
+        summary[f"t1={t1:g}"] = dict(
+            peak_hz=float(ds.freq[i]),
+            peak_spin=float(ds.spin[i]),
+            failed=int(ds.failed.sum()),
+            invalid=int(ds.invalid.sum()),
+        )
         ax.plot(freqs, ds.spin, label=f"spin at t = {t1:g} s")
     ax.axvline(fpred, color="0.5", ls="--", lw=0.8, label=f"predicted {fpred:.2f} Hz")
     ax.axvline(3.4, color="C3", ls=":", lw=0.8, label="paper: 3.4 Hz")

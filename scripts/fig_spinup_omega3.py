@@ -24,8 +24,13 @@ def main():
     m = rj.Model(rj.PRESETS["paper-I"], rj.Sinusoid(3.0, a.freq))
     sol = rj.simulate(m, rj.upright_state(), 10.0, n_save=20001)
     ts, ys = np.asarray(sol.ts), np.asarray(sol.ys)
-    np.savetxt(os.path.join(a.out, "spinup_omega3.csv"), np.column_stack([ts, ys, np.asarray(sol.spin)]),
-               delimiter=",", header="t_s,w1,w2,w3,u1,u2,u3,spin_rad_s", comments="")
+    np.savetxt(
+        os.path.join(a.out, "spinup_omega3.csv"),
+        np.column_stack([ts, ys, np.asarray(sol.spin)]),
+        delimiter=",",
+        header="t_s,w1,w2,w3,u1,u2,u3,spin_rad_s",
+        comments="",
+    )
     fig, axs = plt.subplots(2, 1, figsize=(6.4, 5.2), dpi=120, sharex=True)
     axs[0].plot(ts, ys[:, 0], lw=0.5, label="w1 (roll)")
     axs[0].plot(ts, ys[:, 1], lw=0.5, label="w2 (pitch)")

@@ -16,7 +16,9 @@ def delta_batch(body, deltas):
     """A batch of solid ellipsoids equal to `body` except for delta (rad)."""
     n = len(deltas)
     return rj.Rattleback.solid_ellipsoid(
-        np.full(n, float(body.mass)), np.tile(np.asarray(body.semi_axes), (n, 1)), np.asarray(deltas),
+        np.full(n, float(body.mass)),
+        np.tile(np.asarray(body.semi_axes), (n, 1)),
+        np.asarray(deltas),
         np.full(n, float(body.com_offset)),
     )
 
@@ -37,8 +39,15 @@ def main():
     deltas = np.linspace(0.02, 0.6, nd)
     bodies = delta_batch(rj.PRESETS["paper-I"], deltas)
     freqs = np.linspace(2.0, 38.0, nf)
-    ds = rj.sweep(bodies, freqs, method="fixed-dopri8", steps_per_period=8, chunk_size=512,
-                  body_dim="delta_index", output=os.path.join(a.out, "sweep2d_delta.nc"))
+    ds = rj.sweep(
+        bodies,
+        freqs,
+        method="fixed-dopri8",
+        steps_per_period=8,
+        chunk_size=512,
+        body_dim="delta_index",
+        output=os.path.join(a.out, "sweep2d_delta.nc"),
+    )
     png = os.path.join(a.out, "sweep2d_delta.png")
     # heat map with the linear prediction 2 f_coupled(delta) and the invalid (lift-off) lanes
     import jax
@@ -64,8 +73,10 @@ def main():
     fig.savefig(png)
     spin = ds.spin.values
     i, j = np.unravel_index(np.nanargmax(spin), spin.shape)
-    print(f"{spin.size} lanes, max spin {spin[i, j]:.2f} rad/s at delta {deltas[i]:.3f} rad, {freqs[j]:.2f} Hz; "
-          f"{int(ds.failed.sum())} failed, {int(ds.invalid.sum())} invalid")
+    print(
+        f"{spin.size} lanes, max spin {spin[i, j]:.2f} rad/s at delta {deltas[i]:.3f} rad, {freqs[j]:.2f} Hz; "
+        f"{int(ds.failed.sum())} failed, {int(ds.invalid.sum())} invalid"
+    )
 
 
 if __name__ == "__main__":

@@ -36,8 +36,11 @@ def cases() -> dict:
     for k in ("spin", "spin_t1", "peak_w1", "min_normal_force", "num_steps"):
         out[f"sweep_fixed_{k}"] = ds[k].values
     bodies = rj.Rattleback(
-        np.full(2, float(p1.mass)), np.tile(np.asarray(p1.semi_axes), (2, 1)),
-        np.tile(np.asarray(p1.principal_inertia), (2, 1)), np.array([0.02, -0.02]), np.zeros(2),
+        np.full(2, float(p1.mass)),
+        np.tile(np.asarray(p1.semi_axes), (2, 1)),
+        np.tile(np.asarray(p1.principal_inertia), (2, 1)),
+        np.array([0.02, -0.02]),
+        np.zeros(2),
     )
     ds = rj.sweep(bodies, freqs, t1=1.5, drag=rj.paper_drag("cgs"), window=(1.0, 1.5), method="dopri8", progress=False)
     out["sweep_batch_drag_spin"] = ds["spin"].values
@@ -46,7 +49,9 @@ def cases() -> dict:
     )
     hd = rj.harvest_dataset(p1, [18.0, 20.0], [3.0], [1e-6], t1=3.0, t_avg=1.0)
     out["harvest_dataset_power"] = hd["power"].values
-    out["harvest_dataset_residual_small"] = np.array([float(np.nanmax(np.abs(hd["bookkeeping_residual"].values))) < 1e-8])
+    out["harvest_dataset_residual_small"] = np.array(
+        [float(np.nanmax(np.abs(hd["bookkeeping_residual"].values))) < 1e-8]
+    )
     bank = rj.design_sensor_array(14.0, 28.0, 3)
     resp = rj.array_response(bank, np.array([15.0, 22.0]), accel_amplitude=3.0, t_read=[2.0])
     n = resp["spin"].values

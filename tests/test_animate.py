@@ -102,8 +102,28 @@ def test_cli_animate(tmp_path, capsys):
 
     gif, png = tmp_path / "r.gif", tmp_path / "r.png"
     rc = main(
-        ["animate", "--spin", "-5", "--accel", "0", "--t1", "0.3", "--fps", "10", "--dpi", "20", "--size", "2,1.6",
-         "--out", str(gif), "--film-strip", str(png), "--panels", "2", "--json"]
+        [
+            "animate",
+            "--spin",
+            "-5",
+            "--accel",
+            "0",
+            "--t1",
+            "0.3",
+            "--fps",
+            "10",
+            "--dpi",
+            "20",
+            "--size",
+            "2,1.6",
+            "--out",
+            str(gif),
+            "--film-strip",
+            str(png),
+            "--panels",
+            "2",
+            "--json",
+        ]
     )
     assert rc == 0
     assert _gif_frames(gif) == 4
@@ -140,8 +160,10 @@ def test_drawn_body_touches_platform_at_contact_point(short_run, paper1):
     body = random_body(np.random.default_rng(11))
     assert abs(float(body.com_offset)) > 1e-4
     zs = jnp.stack(
-        [rj.attitude_state(rj.upright_state(tilt=t), body, heading=1.3, contact=(0.002, -0.001))
-         for t in ((0.0, 0.0), (0.15, -0.1), (-0.2, 0.25))]
+        [
+            rj.attitude_state(rj.upright_state(tilt=t), body, heading=1.3, contact=(0.002, -0.001))
+            for t in ((0.0, 0.0), (0.15, -0.1), (-0.2, 0.25))
+        ]
     )
     tilted = rj.AttitudeSolution(jnp.arange(3.0), zs, {}, diffrax.RESULTS.successful)
     for sol, b, frames in ((short_run, paper1, range(0, 101, 10)), (tilted, body, range(3))):

@@ -198,14 +198,18 @@ def test_bad_input(paper1):
 def test_footprint_radius_brute_force():
     """Footprint of tilted bodies with a centre-of-mass offset, against the farthest of
     many surface points placed with the attitude (independent of the support function)."""
-    from conftest import random_body
     import diffrax
+    from conftest import random_body
 
     body = random_body(np.random.default_rng(7))
     assert abs(float(body.com_offset)) > 0
     states = [
         rj.attitude_state(rj.upright_state(tilt=t), body, heading=hd, contact=c)
-        for t, hd, c in (((0.2, -0.1), 0.3, (0.0, 0.0)), ((-0.3, 0.25), 2.0, (0.01, 0.0)), ((0.1, 0.4), -1.0, (0.0, -0.02)))
+        for t, hd, c in (
+            ((0.2, -0.1), 0.3, (0.0, 0.0)),
+            ((-0.3, 0.25), 2.0, (0.01, 0.0)),
+            ((0.1, 0.4), -1.0, (0.0, -0.02)),
+        )
     ]
     zs = jnp.stack(states)
     sol = rj.AttitudeSolution(jnp.arange(3.0), zs, {}, diffrax.RESULTS.successful)
@@ -215,9 +219,7 @@ def test_footprint_radius_brute_force():
     s = np.stack([np.sin(th) * np.cos(ph), np.sin(th) * np.sin(ph), np.cos(th)], -1) * np.asarray(body.semi_axes)
     s[:, 2] -= float(body.com_offset)
     zs = np.asarray(zs)
-    reach = max(
-        np.max(np.linalg.norm(z[12:14] + np.stack([s @ z[6:9], s @ z[9:12]], -1), axis=1)) for z in zs
-    )
+    reach = max(np.max(np.linalg.norm(z[12:14] + np.stack([s @ z[6:9], s @ z[9:12]], -1), axis=1)) for z in zs)
     got = rj.footprint_radius(sol, body)
     assert got == pytest.approx(reach, rel=2e-4)
     assert got >= reach * (1 - 3e-5)  # both under-estimate; the direction sampling by <= a1 (pi/720)^2/2

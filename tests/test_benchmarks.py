@@ -48,8 +48,12 @@ def test_numba_kernel_integrates_to_the_scipy_solution():
     sc = _load("scipy_baseline")
     body = rj.PRESETS["paper-I"]
     f, t1 = np.array([3.0, 19.0, 31.0]), 0.5
-    want = np.array([sc.scipy_lane(body, fi, rtol=1e-12, atol=1e-14, t1=t1, y0=rj.upright_state(),
-                                   dtmax_periods=None)[0] for fi in f])
+    want = np.array(
+        [
+            sc.scipy_lane(body, fi, rtol=1e-12, atol=1e-14, t1=t1, y0=rj.upright_state(), dtmax_periods=None)[0]
+            for fi in f
+        ]
+    )
     err = [np.max(np.abs(nb.sweep_spin(body, f, steps_per_period=spp, t1=t1)[0] - want)) for spp in (8, 16)]
     assert err[1] < 2e-9
     assert err[0] / err[1] > 100  # 8th order: about 2^8 from halving the step (a 5th-order slip gives 32)

@@ -35,7 +35,9 @@ def test_solid_ellipsoid_moments():
 def test_from_inertia_tensor_roundtrip(delta):
     body = rj.Rattleback.solid_ellipsoid(7e-4, (0.047, 0.0104, 0.00997), delta)
     again = rj.Rattleback.from_inertia_tensor(7e-4, body.semi_axes, body.inertia_matrix)
-    np.testing.assert_allclose(np.asarray(again.inertia_matrix), np.asarray(body.inertia_matrix), rtol=1e-12, atol=1e-22)
+    np.testing.assert_allclose(
+        np.asarray(again.inertia_matrix), np.asarray(body.inertia_matrix), rtol=1e-12, atol=1e-22
+    )
     assert abs(float(again.delta)) <= np.pi / 4 + 1e-12
 
 

@@ -12,8 +12,7 @@ import pytest
 import xarray as xr
 
 import rattlejax as rj
-from rattlejax.cli import build_parser, main
-from rattlejax.cli import _common
+from rattlejax.cli import _common, build_parser, main
 
 COMMANDS = ("simulate", "demo", "modes", "identify", "sweep", "plot", "design", "harvest", "sensor", "animate")
 # --drag cgs here and --drag si for the all-failed sweep: the same compiled lanes
@@ -117,8 +116,19 @@ def test_simulate_writes_the_format_of_its_extension(tmp_path, capsys):
     f = 19.0
     body_file = rj.save_body(rj.PRESETS["paper-I"], tmp_path / "my-body.json")
     nc, csv, png = tmp_path / "run.nc", tmp_path / "run.csv", tmp_path / "run.png"
-    common = ["simulate", "--displacement", str(2.0 / (2 * np.pi * f) ** 2), "--freq", str(f), "--t1", "0.3",
-              "--n-save", "31", "--body", str(body_file)]
+    common = [
+        "simulate",
+        "--displacement",
+        str(2.0 / (2 * np.pi * f) ** 2),
+        "--freq",
+        str(f),
+        "--t1",
+        "0.3",
+        "--n-save",
+        "31",
+        "--body",
+        str(body_file),
+    ]
     assert main([*common, "--out", str(nc), "--plot", str(png)]) == 0
     out = capsys.readouterr().out
     assert "spin at t1" in out and "lift-off: no" in out
@@ -185,7 +195,9 @@ def test_sweep_default_name_label_resume_refusal_and_plot(tmp_path, monkeypatch,
     out = capsys.readouterr().out
     files = list((tmp_path / "out").glob("sweep-*.nc"))
     assert len(files) == 1 and str(files[0].relative_to(tmp_path)) in out
-    assert os.fspath(files[0].relative_to(tmp_path)) == _common.default_out("sweep", build_parser().parse_args(argv), ".nc")
+    assert os.fspath(files[0].relative_to(tmp_path)) == _common.default_out(
+        "sweep", build_parser().parse_args(argv), ".nc"
+    )
     with xr.open_dataset(files[0]) as ds:
         assert ds.attrs["body_label"] == "mine.json"
         assert ds.sizes["freq"] == 2 and not ds["failed"].any()
@@ -332,9 +344,27 @@ def test_ctrl_c_of_a_running_sweep(tmp_path):
     """A real SIGINT while `rattlejax sweep` runs: one line, exit 130, the chunk folder kept."""
     out = tmp_path / "s.nc"
     env = dict(os.environ, PYTHONUNBUFFERED="1")
-    proc = subprocess.Popen([sys.executable, "-m", "rattlejax", "sweep", "--t1", "5", "--n-freq", "64",
-                             "--chunk-size", "8", "--quiet", "--out", str(out)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "rattlejax",
+            "sweep",
+            "--t1",
+            "5",
+            "--n-freq",
+            "64",
+            "--chunk-size",
+            "8",
+            "--quiet",
+            "--out",
+            str(out),
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+    )
     deadline = time.time() + 120
     while not (tmp_path / "s.nc.parts").exists() and proc.poll() is None and time.time() < deadline:
         time.sleep(0.1)
@@ -354,7 +384,8 @@ def test_modes_json_and_unstable_rest(capsys):
     assert main(["modes", "--json"]) == 0
     d = json.loads(capsys.readouterr().out, parse_constant=lambda c: pytest.fail(f"{c} in JSON"))
     assert d["unstable"] is False and d["predicted_resonance_hz"] == pytest.approx(
-        float(rj.predicted_resonance_hz(rj.PRESETS["paper-I"])))
+        float(rj.predicted_resonance_hz(rj.PRESETS["paper-I"]))
+    )
     assert main(["modes", "--com-offset", "-0.009"]) == 0
     out = capsys.readouterr().out
     assert "UNSTABLE" in out and "+13.96" in out and "nan Hz" not in out

@@ -18,8 +18,9 @@ KW = dict(t1=0.3, method="tsit5", chunk_size=2, progress=False)
 
 @pytest.fixture(scope="module")
 def client():
-    cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
-                                       silence_logs=40)
+    cluster = distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None, silence_logs=40
+    )
     c = distributed.Client(cluster)
     yield c
     c.close()

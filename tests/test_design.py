@@ -52,9 +52,7 @@ def test_random_feasible_targets_reach_tolerance(paper1, rng):
 
 def test_every_start_is_feasible_by_construction(rng):
     """The reparametrisation maps any z into the feasible set: h free, ratio bounds, margin."""
-    cons = rj.DesignConstraints(
-        a2_over_a1=(0.15, 0.6), a3_over_a2=(0.5, 1.0), stability_margin=0.1, h_frac=(-0.3, 0.4)
-    )
+    cons = rj.DesignConstraints(a2_over_a1=(0.15, 0.6), a3_over_a2=(0.5, 1.0), stability_margin=0.1, h_frac=(-0.3, 0.4))
     base = D.params_from_body(rj.PRESETS["paper-I"])
     base[6:] = 0.2
     for free in (("a1", "a2", "h", "a3", "delta"), ("a2", "h"), ("a1", "a3")):
@@ -110,7 +108,9 @@ def test_gradient_matches_finite_differences(rng):
     # The optimiser's closed-form surrogate has the same value and gradient.
     f_free = float(fj(jnp.asarray(x0))[1])
     body = D.body_from_params(jnp.asarray(x0), "free")
-    label = abs(float(D.resonance_closed_form(body, True)) - f_free) < abs(float(D.resonance_closed_form(body, False)) - f_free)
+    label = abs(float(D.resonance_closed_form(body, True)) - f_free) < abs(
+        float(D.resonance_closed_form(body, False)) - f_free
+    )
     assert abs(float(D.resonance_closed_form(body, label)) - f_free) < 1e-12 * f_free
     g_sur = jax.grad(lambda x: D.resonance_closed_form(D.body_from_params(x, "free"), label))(jnp.asarray(x0))
     np.testing.assert_allclose(np.asarray(g_sur), J[1], rtol=1e-9, atol=1e-9)
@@ -178,7 +178,12 @@ def _assert_body_is_the_stage_two_design(res, v, lin25):
     assert res.stage == "nonlinear" and list(res.stages) == ["linear", "nonlinear"]
     nl, lin = res.stages["nonlinear"], res.stages["linear"]
     assert res.body is nl.body and res.nonlinear is nl and res.linear is lin
-    assert (res.predicted_hz, res.peak_hz, res.report, res.history) == (nl.predicted_hz, nl.peak_hz, nl.report, nl.history)
+    assert (res.predicted_hz, res.peak_hz, res.report, res.history) == (
+        nl.predicted_hz,
+        nl.peak_hz,
+        nl.report,
+        nl.history,
+    )
     assert abs(float(rj.predicted_resonance_hz(res.body)) - res.predicted_hz) < 1e-9 * res.predicted_hz
     # the independent sweep of `.body` peaks at the target, within one grid step (the docs' tolerance)
     assert np.all(v.ok)
@@ -306,8 +311,13 @@ def test_cli_rejects_bad_input_before_compiling(capsys):
 def test_spin_objective_raises_resonant_spin_at_fixed_peak(lin25, nl25):
     """objective="spin" (through design_for_resonance): more spin at the target, the peak still on it."""
     target, lin, base = T25, lin25, nl25
-    up = rj.design_for_resonance(T25, rj.PRESETS["paper-I"], free=FREE, stage="nonlinear",
-                                 nonlinear_options=dict(steps=6, objective="spin", spin_weight=0.2, **NL_KW))
+    up = rj.design_for_resonance(
+        T25,
+        rj.PRESETS["paper-I"],
+        free=FREE,
+        stage="nonlinear",
+        nonlinear_options=dict(steps=6, objective="spin", spin_weight=0.2, **NL_KW),
+    )
     assert up.report["objective"] == "spin"
     assert up.report["violated_constraints"] == []
     _independent_constraint_check(up.body, lin.constraints, lin.free)

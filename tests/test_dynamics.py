@@ -4,9 +4,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from conftest import random_body
 
 import rattlejax as rj
-from conftest import random_body
 
 
 def random_state(rng, spin=3.0):
@@ -124,7 +124,9 @@ def test_lift_off_flagged(paper1):
 def test_energy_rate_equals_injected_plus_dissipated(rng):
     """dE/dt along the flow (by jvp) = injected + dissipated power, at random states."""
     body = random_body(rng)
-    model = rj.Model(body, base=rj.Sinusoid(2.0, 13.0), drag=rj.Dissipations((rj.SpinLoad(1e-7), rj.QuadraticDrag(1e-3, 1e-9))))
+    model = rj.Model(
+        body, base=rj.Sinusoid(2.0, 13.0), drag=rj.Dissipations((rj.SpinLoad(1e-7), rj.QuadraticDrag(1e-3, 1e-9)))
+    )
     for _ in range(3):
         y = random_state(rng)
         t = 0.37
@@ -139,5 +141,7 @@ def test_vector_field_is_jittable_vmappable_differentiable(paper1):
     ys = jnp.stack([jnp.array([0.1, 0.2, 0.3, 0.02, 0.02, -0.9996])] * 4)
     out = jax.jit(jax.vmap(rj.vector_field, (None, 0, None)))(0.0, ys, model)
     assert out.shape == (4, 6) and bool(jnp.all(jnp.isfinite(out)))
-    g = jax.grad(lambda d: rj.vector_field(0.0, ys[0], rj.Model(rj.Rattleback.solid_ellipsoid(7e-4, paper1.semi_axes, d)))[1])(0.16)
+    g = jax.grad(
+        lambda d: rj.vector_field(0.0, ys[0], rj.Model(rj.Rattleback.solid_ellipsoid(7e-4, paper1.semi_axes, d)))[1]
+    )(0.16)
     assert np.isfinite(float(g))

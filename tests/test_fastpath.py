@@ -29,9 +29,16 @@ def test_fixed_step_window_mean_is_the_mean_over_the_grid_points_inside(paper1, 
     # one grid point earlier as well: the same window shifted by one step must give a different mean
     ts = grid[np.concatenate([[inside[0] - 1], inside])]
     sol = diffrax.diffeqsolve(
-        diffrax.ODETerm(rj.vector_field), diffrax.Dopri8(), 0.0, t1, dt, rj.upright_state(),
-        args=rj.Model(paper1, rj.Sinusoid(3.0, f)), stepsize_controller=diffrax.ConstantStepSize(),
-        saveat=diffrax.SaveAt(ts=ts), max_steps=n + 1,
+        diffrax.ODETerm(rj.vector_field),
+        diffrax.Dopri8(),
+        0.0,
+        t1,
+        dt,
+        rj.upright_state(),
+        args=rj.Model(paper1, rj.Sinusoid(3.0, f)),
+        stepsize_controller=diffrax.ConstantStepSize(),
+        saveat=diffrax.SaveAt(ts=ts),
+        max_steps=n + 1,
     )
     assert int(sol.stats["num_steps"]) == n
     spin = np.asarray(jax.vmap(rj.spin_rate)(sol.ys))

@@ -98,7 +98,9 @@ def test_optimal_load_and_dataset(paper1, batch_power):
     assert np.all((refined > first[max(kbest - 1, 0)]) & (refined < first[min(kbest + 1, 3)]))
     # the best load beats the 1e-7 N m s of batch_power at 19 Hz
     assert opt.power >= batch_power[1] * (1 - 1e-9)
-    ds = rj.harvest_dataset(paper1, [15.0, 21.0], [3.0], [1e-7, 1e-6], t1=1.5, t_avg=1.0, chunk_size=64, drag=KW["drag"])
+    ds = rj.harvest_dataset(
+        paper1, [15.0, 21.0], [3.0], [1e-7, 1e-6], t1=1.5, t_avg=1.0, chunk_size=64, drag=KW["drag"]
+    )
     assert ds["power"].dims == ("freq", "accel_amplitude", "load")
     assert not bool(ds["failed"].any()) and bool((ds["status"] == 0).all())
     assert ds["freq"].attrs["units"] == "Hz"
@@ -111,8 +113,27 @@ def test_cli_harvest_map_and_optimum(tmp_path, capsys):
     from rattlejax.cli import main
 
     nc, png = tmp_path / "map.nc", tmp_path / "map.png"
-    rc = main(["harvest", "--freq", "15,21", "--accel", "3", "--load", "1e-7,1e-6", "--t1", "1.5", "--t-avg", "1",
-               "--drag", "cgs", "--out", str(nc), "--plot", str(png)])
+    rc = main(
+        [
+            "harvest",
+            "--freq",
+            "15,21",
+            "--accel",
+            "3",
+            "--load",
+            "1e-7,1e-6",
+            "--t1",
+            "1.5",
+            "--t-avg",
+            "1",
+            "--drag",
+            "cgs",
+            "--out",
+            str(nc),
+            "--plot",
+            str(png),
+        ]
+    )
     out = capsys.readouterr().out
     assert rc == 0
     assert nc.stat().st_size > 0 and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
@@ -126,8 +147,27 @@ def test_cli_harvest_map_and_optimum(tmp_path, capsys):
     assert len(rows) == 4
     np.testing.assert_allclose([float(r[3]) for r in rows], p.ravel() * 1e6, rtol=1e-3)
     # without --load: the optimum search prints the best load and its power
-    rc = main(["harvest", "--freq", "19", "--accel", "3", "--t1", "1.5", "--t-avg", "1", "--bounds", "1e-8,1e-4",
-               "--n-grid", "4", "--n-refine", "0", "--drag", "cgs"])
+    rc = main(
+        [
+            "harvest",
+            "--freq",
+            "19",
+            "--accel",
+            "3",
+            "--t1",
+            "1.5",
+            "--t-avg",
+            "1",
+            "--bounds",
+            "1e-8,1e-4",
+            "--n-grid",
+            "4",
+            "--n-refine",
+            "0",
+            "--drag",
+            "cgs",
+        ]
+    )
     out = capsys.readouterr().out
     assert rc == 0
     line = next(ln for ln in out.splitlines() if ln.startswith("optimal load"))

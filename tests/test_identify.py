@@ -53,13 +53,20 @@ def test_paper_I_recovers_preset_from_table_start():
     b = res.body
     m0, m5 = rj.modes(b, 0.0), rj.modes(b, 0.5)
     w = lambda f: 2 * np.pi * float(f)
-    indep = [w(m0.freq_coupled_hz), w(m0.freq_uncoupled_hz), float(m5.growth_coupled), w(m5.freq_coupled_hz),
-             float(m5.growth_uncoupled), w(m5.freq_uncoupled_hz)]
+    indep = [
+        w(m0.freq_coupled_hz),
+        w(m0.freq_uncoupled_hz),
+        float(m5.growth_coupled),
+        w(m5.freq_coupled_hz),
+        float(m5.growth_uncoupled),
+        w(m5.freq_uncoupled_hz),
+    ]
     np.testing.assert_allclose([v for _, v, _ in res.fitted], indep, rtol=1e-9, atol=1e-12)
     printed_values = [63.225, 7.24, -0.4558, 63.226, 0.006, 7.246]
     half_widths = [5e-4, 5e-3, 5e-5, 5e-4, 5e-4, 5e-4]  # half a unit of each last printed digit
-    np.testing.assert_allclose([r for _, _, r in res.fitted],
-                               (np.array(indep) - printed_values) / half_widths, atol=1e-6)
+    np.testing.assert_allclose(
+        [r for _, _, r in res.fitted], (np.array(indep) - printed_values) / half_widths, atol=1e-6
+    )
 
 
 def test_paper_II_needs_a_com_offset():
@@ -105,16 +112,31 @@ def test_identify_bad_input():
         (dict(free=("com_offset",), inertia="semi_ellipsoid"), ValueError, "not used by the inertia model"),
         (dict(observations=PAPER_II + [table("I11", "1e-3")]), ValueError, "table entry 'I11' is not a parameter"),
         (dict(observations=[eigenvalue("-10.62", "coupled")]), ValueError, "rest frequency.*must be > 0"),
-        (dict(initial={"mass": 4.5, "a1": 0.845, "a2": 0.268, "a3": 0.259, "delta": 0.17, "radius": 1.0}),
-         ValueError, r"unknown parameters \['radius'\]"),
-        (dict(initial={"mass": "4.5", "a1": 0.845, "a2": 0.268, "a3": 0.259, "delta": 0.17}),
-         TypeError, r"initial\['mass'\] must be a real number in kg"),
-        (dict(initial={"mass": 4.5, "a1": 0.845, "a2": 0.268, "a3": 0.259, "delta": np.nan}),
-         ValueError, r"initial\['delta'\] must be finite"),
-        (dict(initial={"mass": -4.5, "a1": 0.845, "a2": 0.268, "a3": 0.259, "delta": 0.17}),
-         ValueError, "do not describe a possible body: mass must be finite and > 0"),
-        (dict(initial={"mass": 4.5, "a1": 0.845, "a2": 0.268, "a3": 0.259, "delta": 0.17, "com_offset": 0.3}),
-         ValueError, "do not describe a possible body: com_offset must lie inside the body"),
+        (
+            dict(initial={"mass": 4.5, "a1": 0.845, "a2": 0.268, "a3": 0.259, "delta": 0.17, "radius": 1.0}),
+            ValueError,
+            r"unknown parameters \['radius'\]",
+        ),
+        (
+            dict(initial={"mass": "4.5", "a1": 0.845, "a2": 0.268, "a3": 0.259, "delta": 0.17}),
+            TypeError,
+            r"initial\['mass'\] must be a real number in kg",
+        ),
+        (
+            dict(initial={"mass": 4.5, "a1": 0.845, "a2": 0.268, "a3": 0.259, "delta": np.nan}),
+            ValueError,
+            r"initial\['delta'\] must be finite",
+        ),
+        (
+            dict(initial={"mass": -4.5, "a1": 0.845, "a2": 0.268, "a3": 0.259, "delta": 0.17}),
+            ValueError,
+            "do not describe a possible body: mass must be finite and > 0",
+        ),
+        (
+            dict(initial={"mass": 4.5, "a1": 0.845, "a2": 0.268, "a3": 0.259, "delta": 0.17, "com_offset": 0.3}),
+            ValueError,
+            "do not describe a possible body: com_offset must lie inside the body",
+        ),
         (dict(initial=[4.5, 0.845]), TypeError, "initial must be a dict"),
         (dict(g=0.0), ValueError, "g must be finite and > 0"),
         (dict(rtol=-1.0), ValueError, "rtol must be finite and > 0"),
@@ -125,8 +147,12 @@ def test_identify_bad_input():
 def test_identify_refuses_bad_input_before_fitting(kw, error, match):
     """Each of these once reached the fit: a KeyError inside the trace, a division by a zero
     rest frequency, a silently ignored misspelt parameter, a fit from an impossible body."""
-    args = {"observations": PAPER_II, "free": ("delta",),
-            "initial": {"mass": 4.5, "a1": 0.845, "a2": 0.268, "a3": 0.259, "delta": 0.17}, **kw}
+    args = {
+        "observations": PAPER_II,
+        "free": ("delta",),
+        "initial": {"mass": 4.5, "a1": 0.845, "a2": 0.268, "a3": 0.259, "delta": 0.17},
+        **kw,
+    }
     with pytest.raises(error, match=match):
         rj.identify(args.pop("observations"), args.pop("free"), args.pop("initial"), **args)
 
@@ -152,8 +178,18 @@ def test_identification_inputs_are_typed():
 
 # --- CLI `rattlejax identify` (shares the compiled fits above: same observation shapes) ---
 
-GENERAL_I = ["identify", "--rest", "63.225,7.24", "--spin", "0.5", "--spin-eig=-0.4558+63.226j,0.006+7.246j",
-             "--free", "a2,a3,delta", "--start", "mass=7e-4,a1=0.047,a2=0.01,a3=0.01,delta=0.2"]
+GENERAL_I = [
+    "identify",
+    "--rest",
+    "63.225,7.24",
+    "--spin",
+    "0.5",
+    "--spin-eig=-0.4558+63.226j,0.006+7.246j",
+    "--free",
+    "a2,a3,delta",
+    "--start",
+    "mass=7e-4,a1=0.047,a2=0.01,a3=0.01,delta=0.2",
+]
 
 
 def _cli_json(capsys, argv):
@@ -206,7 +242,10 @@ def test_cli_paper_II_text(capsys):
 
     assert main(["identify", "--paper", "II"]) == 0
     text = capsys.readouterr().out
-    assert "com_offset -0.00351075" in text and "consistent (every fitted number rounds to its printed value): True" in text
+    assert (
+        "com_offset -0.00351075" in text
+        and "consistent (every fitted number rounds to its printed value): True" in text
+    )
     d = _cli_json(capsys, ["identify", "--paper", "II", "--free", "delta"])
     assert not d["consistent"] and d["fitted"][0]["r"] > 100  # table axes, h = 0: impossible
 

@@ -14,8 +14,14 @@ def test_status_codes_have_names_and_messages():
     codes = _integrate.STATUS_CODES
     assert codes[0][0] == "successful" and set(rj.STATUS_MEANINGS) == set(codes)
     names = [name for name, _ in codes.values()]
-    assert names == ["successful", "max_steps_reached", "dt_min_reached", "solver_failure", "nonfinite_state",
-                     "not_computed"]
+    assert names == [
+        "successful",
+        "max_steps_reached",
+        "dt_min_reached",
+        "solver_failure",
+        "nonfinite_state",
+        "not_computed",
+    ]
     R = diffrax.RESULTS
     f = jax.jit(_integrate.status_code)
     assert int(f(R.successful, jnp.asarray(True))) == 0
@@ -46,8 +52,14 @@ def test_fixed_steps_converge_to_adaptive(paper1):
 
 def test_fixed_save_times_snap_to_grid(paper1):
     m = rj.Model(paper1, rj.Sinusoid(3.0, 19.0))
-    out = rj.integrate(rj.upright_state(), t1=0.1, args=m, stepping=rj.Fixed(jnp.asarray(10), "rk4"),
-                       ts=jnp.array([0.025, 0.1]), save_fn=lambda t, y, a: rj.spin_rate(y))
+    out = rj.integrate(
+        rj.upright_state(),
+        t1=0.1,
+        args=m,
+        stepping=rj.Fixed(jnp.asarray(10), "rk4"),
+        ts=jnp.array([0.025, 0.1]),
+        save_fn=lambda t, y, a: rj.spin_rate(y),
+    )
     np.testing.assert_allclose(np.asarray(out.ts), [0.03, 0.1], rtol=1e-12)  # first grid point at or after
     assert float(out.ys[1]) == float(rj.spin_rate(out.y1))
 

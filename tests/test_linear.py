@@ -4,9 +4,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from conftest import random_body as _random_body
 
 import rattlejax as rj
-from conftest import random_body as _random_body
 
 
 def random_body(rng, with_offset=True):
@@ -15,6 +15,7 @@ def random_body(rng, with_offset=True):
         b = _random_body(rng, with_offset)
         if float(jnp.min(b.radii_of_curvature)) > float(b.com_height):
             return b
+
 
 REST = jnp.array([0.0, 0.0, 0.0, 0.0, 0.0, -1.0])
 

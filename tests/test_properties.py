@@ -37,6 +37,8 @@ DOCUMENTED = (ValueError, TypeError)
 def _floats(*args, **kw):
     """Floats without subnormals (XLA on CPU flushes them to zero, numpy does not)."""
     return st.floats(*args, allow_subnormal=False, **kw)
+
+
 P1 = rj.PRESETS["paper-I"]
 G = 9.81
 
@@ -150,13 +152,22 @@ def test_random_bodies(args):
             rj.check_body(body)
     except DOCUMENTED as e:
         kind = type(e)
-        for f in (rj.rest_eigenvalues, rj.jacobian_analytic, rj.mode_frequencies, rj.predicted_resonance_hz,
-                  lambda b: rj.modes(b, 0.5), lambda b: rj.jacobian(rj.Model(b), rj.upright_spin_state(0.0))):
+        for f in (
+            rj.rest_eigenvalues,
+            rj.jacobian_analytic,
+            rj.mode_frequencies,
+            rj.predicted_resonance_hz,
+            lambda b: rj.modes(b, 0.5),
+            lambda b: rj.jacobian(rj.Model(b), rj.upright_spin_state(0.0)),
+        ):
             with pytest.raises(kind):
                 f(body)
         return
-    batch = np.broadcast_shapes(*(np.shape(x) for x in (body.mass, body.delta, body.com_offset)),
-                                body.semi_axes.shape[:-1], body.principal_inertia.shape[:-1])
+    batch = np.broadcast_shapes(
+        *(np.shape(x) for x in (body.mass, body.delta, body.com_offset)),
+        body.semi_axes.shape[:-1],
+        body.principal_inertia.shape[:-1],
+    )
     if batch != ():  # a list where a scalar belongs: a batch of bodies sharing the other fields
         for f in (rj.rest_eigenvalues, rj.jacobian_analytic, rj.mode_frequencies, lambda b: rj.modes(b, 0.5)):
             with pytest.raises(ValueError, match="single body"):
@@ -183,9 +194,11 @@ def test_random_bodies(args):
 
 
 @few(40)
-@given(mass=mostly(_floats(1e-4, 10), number(), junk),
-       axes=mostly(st.lists(_floats(1e-3, 1.0), min_size=3, max_size=3), vector(5), number(), junk),
-       delta=mostly(_floats(-2, 2), special, junk))
+@given(
+    mass=mostly(_floats(1e-4, 10), number(), junk),
+    axes=mostly(st.lists(_floats(1e-3, 1.0), min_size=3, max_size=3), vector(5), number(), junk),
+    delta=mostly(_floats(-2, 2), special, junk),
+)
 def test_solid_ellipsoid(mass, axes, delta):
     try:
         body = rj.Rattleback.solid_ellipsoid(mass, axes, delta)
@@ -226,8 +239,11 @@ def test_jacobian_of_accepted_states_is_finite(y):
 
 
 @few(60)
-@given(t0=mostly(_floats(-10, 10), special, junk), span=mostly(_floats(1e-3, 10), number(-10, 10), junk),
-       frac=mostly(st.lists(_floats(0, 1), min_size=1, max_size=6).map(sorted), vector(6), junk))
+@given(
+    t0=mostly(_floats(-10, 10), special, junk),
+    span=mostly(_floats(1e-3, 10), number(-10, 10), junk),
+    frac=mostly(st.lists(_floats(0, 1), min_size=1, max_size=6).map(sorted), vector(6), junk),
+)
 def test_random_times(t0, span, frac):
     try:
         t1 = t0 + span
@@ -283,8 +299,11 @@ def _bounded_by_peak(base, period=1.0):
 
 
 @few(60)
-@given(A=mostly(_floats(-12, 12), special, junk), f=mostly(_floats(1e-2, 1e3), special, junk),
-       phase=mostly(_floats(-10, 10), special, junk))
+@given(
+    A=mostly(_floats(-12, 12), special, junk),
+    f=mostly(_floats(1e-2, 1e3), special, junk),
+    phase=mostly(_floats(-10, 10), special, junk),
+)
 def test_random_sinusoids(A, f, phase):
     try:
         base = rj.Sinusoid(A, f, phase)
@@ -314,9 +333,11 @@ def test_random_multitone(n, data):
 
 
 @few(30)
-@given(f0=mostly(_floats(0.1, 50), number(-5, 50), vector(2), junk),
-       amps=mostly(st.lists(_floats(-3, 3), min_size=1, max_size=5), vector(5, number(-3, 3)), junk),
-       phases=mostly(_floats(-4, 4), vector(5), junk))
+@given(
+    f0=mostly(_floats(0.1, 50), number(-5, 50), vector(2), junk),
+    amps=mostly(st.lists(_floats(-3, 3), min_size=1, max_size=5), vector(5, number(-3, 3)), junk),
+    phases=mostly(_floats(-4, 4), vector(5), junk),
+)
 def test_random_periodic_wave(f0, amps, phases):
     try:
         base = rj.PeriodicWave(f0, amps, phases)
@@ -384,7 +405,9 @@ def _record_csv(draw):
         i = draw(st.integers(0, len(lines) - 1))
         lines[i] = draw(st.sampled_from(["", "# comment", "1,2,3", "x,y", "nan,1", "1,inf", lines[0]]))
     text = "\n".join(lines)
-    return draw(mostly(st.just(text.encode("utf-8")), st.just(text.encode("utf-16")), st.just(b"\xff\xfe" + text.encode())))
+    return draw(
+        mostly(st.just(text.encode("utf-8")), st.just(text.encode("utf-16")), st.just(b"\xff\xfe" + text.encode()))
+    )
 
 
 @few(60)
@@ -408,28 +431,46 @@ def test_random_csv_files(data):
         knots = np.asarray(rec.knots)
         assert knots[0] == 0.0 and np.all(np.diff(knots) > 0)
         vals = np.asarray(rec.coeffs)[3]  # the spline's values at the knots (constant terms)
-        assert np.isfinite(float(rec.peak_accel())) and np.max(np.abs(vals)) <= float(rec.peak_accel()) * (1 + 1e-9) + 1e-12
+        assert (
+            np.isfinite(float(rec.peak_accel()))
+            and np.max(np.abs(vals)) <= float(rec.peak_accel()) * (1 + 1e-9) + 1e-12
+        )
     finally:
         os.unlink(path)
 
 
 _json_values = st.recursive(
-    st.one_of(st.none(), st.booleans(), _floats(allow_nan=False, allow_infinity=False), st.integers(), st.text(max_size=5)),
-    lambda children: st.one_of(st.lists(children, max_size=3), st.dictionaries(st.text(max_size=8), children, max_size=3)),
+    st.one_of(
+        st.none(), st.booleans(), _floats(allow_nan=False, allow_infinity=False), st.integers(), st.text(max_size=5)
+    ),
+    lambda children: st.one_of(
+        st.lists(children, max_size=3), st.dictionaries(st.text(max_size=8), children, max_size=3)
+    ),
     max_leaves=8,
 )
 _body_json = st.fixed_dictionaries(
-    {"mass": mostly(_floats(-1, 1), junk),
-     "semi_axes": mostly(st.lists(_floats(-1, 1), min_size=3, max_size=3), st.lists(_floats(-1, 1), max_size=4), junk),
-     "principal_inertia": mostly(st.lists(_floats(0, 1), min_size=3, max_size=3), st.lists(_floats(0, 1), max_size=4), junk),
-     "delta": mostly(_floats(-1, 1), junk)},
+    {
+        "mass": mostly(_floats(-1, 1), junk),
+        "semi_axes": mostly(
+            st.lists(_floats(-1, 1), min_size=3, max_size=3), st.lists(_floats(-1, 1), max_size=4), junk
+        ),
+        "principal_inertia": mostly(
+            st.lists(_floats(0, 1), min_size=3, max_size=3), st.lists(_floats(0, 1), max_size=4), junk
+        ),
+        "delta": mostly(_floats(-1, 1), junk),
+    },
     optional={"com_offset": mostly(_floats(-1, 1), junk), "units": st.just({"mass": "kg"}), "extra": junk},
 )
 
 
 @few(40)
-@given(data=st.one_of(_body_json.map(lambda v: json.dumps(v, default=str).encode()), st.binary(max_size=120),
-                      _json_values.map(lambda v: json.dumps(v).encode())))
+@given(
+    data=st.one_of(
+        _body_json.map(lambda v: json.dumps(v, default=str).encode()),
+        st.binary(max_size=120),
+        _json_values.map(lambda v: json.dumps(v).encode()),
+    )
+)
 def test_random_body_files(data):
     """Random bytes or JSON given as a body file: a Rattleback or a ValueError/TypeError."""
     bodyio = pytest.importorskip("rattlejax._bodyio")
@@ -449,9 +490,13 @@ def test_random_body_files(data):
 
 
 @few(40)
-@given(n=st.sampled_from([16, 0, 5, 8]), dt=mostly(_floats(1e-3, 1.0), special), x=mostly(st.just("same"), vector(3), junk),
-       window=mostly(st.sampled_from(["hann", "rect"]), st.sampled_from(["kaiser", 3, None])),
-       pad=mostly(st.integers(1, 2), st.integers(-1, 0), junk))
+@given(
+    n=st.sampled_from([16, 0, 5, 8]),
+    dt=mostly(_floats(1e-3, 1.0), special),
+    x=mostly(st.just("same"), vector(3), junk),
+    window=mostly(st.sampled_from(["hann", "rect"]), st.sampled_from(["kaiser", 3, None])),
+    pad=mostly(st.integers(1, 2), st.integers(-1, 0), junk),
+)
 def test_random_spectra(n, dt, x, window, pad):
     with np.errstate(invalid="ignore"):
         ts = np.arange(n) * dt
@@ -473,8 +518,11 @@ def test_random_spectra(n, dt, x, window, pad):
 
 
 @few(60)
-@given(text=st.one_of(st.text(max_size=12), number(), junk,
-                      st.decimals(allow_nan=False, allow_infinity=False, places=4).map(str)))
+@given(
+    text=st.one_of(
+        st.text(max_size=12), number(), junk, st.decimals(allow_nan=False, allow_infinity=False, places=4).map(str)
+    )
+)
 def test_random_printed_numbers(text):
     try:
         v, hw = printed(text)
@@ -485,11 +533,14 @@ def test_random_printed_numbers(text):
 
 
 @few(60)
-@given(value=mostly(_floats(-100, 100), special, junk), hw=mostly(_floats(1e-6, 1), special, junk),
-       kind=mostly(st.sampled_from(["eigenvalue", "a2", "mass"]), st.sampled_from(["bogus", 3, None])),
-       mode=mostly(st.sampled_from(["coupled", "fast"]), st.sampled_from(["pitch", None])),
-       part=mostly(st.sampled_from(["imag", "real", "freq_hz"]), st.sampled_from(["abs", 1])),
-       spin=mostly(_floats(-5, 5), special, junk))
+@given(
+    value=mostly(_floats(-100, 100), special, junk),
+    hw=mostly(_floats(1e-6, 1), special, junk),
+    kind=mostly(st.sampled_from(["eigenvalue", "a2", "mass"]), st.sampled_from(["bogus", 3, None])),
+    mode=mostly(st.sampled_from(["coupled", "fast"]), st.sampled_from(["pitch", None])),
+    part=mostly(st.sampled_from(["imag", "real", "freq_hz"]), st.sampled_from(["abs", 1])),
+    spin=mostly(_floats(-5, 5), special, junk),
+)
 def test_random_observations(value, hw, kind, mode, part, spin):
     try:
         o = Observation(value, hw, kind, mode, part, spin)
@@ -501,10 +552,13 @@ def test_random_observations(value, hw, kind, mode, part, spin):
 
 
 @few(40)
-@given(p=st.fixed_dictionaries(
-           {k: mostly(_floats(1e-3, 1.0), special, junk) for k in ("mass", "a1", "a2", "a3", "delta")},
-           optional={k: mostly(_floats(1e-3, 1.0), special, junk) for k in ("com_offset", "I11", "I22", "I33", "x")}),
-       inertia=mostly(st.sampled_from(["solid_ellipsoid", "semi_ellipsoid", "principal"]), st.just("cube")))
+@given(
+    p=st.fixed_dictionaries(
+        {k: mostly(_floats(1e-3, 1.0), special, junk) for k in ("mass", "a1", "a2", "a3", "delta")},
+        optional={k: mostly(_floats(1e-3, 1.0), special, junk) for k in ("com_offset", "I11", "I22", "I33", "x")},
+    ),
+    inertia=mostly(st.sampled_from(["solid_ellipsoid", "semi_ellipsoid", "principal"]), st.just("cube")),
+)
 def test_random_identification_parameters(p, inertia):
     try:
         body = body_from_parameters(p, inertia)

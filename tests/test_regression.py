@@ -9,7 +9,6 @@ import pathlib
 
 import numpy as np
 import pytest
-
 from record_regression import cases
 
 RECORDED = json.loads((pathlib.Path(__file__).parent / "data" / "regression.json").read_text())
@@ -18,7 +17,10 @@ RECORDED = json.loads((pathlib.Path(__file__).parent / "data" / "regression.json
 # second now, on a grid that no longer depends on the sweep's highest frequency: they are
 # recorded from the old grid, so they are compared to the sampling error of that grid.
 RESAMPLED = {
-    "sweep_adaptive_peak_w1", "sweep_adaptive_peak_w2", "sweep_adaptive_min_normal_force", "sweep_batch_drag_spin"
+    "sweep_adaptive_peak_w1",
+    "sweep_adaptive_peak_w2",
+    "sweep_adaptive_min_normal_force",
+    "sweep_batch_drag_spin",
 }
 
 

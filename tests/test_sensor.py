@@ -226,8 +226,9 @@ def test_bank_keeps_its_gravity(paper1):
     assert arr.g == 5.0
     np.testing.assert_allclose(arr.resonances_hz, [float(rj.predicted_resonance_hz(paper1, 5.0))], rtol=1e-12)
     ds = read_array(arr, rj.Sinusoid(1.0, 14.0), t_read=[0.4])
-    sol = rj.simulate(rj.Model(paper1, rj.Sinusoid(1.0, 14.0), g=5.0), rj.upright_state(), 0.4, n_save=2, rtol=1e-8,
-                      atol=1e-10)
+    sol = rj.simulate(
+        rj.Model(paper1, rj.Sinusoid(1.0, 14.0), g=5.0), rj.upright_state(), 0.4, n_save=2, rtol=1e-8, atol=1e-10
+    )
     assert abs(float(ds["spin"].values[0, 0]) - float(sol.spin[-1])) < 1e-7
     sol_g = rj.simulate(rj.Model(paper1, rj.Sinusoid(1.0, 14.0)), rj.upright_state(), 0.4, n_save=2)
     assert abs(float(sol_g.spin[-1]) - float(sol.spin[-1])) > 1e-4  # the test can tell the two apart

@@ -5,9 +5,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from conftest import random_body
 
 import rattlejax as rj
-from conftest import random_body
 
 
 def energies(sol, model):
@@ -79,7 +79,9 @@ def test_sinusoid_from_displacement_equals_acceleration_form():
     a = rj.Sinusoid(3.0, f)
     d = rj.Sinusoid.from_displacement(3.0 / (2 * np.pi * f) ** 2, f)
     ts = jnp.linspace(0, 0.3, 17)
-    np.testing.assert_allclose(np.asarray(jax.vmap(d.accel)(ts)), np.asarray(jax.vmap(a.accel)(ts)), rtol=1e-13, atol=1e-13)
+    np.testing.assert_allclose(
+        np.asarray(jax.vmap(d.accel)(ts)), np.asarray(jax.vmap(a.accel)(ts)), rtol=1e-13, atol=1e-13
+    )
 
 
 def test_grad_of_final_spin_wrt_delta_matches_finite_difference(paper1):
@@ -89,8 +91,15 @@ def test_grad_of_final_spin_wrt_delta_matches_finite_difference(paper1):
         body = rj.Rattleback.solid_ellipsoid(7e-4, a, delta)
         model = rj.Model(body, base=rj.Sinusoid(3.0, 19.0))
         sol = rj.simulate(
-            model, rj.upright_state(), 0.5, n_save=2, rtol=1e-12, atol=1e-14,
-            adjoint=diffrax.ForwardMode(), validate=False, throw=False,
+            model,
+            rj.upright_state(),
+            0.5,
+            n_save=2,
+            rtol=1e-12,
+            atol=1e-14,
+            adjoint=diffrax.ForwardMode(),
+            validate=False,
+            throw=False,
         )
         return sol.spin[-1]
 

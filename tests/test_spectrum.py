@@ -37,7 +37,9 @@ def test_off_bin_peak_interpolation(frac):
     s = rj.amplitude_spectrum(ts, 0.3 * np.sin(2 * np.pi * f0 * ts + 0.4))
     p = rj.find_peaks(s, 1)
     assert abs(p.freqs_hz[0] - f0) < 0.03 * 0.05
-    assert abs(np.asarray(s.freqs_hz)[p.bins[0]] - f0) == pytest.approx(abs(frac) * 0.05 if abs(frac) <= 0.5 else 0, abs=1e-9)
+    assert abs(np.asarray(s.freqs_hz)[p.bins[0]] - f0) == pytest.approx(
+        abs(frac) * 0.05 if abs(frac) <= 0.5 else 0, abs=1e-9
+    )
     assert 0.3 * 0.84 < p.amplitude[0] <= 0.3 * (1 + 1e-9)
     if frac == 0.5:
         assert p.amplitude[0] == pytest.approx(0.255, abs=1e-3)  # the worst case, as documented
@@ -81,7 +83,7 @@ def test_pad_factor_interpolates_between_the_unpadded_bins(pad):
     np.testing.assert_allclose(p.amplitude, [0.3, 0.1], rtol=1e-3)
     np.testing.assert_allclose(f[p.bins], [3.0, 7.2], atol=1e-12)  # the peak bins are the on-bin ones
     # between two unpadded bins the padded spectrum carries values the unpadded one does not have
-    mid = np.asarray(sp.amplitude)[pad // 2::pad][: s1.amplitude.shape[-1] - 1]
+    mid = np.asarray(sp.amplitude)[pad // 2 :: pad][: s1.amplitude.shape[-1] - 1]
     assert np.max(np.abs(mid - np.asarray(s1.amplitude)[:-1])) > 1e-3
 
 

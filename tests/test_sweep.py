@@ -60,8 +60,15 @@ def test_fast_path_equals_diffrax_constant_steps(paper1, method, solver):
     n = int(ds.num_steps[0])
     m = rj.Model(paper1, rj.Sinusoid(3.0, f))
     sol = diffrax.diffeqsolve(
-        diffrax.ODETerm(rj.vector_field), solver(), 0.0, t1, t1 / n, rj.upright_state(), args=m,
-        stepsize_controller=diffrax.ConstantStepSize(), max_steps=n + 1,
+        diffrax.ODETerm(rj.vector_field),
+        solver(),
+        0.0,
+        t1,
+        t1 / n,
+        rj.upright_state(),
+        args=m,
+        stepsize_controller=diffrax.ConstantStepSize(),
+        max_steps=n + 1,
     )
     assert int(sol.stats["num_steps"]) == n
     assert abs(float(ds.spin[0]) - float(rj.spin_rate(sol.ys[-1]))) < 1e-11
@@ -154,8 +161,9 @@ def test_failed_lane_is_flagged_not_dropped(paper1):
 
 def test_lift_off_and_friction_limit_flagged(paper1):
     y_throw = np.asarray(rj.upright_state(omega=(150.0, 0.0, 0.0)))
-    ds = rj.sweep(paper1, [10.0, 19.0], t1=0.2, y0=y_throw, friction_limit=0.05, method="rk4",
-                  chunk_size=2, progress=False)
+    ds = rj.sweep(
+        paper1, [10.0, 19.0], t1=0.2, y0=y_throw, friction_limit=0.05, method="rk4", chunk_size=2, progress=False
+    )
     assert ds.lift_off.all() and ds.invalid.all() and (ds.min_normal_force < 0).all()
     calm = rj.sweep(paper1, [10.0, 19.0], t1=2.0, friction_limit=0.2, method="rk4", chunk_size=2, progress=False)
     assert not calm.lift_off.any()
@@ -294,8 +302,27 @@ def test_cli_sweep_and_plot(tmp_path, capsys):
     assert "peak spin" in capsys.readouterr().out
     assert main(["plot", str(out)]) == 0 and (tmp_path / "s.png").stat().st_size > 1000
     out2 = tmp_path / "s2.nc"
-    assert main(["sweep", "--nfreq", "3", "--param", "delta", "--pmin", "0.1", "--pmax", "0.3", "--nparam", "2",
-                 "--out", str(out2), *common]) == 0
+    assert (
+        main(
+            [
+                "sweep",
+                "--nfreq",
+                "3",
+                "--param",
+                "delta",
+                "--pmin",
+                "0.1",
+                "--pmax",
+                "0.3",
+                "--nparam",
+                "2",
+                "--out",
+                str(out2),
+                *common,
+            ]
+        )
+        == 0
+    )
     import xarray as xr
 
     with xr.open_dataset(out2) as ds:

@@ -75,7 +75,9 @@ def test_unstable_upright_warns():
 
 
 def test_batched_body_error_names_lane():
-    body = rj.Rattleback.solid_ellipsoid(jnp.array([1.0, -2.0]), jnp.array([[0.04, 0.01, 0.009]] * 2), jnp.array([0.1, 0.1]))
+    body = rj.Rattleback.solid_ellipsoid(
+        jnp.array([1.0, -2.0]), jnp.array([[0.04, 0.01, 0.009]] * 2), jnp.array([0.1, 0.1])
+    )
     with pytest.raises(ValueError, match=r"mass.*-2\.0 kg \(at index \(1,\)\)"):
         rj.check_body(body)
 
@@ -91,16 +93,26 @@ def test_unknown_preset():
 
 
 BAD_BODIES = {
-    "negative mass": (lambda: rj.Rattleback(-P1.mass, P1.semi_axes, P1.principal_inertia, P1.delta),
-                      r"mass must be finite and > 0 kg, got -0\.0007"),
-    "negative a2": (lambda: rj.Rattleback.solid_ellipsoid(7e-4, (A1[0], -0.01, A1[2]), 0.16),
-                    r"semi_axes must be finite and > 0 m, got -0\.01 m \(at index \(1,\)\)"),
-    "centre of mass outside": (lambda: rj.Rattleback.solid_ellipsoid(7e-4, A1, 0.16, 0.02),
-                               r"com_offset must lie inside the body.*h = 0\.02 m.*valid range: -0\.009968 < com_offset"),
-    "centre of mass above the body": (lambda: rj.Rattleback.solid_ellipsoid(7e-4, A1, 0.16, -0.011),
-                                      r"com_offset must lie inside the body"),
-    "triangle inequality": (lambda: rj.Rattleback(7e-4, A1, (1e-8, 1e-8, 3e-8), 0.16),
-                            r"triangle inequalities.*I33 = 3e-08 > I11 \+ I22 = 2e-08"),
+    "negative mass": (
+        lambda: rj.Rattleback(-P1.mass, P1.semi_axes, P1.principal_inertia, P1.delta),
+        r"mass must be finite and > 0 kg, got -0\.0007",
+    ),
+    "negative a2": (
+        lambda: rj.Rattleback.solid_ellipsoid(7e-4, (A1[0], -0.01, A1[2]), 0.16),
+        r"semi_axes must be finite and > 0 m, got -0\.01 m \(at index \(1,\)\)",
+    ),
+    "centre of mass outside": (
+        lambda: rj.Rattleback.solid_ellipsoid(7e-4, A1, 0.16, 0.02),
+        r"com_offset must lie inside the body.*h = 0\.02 m.*valid range: -0\.009968 < com_offset",
+    ),
+    "centre of mass above the body": (
+        lambda: rj.Rattleback.solid_ellipsoid(7e-4, A1, 0.16, -0.011),
+        r"com_offset must lie inside the body",
+    ),
+    "triangle inequality": (
+        lambda: rj.Rattleback(7e-4, A1, (1e-8, 1e-8, 3e-8), 0.16),
+        r"triangle inequalities.*I33 = 3e-08 > I11 \+ I22 = 2e-08",
+    ),
 }
 LINEAR = {
     "predicted_resonance_hz": lambda b: rj.predicted_resonance_hz(b),
@@ -165,7 +177,9 @@ def test_linear_analysis_stays_traceable():
     bodies = jax.tree.map(lambda *x: jnp.stack(x), P1, rj.PRESETS["paper-II"])
     lam = jax.jit(jax.vmap(rj.rest_eigenvalues))(bodies)
     np.testing.assert_allclose(np.asarray(lam[0]), np.asarray(rj.rest_eigenvalues(P1)), rtol=1e-12)
-    g = jax.grad(lambda d: jnp.imag(rj.rest_eigenvalues(rj.Rattleback.solid_ellipsoid(P1.mass, P1.semi_axes, d))[1]))(0.16)
+    g = jax.grad(lambda d: jnp.imag(rj.rest_eigenvalues(rj.Rattleback.solid_ellipsoid(P1.mass, P1.semi_axes, d))[1]))(
+        0.16
+    )
     assert np.isfinite(float(g)) and float(g) != 0.0
     # a traced invalid body is not refused (nothing concrete to check): numbers or NaN, no exception
     bad = jax.tree.map(lambda x: -x, P1)
@@ -178,10 +192,19 @@ def test_linear_analysis_stays_traceable():
 @pytest.mark.parametrize(
     "make, match",
     [
-        (lambda: rj.Rattleback.solid_ellipsoid(7e-4, (0.047, 0.0104), 0.16), r"semi_axes must have shape \(3,\).*got shape \(2,\)"),
+        (
+            lambda: rj.Rattleback.solid_ellipsoid(7e-4, (0.047, 0.0104), 0.16),
+            r"semi_axes must have shape \(3,\).*got shape \(2,\)",
+        ),
         (lambda: rj.Rattleback(7e-4, (0.047, 0.0104), (1e-7, 1e-7, 1e-7), 0.16), r"semi_axes must have shape \(3,\)"),
-        (lambda: rj.Rattleback(7e-4, (0.047, 0.0104, 0.01, 0.01), (1e-7, 1e-7, 1e-7), 0.16), r"semi_axes.*got shape \(4,\)"),
-        (lambda: rj.Rattleback(7e-4, A1, (1e-7, 1e-7), 0.16), r"principal_inertia must have shape \(3,\).*got shape \(2,\)"),
+        (
+            lambda: rj.Rattleback(7e-4, (0.047, 0.0104, 0.01, 0.01), (1e-7, 1e-7, 1e-7), 0.16),
+            r"semi_axes.*got shape \(4,\)",
+        ),
+        (
+            lambda: rj.Rattleback(7e-4, A1, (1e-7, 1e-7), 0.16),
+            r"principal_inertia must have shape \(3,\).*got shape \(2,\)",
+        ),
         (lambda: rj.Rattleback(7e-4, A1, 1e-7, 0.16), r"principal_inertia must have shape \(3,\).*got shape \(\)"),
         (lambda: rj.Rattleback([7e-4, 8e-4], A1, (1e-7, 1e-7, 1e-7), [0.1, 0.2, 0.3]), "same shape"),
         (lambda: rj.Rattleback.from_inertia_tensor(1.0, A1, np.full((3, 3), np.nan)), "inertia must be finite"),
@@ -197,7 +220,10 @@ def test_body_shapes(make, match):
 @pytest.mark.parametrize(
     "make, match",
     [
-        (lambda: rj.Rattleback("7e-4", A1, (1e-7, 1e-7, 1e-7), 0.16), r"mass must be a real number in kg, got '7e-4' \(str\)"),
+        (
+            lambda: rj.Rattleback("7e-4", A1, (1e-7, 1e-7, 1e-7), 0.16),
+            r"mass must be a real number in kg, got '7e-4' \(str\)",
+        ),
         (lambda: rj.Rattleback(7e-4, ["a", "b", "c"], (1e-7, 1e-7, 1e-7), 0.16), "semi_axes must be a real number"),
         (lambda: rj.Rattleback(7e-4, A1, (1e-7, 1e-7, 1e-7), None), "delta must be a real number"),
         (lambda: rj.Rattleback(7e-4, A1, (1e-7, 1e-7, 1e-7), 0.16, 1j), "com_offset.*complex"),
@@ -229,7 +255,10 @@ def test_simulate_refuses_bad_forcing_frequency(paper1, freq):
 
 @pytest.mark.parametrize(
     "field, value, match",
-    [("accel_amplitude", np.nan, r"base\.accel_amplitude must be finite"), ("phase", np.inf, r"base\.phase must be finite")],
+    [
+        ("accel_amplitude", np.nan, r"base\.accel_amplitude must be finite"),
+        ("phase", np.inf, r"base\.phase must be finite"),
+    ],
 )
 def test_simulate_refuses_non_finite_sinusoid(paper1, field, value, match):
     kw = {"accel_amplitude": 3.0, "freq_hz": 19.0, "phase": 0.0, field: value}
@@ -304,7 +333,10 @@ def test_excitation_checks_of_other_waveforms(paper1):
 def test_helper_messages():
     with pytest.raises(ValueError, match=r"^x must be finite and > 0 kg, got -1\.0 kg \(valid range: \(0, inf\) kg\)$"):
         V.check_positive("x", -1.0, "kg")
-    with pytest.raises(ValueError, match=r"^x must be finite and >= 0 m, got -1\.0 m \(at index \(1,\)\) \(valid range: \[0, inf\) m\)$"):
+    with pytest.raises(
+        ValueError,
+        match=r"^x must be finite and >= 0 m, got -1\.0 m \(at index \(1,\)\) \(valid range: \[0, inf\) m\)$",
+    ):
         V.check_nonnegative("x", [1.0, -1.0], "m")
     with pytest.raises(ValueError, match=r"x must lie in \(0, 1\]"):
         V.check_in_range("x", 0.0, 0, 1, closed=(False, True))

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 import rattlejax as rj
+
 try:  # the integration entry point's default step bound
     from rattlejax._integrate import default_dtmax as _default_dtmax
 except ImportError:

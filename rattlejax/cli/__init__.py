@@ -53,8 +53,9 @@ def build_parser() -> argparse.ArgumentParser:
     for mod in _COMMANDS:
         mod.register(sub)
     for p in sub.choices.values():
-        p.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
-                       help="show the full traceback of an error")
+        p.add_argument(
+            "--debug", action="store_true", default=argparse.SUPPRESS, help="show the full traceback of an error"
+        )
     return parser
 
 
@@ -83,8 +84,10 @@ def _describe(e: BaseException) -> str:
             return f"{name!r}: permission denied"
         return f"{name!r}: {e.strerror or e}"
     if isinstance(e, OSError) and not isinstance(e, ValueError):
-        return (f"a file could not be read or written ({e}); if it is a damaged output of an earlier run, "
-                "delete it and rerun")
+        return (
+            f"a file could not be read or written ({e}); if it is a damaged output of an earlier run, "
+            "delete it and rerun"
+        )
     text = str(e) or type(e).__name__
     marker = "did not find a match in any of xarray's currently installed IO backends"
     if marker in text:  # xarray's long message: keep what precedes it, name the problem

@@ -32,7 +32,9 @@ def register(subparsers) -> None:
     g.add_argument("--t1", type=float, default=3.0, help="simulated time in s (default 3)")
     c.deprecated_alias(g, "--duration", new="--t1", dest="t1", type=float)
     g.add_argument("--fps", type=float, default=20.0, help="video frames per second (default 20)")
-    g.add_argument("--slowdown", type=float, default=1.0, help="1 = real time, 2 = half speed, 0.5 = double (default 1)")
+    g.add_argument(
+        "--slowdown", type=float, default=1.0, help="1 = real time, 2 = half speed, 0.5 = double (default 1)"
+    )
     g.add_argument("--max-frames", type=int, default=600, help="refuse videos with more frames (default 600)")
     g.add_argument("--dense", type=int, default=4, help="save points per frame for the contact path (default 4)")
     g.add_argument("--dpi", type=float, default=60, help="resolution (default 60)")
@@ -73,21 +75,29 @@ def run(args) -> int:
     c.make_parent(out)
     video = rj.animate(sol, body, out, fps=args.fps, slowdown=args.slowdown, dpi=args.dpi, size=tuple(size))
     rep = rj.ground_track_report(sol, body)
-    c.say(args, f"wrote {video['path']}: {video['n_frames']} frames, {video['video_duration']:.1f} s of video "
-                f"for {t_end:.2f} s simulated ({c.body_label(args)})")
+    c.say(
+        args,
+        f"wrote {video['path']}: {video['n_frames']} frames, {video['video_duration']:.1f} s of video "
+        f"for {t_end:.2f} s simulated ({c.body_label(args)})",
+    )
     if args.film_strip:
         c.make_parent(args.film_strip)
         fs = rj.film_strip(sol, body, args.film_strip, n_panels=args.panels)
         c.say(args, f"wrote {fs['path']}: film strip at t = {', '.join(f'{t:.2f}' for t in fs['times'])} s")
     if args.json:
-        report = {k: (c.finite_or_none(v) if isinstance(v, float) and not math.isfinite(v) else v)
-                  for k, v in rep.items()}
+        report = {
+            k: (c.finite_or_none(v) if isinstance(v, float) and not math.isfinite(v) else v) for k, v in rep.items()
+        }
         report.update(video=os.fspath(video["path"]), body_label=c.body_label(args))
         print(json.dumps(report, indent=2, default=float))
         return 0
-    print(f"final spin n = {rep['final_spin']:+.3f} rad/s; spin angle {rep['spin_angle']:+.2f} rad; "
-          f"heading change {rep['heading_change']:+.2f} rad")
-    print(f"ground track (about the initial contact point): contact point within {1e3 * rep['contact_radius']:.2f} mm, "
-          f"centre of mass within {1e3 * rep['com_radius']:.2f} mm, whole body within "
-          f"{1e3 * rep['footprint_radius']:.2f} mm; contact path length {1e3 * rep['path_length']:.1f} mm")
+    print(
+        f"final spin n = {rep['final_spin']:+.3f} rad/s; spin angle {rep['spin_angle']:+.2f} rad; "
+        f"heading change {rep['heading_change']:+.2f} rad"
+    )
+    print(
+        f"ground track (about the initial contact point): contact point within {1e3 * rep['contact_radius']:.2f} mm, "
+        f"centre of mass within {1e3 * rep['com_radius']:.2f} mm, whole body within "
+        f"{1e3 * rep['footprint_radius']:.2f} mm; contact path length {1e3 * rep['path_length']:.1f} mm"
+    )
     return 0

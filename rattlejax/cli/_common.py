@@ -49,8 +49,9 @@ class _Deprecated(argparse.Action):
 
 def deprecated_alias(p, *flags: str, new: str, dest: str, **kw) -> None:
     """Accept `flags` as a hidden, deprecated spelling of the option `new`."""
-    p.add_argument(*flags, dest=dest, action=_Deprecated, new=new, default=argparse.SUPPRESS,
-                   help=argparse.SUPPRESS, **kw)
+    p.add_argument(
+        *flags, dest=dest, action=_Deprecated, new=new, default=argparse.SUPPRESS, help=argparse.SUPPRESS, **kw
+    )
 
 
 # ---------------------------------------------------------------- parsing values
@@ -82,7 +83,10 @@ def require(ok: bool, message: str) -> None:
 
 
 def positive(value, name: str, unit: str = "") -> None:
-    require(value is not None and math.isfinite(value) and value > 0, f"{name} must be > 0 {unit}".rstrip() + f", got {value!r}")
+    require(
+        value is not None and math.isfinite(value) and value > 0,
+        f"{name} must be > 0 {unit}".rstrip() + f", got {value!r}",
+    )
 
 
 def at_least(value, low, name: str) -> None:
@@ -95,11 +99,15 @@ def at_least(value, low, name: str) -> None:
 def add_body_options(p: argparse.ArgumentParser) -> None:
     """Add --preset / --body / explicit geometry options to a subparser."""
     g = p.add_argument_group("body (a preset, a JSON file, or explicit solid-ellipsoid parameters)")
-    g.add_argument("--preset", default=DEFAULT_PRESET,
-                   help=f"named body: {', '.join(PRESET_NAMES)} (default {DEFAULT_PRESET})")
-    g.add_argument("--body", metavar="JSON",
-                   help="body JSON file, as written by `rattlejax design`, `rattlejax identify --out` or "
-                        "rattlejax.save_body (overrides --preset)")
+    g.add_argument(
+        "--preset", default=DEFAULT_PRESET, help=f"named body: {', '.join(PRESET_NAMES)} (default {DEFAULT_PRESET})"
+    )
+    g.add_argument(
+        "--body",
+        metavar="JSON",
+        help="body JSON file, as written by `rattlejax design`, `rattlejax identify --out` or "
+        "rattlejax.save_body (overrides --preset)",
+    )
     g.add_argument("--mass", type=float, help="mass M in kg (solid ellipsoid; overrides the preset's)")
     g.add_argument("--semi-axes", metavar="A1,A2,A3", help="semi-axes in m, e.g. 0.047,0.0104,0.00997")
     g.add_argument("--delta", type=float, help="inertia-axis angle delta in rad")
@@ -109,15 +117,20 @@ def add_body_options(p: argparse.ArgumentParser) -> None:
 def check_body_args(args) -> None:
     """Reject a bad --preset or --semi-axes before anything is imported."""
     if not getattr(args, "body", None):
-        require(args.preset in PRESET_NAMES,
-                f"unknown preset {args.preset!r}; valid presets: {', '.join(sorted(PRESET_NAMES))}")
+        require(
+            args.preset in PRESET_NAMES,
+            f"unknown preset {args.preset!r}; valid presets: {', '.join(sorted(PRESET_NAMES))}",
+        )
     if getattr(args, "semi_axes", None) is not None:
         parse_floats(args.semi_axes, "--semi-axes", 3, "m")
 
 
 def _explicit(args) -> list[str]:
-    return [f"--{k.replace('_', '-')}" for k in ("mass", "semi_axes", "delta", "com_offset")
-            if getattr(args, k, None) is not None]
+    return [
+        f"--{k.replace('_', '-')}"
+        for k in ("mass", "semi_axes", "delta", "com_offset")
+        if getattr(args, k, None) is not None
+    ]
 
 
 def body_label(args) -> str:
@@ -133,8 +146,11 @@ def body_from_args(args):
     body = rj.load_body(args.body) if args.body else rj.get_preset(args.preset)
     if _explicit(args):
         mass = float(body.mass) if args.mass is None else args.mass
-        axes = parse_floats(args.semi_axes, "--semi-axes", 3, "m") if args.semi_axes is not None else [
-            float(x) for x in body.semi_axes]
+        axes = (
+            parse_floats(args.semi_axes, "--semi-axes", 3, "m")
+            if args.semi_axes is not None
+            else [float(x) for x in body.semi_axes]
+        )
         delta = float(body.delta) if args.delta is None else args.delta
         h = float(body.com_offset) if args.com_offset is None else args.com_offset
         body = rj.Rattleback.solid_ellipsoid(mass, axes, delta, h)
@@ -154,10 +170,15 @@ def _drag_choice(text: str) -> str:
 
 
 def add_drag_option(g) -> None:
-    g.add_argument("--drag", type=_drag_choice, default="none", metavar="{" + ",".join(DRAG_CHOICES) + "}",
-                   help="the paper's quadratic drag (rattlejax.paper_drag): none (conservative, default), its "
-                        "table read in cgs units, linear part SI + angular part cgs (mixed), or literally in SI "
-                        "(see docs/paper_errata.md)")
+    g.add_argument(
+        "--drag",
+        type=_drag_choice,
+        default="none",
+        metavar="{" + ",".join(DRAG_CHOICES) + "}",
+        help="the paper's quadratic drag (rattlejax.paper_drag): none (conservative, default), its "
+        "table read in cgs units, linear part SI + angular part cgs (mixed), or literally in SI "
+        "(see docs/paper_errata.md)",
+    )
 
 
 def drag_from_args(args):
@@ -167,30 +188,51 @@ def drag_from_args(args):
 def add_accel_option(g, *, many: bool = False) -> None:
     kind = str if many else float
     extra = " (comma list for a map)" if many else ""
-    g.add_argument("--accel", type=kind, default=kind(DEFAULT_ACCEL) if many else DEFAULT_ACCEL,
-                   help=f"platform acceleration amplitude A in m/s^2, below g{extra} (default {DEFAULT_ACCEL:g}, the "
-                        "paper's; 0 = fixed platform)")
+    g.add_argument(
+        "--accel",
+        type=kind,
+        default=kind(DEFAULT_ACCEL) if many else DEFAULT_ACCEL,
+        help=f"platform acceleration amplitude A in m/s^2, below g{extra} (default {DEFAULT_ACCEL:g}, the "
+        "paper's; 0 = fixed platform)",
+    )
 
 
 def add_freq_option(g, *, many: bool = False) -> None:
     kind = str if many else float
     extra = " (comma list for a map)" if many else ""
-    g.add_argument("--freq", type=kind, default=kind(DEFAULT_FREQ) if many else DEFAULT_FREQ,
-                   help=f"platform frequency f in Hz{extra} (default {DEFAULT_FREQ:g})")
+    g.add_argument(
+        "--freq",
+        type=kind,
+        default=kind(DEFAULT_FREQ) if many else DEFAULT_FREQ,
+        help=f"platform frequency f in Hz{extra} (default {DEFAULT_FREQ:g})",
+    )
 
 
 def add_n_freq_option(p, default: int) -> None:
-    p.add_argument("--n-freq", dest="n_freq", type=int, default=default,
-                   help=f"number of frequencies, evenly spaced over [--fmin, --fmax] (default {default})")
+    p.add_argument(
+        "--n-freq",
+        dest="n_freq",
+        type=int,
+        default=default,
+        help=f"number of frequencies, evenly spaced over [--fmin, --fmax] (default {default})",
+    )
     deprecated_alias(p, "--nfreq", new="--n-freq", dest="n_freq", type=int)
 
 
 def add_state_options(g) -> None:
-    g.add_argument("--spin", type=float, default=0.0,
-                   help="initial w3 in rad/s (positive = preferred direction of the presets; default 0)")
+    g.add_argument(
+        "--spin",
+        type=float,
+        default=0.0,
+        help="initial w3 in rad/s (positive = preferred direction of the presets; default 0)",
+    )
     g.add_argument("--omega", metavar="W1,W2,W3", help="full initial angular velocity in rad/s (overrides --spin)")
-    g.add_argument("--tilt", metavar="U1,U2", default=DEFAULT_TILT,
-                   help=f"initial horizontal components of the vertical u (default the paper's {DEFAULT_TILT})")
+    g.add_argument(
+        "--tilt",
+        metavar="U1,U2",
+        default=DEFAULT_TILT,
+        help=f"initial horizontal components of the vertical u (default the paper's {DEFAULT_TILT})",
+    )
 
 
 def state_from_args(args) -> tuple[list[float], list[float]]:

@@ -11,17 +11,25 @@ from . import _common as c
 
 
 def register(sub) -> None:
-    p = sub.add_parser("demo", help="spin-reversal and resonance demo of paper-I (what `make run` runs)",
-                       description="Two runs of paper-I: a spin reversal on a fixed platform and a resonance "
-                       "scan at 3 m/s^2 (conservative). Writes reversal.{csv,nc,png} and "
-                       "resonance.{csv,png} into the --out folder.")
-    p.add_argument("--out", metavar="DIR", default=c.OUT_DIR,
-                   help=f"output FOLDER (the one command whose --out is a folder; default {c.OUT_DIR})")
+    p = sub.add_parser(
+        "demo",
+        help="spin-reversal and resonance demo of paper-I (what `make run` runs)",
+        description="Two runs of paper-I: a spin reversal on a fixed platform and a resonance "
+        "scan at 3 m/s^2 (conservative). Writes reversal.{csv,nc,png} and "
+        "resonance.{csv,png} into the --out folder.",
+    )
+    p.add_argument(
+        "--out",
+        metavar="DIR",
+        default=c.OUT_DIR,
+        help=f"output FOLDER (the one command whose --out is a folder; default {c.OUT_DIR})",
+    )
     p.add_argument("--fmin", type=float, default=5.0, help="lowest platform frequency in Hz (default 5)")
     p.add_argument("--fmax", type=float, default=35.0, help="highest platform frequency in Hz (default 35)")
     c.add_n_freq_option(p, 31)
-    p.add_argument("--t1", type=float, default=10.0,
-                   help="horizon of both runs in s (default 10, the paper's read-out time)")
+    p.add_argument(
+        "--t1", type=float, default=10.0, help="horizon of both runs in s (default 10, the paper's read-out time)"
+    )
     p.set_defaults(func=run)
 
 
@@ -45,10 +53,15 @@ def run(args) -> int:
     sol = rj.simulate(model, rj.upright_state(omega=(0.0, 0.0, -5.0)), args.t1, n_save=2001)
     cols = rj.solution_table(sol, model)
     rj.write_solution_table(cols, os.path.join(out, "reversal"), {"command": "rattlejax demo", "body": "paper-I"})
-    rj.plot_solution_table(cols, os.path.join(out, "reversal.png"),
-                           title="paper-I on a fixed platform, spun at 5 rad/s against its preferred direction")
-    print(f"spin reversal: n(0) = {cols['spin'][0]:.2f} -> n({args.t1:g} s) = {cols['spin'][-1]:.2f} rad/s "
-          f"({time.perf_counter() - t:.1f} s incl. compile); wrote {os.path.join(out, 'reversal.png')}")
+    rj.plot_solution_table(
+        cols,
+        os.path.join(out, "reversal.png"),
+        title="paper-I on a fixed platform, spun at 5 rad/s against its preferred direction",
+    )
+    print(
+        f"spin reversal: n(0) = {cols['spin'][0]:.2f} -> n({args.t1:g} s) = {cols['spin'][-1]:.2f} rad/s "
+        f"({time.perf_counter() - t:.1f} s incl. compile); wrote {os.path.join(out, 'reversal.png')}"
+    )
 
     freqs = np.linspace(args.fmin, args.fmax, args.n_freq)
     t = time.perf_counter()
@@ -65,16 +78,25 @@ def run(args) -> int:
     fig.tight_layout()
     fig.savefig(os.path.join(out, "resonance.png"), dpi=110)
     plt.close(fig)
-    np.savetxt(os.path.join(out, "resonance.csv"), np.column_stack([freqs, spin]), delimiter=",",
-               header="freq [Hz],spin [rad/s]", comments="")
+    np.savetxt(
+        os.path.join(out, "resonance.csv"),
+        np.column_stack([freqs, spin]),
+        delimiter=",",
+        header="freq [Hz],spin [rad/s]",
+        comments="",
+    )
     n_failed = int(np.sum(~np.isfinite(spin)))  # failed sweep lanes carry NaN: report them, never hide them
     dt = time.perf_counter() - t
     if n_failed == len(spin):
-        print(f"resonance scan ({len(freqs)} frequencies, {dt:.1f} s): all {n_failed} lanes failed; "
-              f"wrote {os.path.join(out, 'resonance.png')}")
+        print(
+            f"resonance scan ({len(freqs)} frequencies, {dt:.1f} s): all {n_failed} lanes failed; "
+            f"wrote {os.path.join(out, 'resonance.png')}"
+        )
         return 0
     k = int(np.nanargmax(spin))
-    print(f"resonance scan ({len(freqs)} frequencies, {dt:.1f} s): peak {spin[k]:.2f} rad/s "
-          f"at {freqs[k]:.2f} Hz (predicted {f_pred:.2f} Hz; paper: ~19 Hz, 11.5 rad/s); "
-          f"{n_failed} failed lanes; wrote {os.path.join(out, 'resonance.png')}")
+    print(
+        f"resonance scan ({len(freqs)} frequencies, {dt:.1f} s): peak {spin[k]:.2f} rad/s "
+        f"at {freqs[k]:.2f} Hz (predicted {f_pred:.2f} Hz; paper: ~19 Hz, 11.5 rad/s); "
+        f"{n_failed} failed lanes; wrote {os.path.join(out, 'resonance.png')}"
+    )
     return 0

@@ -34,7 +34,9 @@ _PAPER = {
     },
 }
 
-_COMPLEX = re.compile(r"^\s*([+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?)\s*([+-])\s*((?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?)\s*[jJ]\s*$")
+_COMPLEX = re.compile(
+    r"^\s*([+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?)\s*([+-])\s*((?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?)\s*[jJ]\s*$"
+)
 
 
 def register(subparsers) -> None:
@@ -47,26 +49,61 @@ def register(subparsers) -> None:
         "lengths in m, mass in kg, delta in rad. The starting point is the body named by --preset/--body/"
         "explicit options (default paper-I), overridden by --start.",
     )
-    p.add_argument("--paper", metavar="I|II", help="reproduce the identification of docs/presets.md for the "
-                   "paper's Rattleback-I or -II (other options override its observations, start and free set)")
-    p.add_argument("--rest", metavar="W1[,W2]", help="|Im lambda| of the oscillatory modes at upright rest, in "
-                   "rad/s, as printed, coupled mode first (see --order), e.g. 63.225,7.24")
-    p.add_argument("--spin", action="append", default=None, metavar="N",
-                   help="spin rate n in rad/s of an upright linearisation state (repeat for several spins)")
-    p.add_argument("--spin-eig", action="append", default=None, metavar="Z1[,Z2]",
-                   help="eigenvalues at the matching --spin, as printed complex numbers, coupled first, e.g. "
-                   "--spin-eig=-0.4558+63.226j,0.006+7.246j (use '=' when it starts with '-')")
-    p.add_argument("--table", metavar="NAME=VALUE,...", help="table entries fitted as observations with their "
-                   "printed precision, e.g. a2=0.268,a3=0.259")
-    p.add_argument("--order", default="coupled", help="what the first/second value of --rest and --spin-eig "
-                   "are: 'coupled' (coupled, uncoupled; default) or 'fast' (fast, slow)")
+    p.add_argument(
+        "--paper",
+        metavar="I|II",
+        help="reproduce the identification of docs/presets.md for the "
+        "paper's Rattleback-I or -II (other options override its observations, start and free set)",
+    )
+    p.add_argument(
+        "--rest",
+        metavar="W1[,W2]",
+        help="|Im lambda| of the oscillatory modes at upright rest, in "
+        "rad/s, as printed, coupled mode first (see --order), e.g. 63.225,7.24",
+    )
+    p.add_argument(
+        "--spin",
+        action="append",
+        default=None,
+        metavar="N",
+        help="spin rate n in rad/s of an upright linearisation state (repeat for several spins)",
+    )
+    p.add_argument(
+        "--spin-eig",
+        action="append",
+        default=None,
+        metavar="Z1[,Z2]",
+        help="eigenvalues at the matching --spin, as printed complex numbers, coupled first, e.g. "
+        "--spin-eig=-0.4558+63.226j,0.006+7.246j (use '=' when it starts with '-')",
+    )
+    p.add_argument(
+        "--table",
+        metavar="NAME=VALUE,...",
+        help="table entries fitted as observations with their printed precision, e.g. a2=0.268,a3=0.259",
+    )
+    p.add_argument(
+        "--order",
+        default="coupled",
+        help="what the first/second value of --rest and --spin-eig "
+        "are: 'coupled' (coupled, uncoupled; default) or 'fast' (fast, slow)",
+    )
     p.add_argument("--inertia", help="parametrisation: solid_ellipsoid (default), semi_ellipsoid or principal")
-    p.add_argument("--free", metavar="P1,P2,...", help="parameters to fit, from mass, a1, a2, a3, delta, "
-                   "com_offset, I11, I22, I33 (default a2,a3,delta)")
-    p.add_argument("--start", metavar="NAME=VALUE,...", help="starting guesses / fixed values overriding the body's, "
-                   "e.g. a2=0.01,a3=0.01,delta=0.2 (SI units)")
-    p.add_argument("--predict", metavar="ID,...", help="observations to report as predictions instead of fitting "
-                   "them, by the ids the output lists (e.g. n0.5-c-im,n0.5-u-re)")
+    p.add_argument(
+        "--free",
+        metavar="P1,P2,...",
+        help="parameters to fit, from mass, a1, a2, a3, delta, com_offset, I11, I22, I33 (default a2,a3,delta)",
+    )
+    p.add_argument(
+        "--start",
+        metavar="NAME=VALUE,...",
+        help="starting guesses / fixed values overriding the body's, e.g. a2=0.01,a3=0.01,delta=0.2 (SI units)",
+    )
+    p.add_argument(
+        "--predict",
+        metavar="ID,...",
+        help="observations to report as predictions instead of fitting "
+        "them, by the ids the output lists (e.g. n0.5-c-im,n0.5-u-re)",
+    )
     p.add_argument("--g", type=float, default=rj.G, help=f"gravity in m/s^2 (default {rj.G})")
     c.add_out_option(p, "write the identified body (readable by --body) and the fit to this file (.json)", None)
     c.add_json_option(p)
@@ -153,14 +190,21 @@ def _observations(args, preset):
 
 def _start(args, preset, inertia):
     PARAMETER_NAMES = rj.IDENTIFY_PARAMETERS
-    if preset is not None and not (args.body or args.mass is not None or args.semi_axes or args.delta is not None
-                                   or args.com_offset is not None):
+    if preset is not None and not (
+        args.body or args.mass is not None or args.semi_axes or args.delta is not None or args.com_offset is not None
+    ):
         start = dict(preset["start"])
     else:
         body = c.body_from_args(args)
         a = [float(x) for x in body.semi_axes]
-        start = {"mass": float(body.mass), "a1": a[0], "a2": a[1], "a3": a[2], "delta": float(body.delta),
-                 "com_offset": float(body.com_offset)}
+        start = {
+            "mass": float(body.mass),
+            "a1": a[0],
+            "a2": a[1],
+            "a3": a[2],
+            "delta": float(body.delta),
+            "com_offset": float(body.com_offset),
+        }
         if inertia == "principal":
             start.update(zip(("I11", "I22", "I33"), (float(x) for x in body.principal_inertia)))
     if args.start:
@@ -207,8 +251,15 @@ def run(args) -> int:
     res = rj.identify([o for _, o in fit], free, start, predict=[o for _, o in pred], inertia=inertia, g=args.g)
 
     def row(i, o, v, r):
-        return {"id": i, "what": o.describe(), "printed": o.value, "half_width": o.half_width, "model": v,
-                "r": r, "within_rounding": abs(r) <= 1.0}
+        return {
+            "id": i,
+            "what": o.describe(),
+            "printed": o.value,
+            "half_width": o.half_width,
+            "model": v,
+            "r": r,
+            "within_rounding": abs(r) <= 1.0,
+        }
 
     out = {
         "paper": None if preset is None else args.paper.strip().upper(),
@@ -241,10 +292,14 @@ def run(args) -> int:
         return 0
     if preset is not None:
         print(preset["what"])
-    print(f"inertia model {inertia}; free {', '.join(free)}; {res.n_fitted} fitted numbers "
-          f"({res.n_fitted - res.n_free} beyond the {res.n_free} free parameters), {len(res.predicted)} predicted")
-    print(f"consistent (every fitted number rounds to its printed value): {res.consistent}; converged: {res.converged}"
-          + ("" if res.label_consistent else "; WARNING: the identified body labels its modes differently"))
+    print(
+        f"inertia model {inertia}; free {', '.join(free)}; {res.n_fitted} fitted numbers "
+        f"({res.n_fitted - res.n_free} beyond the {res.n_free} free parameters), {len(res.predicted)} predicted"
+    )
+    print(
+        f"consistent (every fitted number rounds to its printed value): {res.consistent}; converged: {res.converged}"
+        + ("" if res.label_consistent else "; WARNING: the identified body labels its modes differently")
+    )
     print("parameter       value            interval (all fitted numbers within their rounding)")
     for k in free:
         lo, hi = res.interval[k]
@@ -252,8 +307,10 @@ def run(args) -> int:
     for title, rows in (("fitted", out["fitted"]), ("predicted", out["predicted"])):
         for d in rows:
             ok = "ok" if d["within_rounding"] else "OUTSIDE rounding"
-            print(f"  {title:9s} {d['id']:12s} {d['what']:30s} printed {d['printed']:<9g} model {d['model']:<11.6g} "
-                  f"r={d['r']:+.3f} {ok}")
+            print(
+                f"  {title:9s} {d['id']:12s} {d['what']:30s} printed {d['printed']:<9g} model {d['model']:<11.6g} "
+                f"r={d['r']:+.3f} {ok}"
+            )
     print(f"interval ends checked with the nonlinear model: max |r| = {res.interval_check:.3f} (about 1 expected)")
     if args.out:
         print(f"wrote {args.out} (use it with --body {args.out})")

@@ -18,7 +18,9 @@ def register(subparsers) -> None:
         "Frequencies in Hz, growth rates in 1/s, spin in rad/s.",
     )
     c.add_body_options(p)
-    p.add_argument("--spin", type=float, default=0.0, help="spin rate n of the linearisation state in rad/s (default 0)")
+    p.add_argument(
+        "--spin", type=float, default=0.0, help="spin rate n of the linearisation state in rad/s (default 0)"
+    )
     p.add_argument("--g", type=float, default=rj.G, help=f"gravity in m/s^2 (default {rj.G})")
     c.add_json_option(p)
     c.add_out_option(p, "also write the result as JSON to this file (.json)", None)
@@ -84,15 +86,19 @@ def run(args) -> int:
     for name, z in zip(out["eigenvalue_order"], eig):
         print(f"  {name:11s} {z.real:+.6g} {z.imag:+.6g}j")
     if unstable:
-        print(f"UNSTABLE: the upright {state} is unstable: a real eigenvalue {divergence:+.4g} 1/s grows "
-              f"without oscillating (the body falls over; e.g. the centre of mass sits too high)")
+        print(
+            f"UNSTABLE: the upright {state} is unstable: a real eigenvalue {divergence:+.4g} 1/s grows "
+            f"without oscillating (the body falls over; e.g. the centre of mass sits too high)"
+        )
     for key in ("coupled", "uncoupled"):
         d = out[key]
         if d["freq_hz"] is None:
             print(f"{key:9s} mode: not oscillatory (real eigenvalues), rate {d['growth_rate_per_s']:+.4g} 1/s")
         else:
-            print(f"{key:9s} mode: {d['freq_hz']:.5g} Hz, growth rate {d['growth_rate_per_s']:+.4g} 1/s, "
-                  f"dRe(lambda)/dn = {d['spin_sensitivity']:+.4g}")
+            print(
+                f"{key:9s} mode: {d['freq_hz']:.5g} Hz, growth rate {d['growth_rate_per_s']:+.4g} 1/s, "
+                f"dRe(lambda)/dn = {d['spin_sensitivity']:+.4g}"
+            )
     if not unstable:
         print(f"coupled mode is the {'faster' if out['coupled_is_fast'] else 'slower'} one")
     if out["predicted_resonance_hz"] is not None:

@@ -10,10 +10,13 @@ from . import _common as c
 
 
 def register(sub) -> None:
-    p = sub.add_parser("plot", help="plot a sweep file (.nc or .csv): resonance curve or heat map (PNG)",
-                       description="Plot the output of `rattlejax sweep`: a resonance curve with the predicted "
-                       "resonance for one body, a heat map for a body-parameter sweep. Failed and invalid lanes "
-                       "are marked.")
+    p = sub.add_parser(
+        "plot",
+        help="plot a sweep file (.nc or .csv): resonance curve or heat map (PNG)",
+        description="Plot the output of `rattlejax sweep`: a resonance curve with the predicted "
+        "resonance for one body, a heat map for a body-parameter sweep. Failed and invalid lanes "
+        "are marked.",
+    )
     p.add_argument("path", help="sweep output of `rattlejax sweep` (.nc or .csv)")
     c.add_out_option(p, "PNG file", "the input with .png")
     p.add_argument("--var", default="spin", help="variable to plot (default spin)")
@@ -36,8 +39,10 @@ def load(path: str):
         except (UnicodeDecodeError, ValueError) as e:  # pandas' parser errors are ValueErrors
             raise ValueError(f"{path!r} is not a CSV table ({c.one_line(e)})") from None
         if "freq" not in df.columns:
-            raise ValueError(f"{path!r} is not a sweep file: it has no 'freq' column "
-                             f"(columns: {', '.join(map(str, df.columns[:8]))})")
+            raise ValueError(
+                f"{path!r} is not a sweep file: it has no 'freq' column "
+                f"(columns: {', '.join(map(str, df.columns[:8]))})"
+            )
         index = ["freq"] if df.columns[0] == "freq" else [df.columns[0], "freq"]
         return xr.Dataset.from_dataframe(df.set_index(index))
     try:
@@ -45,16 +50,19 @@ def load(path: str):
             ds = ds.load()
     except (OSError, ValueError) as e:
         if "xarray's currently installed IO backends" in str(e):
-            raise ValueError(f"cannot read {path!r}: it is neither NetCDF nor CSV; give a sweep file written by "
-                             "`rattlejax sweep`") from None
+            raise ValueError(
+                f"cannot read {path!r}: it is neither NetCDF nor CSV; give a sweep file written by `rattlejax sweep`"
+            ) from None
         raise ValueError(
             f"cannot read {path!r} as NetCDF ({c.one_line(e)}); if it is a damaged sweep output, delete it "
             "and rerun the sweep"
         ) from None
     if "freq" not in ds.dims:
         what = " (it looks like a `rattlejax simulate` time series)" if "t" in ds.dims else ""
-        raise ValueError(f"{path!r} is not a sweep file: it has no 'freq' dimension{what}; "
-                         "`rattlejax plot` plots outputs of `rattlejax sweep`")
+        raise ValueError(
+            f"{path!r} is not a sweep file: it has no 'freq' dimension{what}; "
+            "`rattlejax plot` plots outputs of `rattlejax sweep`"
+        )
     return ds
 
 
@@ -91,8 +99,10 @@ def describe_body(ds) -> str:
         ref = [float(b.mass), *map(float, b.semi_axes), float(b.delta), float(b.com_offset)]
         if np.allclose([v[k] for k in keys], ref, rtol=1e-9, atol=1e-15):
             return name
-    return (f"M {v['mass'] * 1e3:.3g} g, a ({v['a1'] * 1e3:.3g}, {v['a2'] * 1e3:.3g}, {v['a3'] * 1e3:.3g}) mm, "
-            f"delta {v['delta']:.3g} rad")
+    return (
+        f"M {v['mass'] * 1e3:.3g} g, a ({v['a1'] * 1e3:.3g}, {v['a2'] * 1e3:.3g}, {v['a3'] * 1e3:.3g}) mm, "
+        f"delta {v['delta']:.3g} rad"
+    )
 
 
 def _predicted_hz(ds):
@@ -100,8 +110,9 @@ def _predicted_hz(ds):
     if not all(k in ds.coords and ds[k].ndim == 0 for k in keys):
         return None
     v = {k: float(ds[k]) for k in keys}
-    body = rj.Rattleback(v["mass"], [v["a1"], v["a2"], v["a3"]], [v["I11"], v["I22"], v["I33"]], v["delta"],
-                         v["com_offset"])
+    body = rj.Rattleback(
+        v["mass"], [v["a1"], v["a2"], v["a3"]], [v["I11"], v["I22"], v["I33"]], v["delta"], v["com_offset"]
+    )
     f = float(rj.predicted_resonance_hz(body, float(ds.attrs.get("g", rj.G))))
     return f if f == f else None
 
@@ -136,8 +147,12 @@ def plot_dataset(ds, out, var="spin"):
         freq = ds.freq.values
         ax.plot(freq, values, ".-", lw=1.2, ms=3)
         if bad.any():
-            ax.plot(freq[bad], np.where(np.isfinite(values[bad]), values[bad], 0.0), "rx",
-                    label="failed/invalid (failed lanes at 0)")
+            ax.plot(
+                freq[bad],
+                np.where(np.isfinite(values[bad]), values[bad], 0.0),
+                "rx",
+                label="failed/invalid (failed lanes at 0)",
+            )
         f_pred = _predicted_hz(ds)
         if f_pred is not None:
             ax.axvline(f_pred, color="C3", ls="--", lw=0.8, label=f"predicted 2 f_coupled = {f_pred:.3g} Hz")
@@ -155,8 +170,14 @@ def plot_dataset(ds, out, var="spin"):
             ax.legend(fontsize=8)
     elif da.ndim == 2:
         # the body coordinate that varies is the y axis
-        cands = [k for k in ds.coords if ds[k].dims == (bdim,) and k != bdim
-                 and np.issubdtype(ds[k].dtype, np.number) and np.ptp(ds[k].values) > 0]
+        cands = [
+            k
+            for k in ds.coords
+            if ds[k].dims == (bdim,)
+            and k != bdim
+            and np.issubdtype(ds[k].dtype, np.number)
+            and np.ptp(ds[k].values) > 0
+        ]
         cands.sort(key=lambda k: "units" not in ds[k].attrs)
         ycoord = bdim if "units" in ds[bdim].attrs else (cands[0] if cands else bdim)
         y = ds[ycoord].values
@@ -169,8 +190,11 @@ def plot_dataset(ds, out, var="spin"):
         ax.set_xlabel("platform frequency (Hz)")
         ax.set_ylabel(f"{ycoord} ({ds[ycoord].attrs.get('units', '')})")
         body = describe_body(ds)
-        ax.set_title(f"{body + ': ' if body else ''}{var} over {da.size} lanes, {forcing}{horizon}" + ("" if ok.any() else ": all lanes failed"),
-                     fontsize=9)
+        ax.set_title(
+            f"{body + ': ' if body else ''}{var} over {da.size} lanes, {forcing}{horizon}"
+            + ("" if ok.any() else ": all lanes failed"),
+            fontsize=9,
+        )
     else:
         raise ValueError(f"can only plot 1-D or 2-D sweeps, {var} has dims {da.dims}")
     fig.tight_layout()

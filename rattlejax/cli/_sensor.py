@@ -26,14 +26,23 @@ def register(subparsers) -> None:
     g = p.add_argument_group("bank")
     g.add_argument("--band", default="12,30", help="f_lo,f_hi in Hz (default 12,30)")
     g.add_argument("-K", "--K", type=int, default=6, help="number of rattlebacks (default 6)")
-    g.add_argument("--bank-method", dest="bank_method", choices=("scaled", "design"), default="scaled",
-                   help="bank design: similar copies of the body (scaled, default) or design_for_resonance (design)")
+    g.add_argument(
+        "--bank-method",
+        dest="bank_method",
+        choices=("scaled", "design"),
+        default="scaled",
+        help="bank design: similar copies of the body (scaled, default) or design_for_resonance (design)",
+    )
     c.deprecated_alias(g, "--method", new="--bank-method", dest="bank_method", choices=("scaled", "design"))
-    g.add_argument("--bank", metavar="JSON",
-                   help="load the bank instead: a file written by `rattlejax sensor --out`, or a JSON list of bodies")
+    g.add_argument(
+        "--bank",
+        metavar="JSON",
+        help="load the bank instead: a file written by `rattlejax sensor --out`, or a JSON list of bodies",
+    )
     g = p.add_argument_group("platform")
-    g.add_argument("--waveform", choices=("sine", "square", "random", "csv"), default="sine",
-                   help="platform motion (default sine)")
+    g.add_argument(
+        "--waveform", choices=("sine", "square", "random", "csv"), default="sine", help="platform motion (default sine)"
+    )
     c.add_freq_option(g)
     c.add_accel_option(g)
     g.add_argument("--bandwidth", type=float, default=2.0, help="random: band width in Hz (default 2)")
@@ -44,11 +53,19 @@ def register(subparsers) -> None:
     g.add_argument("--accel-column", default="accel", help="csv: name of the acceleration column (default accel)")
     g = p.add_argument_group("read-out")
     g.add_argument("--t-read", type=float, default=5.0, help="read-out time in s (default 5)")
-    g.add_argument("--threshold", type=float, default=1.0,
-                   help="detection threshold on |spin - spin with the platform at rest| in rad/s (default 1)")
+    g.add_argument(
+        "--threshold",
+        type=float,
+        default=1.0,
+        help="detection threshold on |spin - spin with the platform at rest| in rad/s (default 1)",
+    )
     g.add_argument("--tilt", default=c.DEFAULT_TILT, help=f"initial tilt u1,u2 (default the paper's {c.DEFAULT_TILT})")
-    g.add_argument("--bias", type=float, default=1.0,
-                   help="ratio fastest-spin-up / predicted resonance (calibrate_bias; default 1)")
+    g.add_argument(
+        "--bias",
+        type=float,
+        default=1.0,
+        help="ratio fastest-spin-up / predicted resonance (calibrate_bias; default 1)",
+    )
     c.add_out_option(p, "write the bank and the reading as JSON (.json; readable by --bank)", None)
     p.add_argument("--save-bank", metavar="JSON", help=argparse.SUPPRESS)  # deprecated: the bank alone, as a list
     c.add_json_option(p)
@@ -61,11 +78,17 @@ def _base(args):
     if args.waveform == "square":
         return rj.PeriodicWave.square(args.accel, args.freq, 7)
     if args.waveform == "random":
-        return rj.RandomVibration.flat(args.accel, args.freq - args.bandwidth / 2, args.freq + args.bandwidth / 2,
-                                       period=max(64.0, 2 * args.t_read), seed=args.seed)
+        return rj.RandomVibration.flat(
+            args.accel,
+            args.freq - args.bandwidth / 2,
+            args.freq + args.bandwidth / 2,
+            period=max(64.0, 2 * args.t_read),
+            seed=args.seed,
+        )
     try:
-        return rj.RecordedAccel.from_csv(args.csv, time_column=args.time_column, accel_column=args.accel_column,
-                                         periodic=args.periodic)
+        return rj.RecordedAccel.from_csv(
+            args.csv, time_column=args.time_column, accel_column=args.accel_column, periodic=args.periodic
+        )
     except UnicodeDecodeError:
         raise ValueError(f"--csv {args.csv!r} is not a text CSV file") from None
 
@@ -83,8 +106,9 @@ def _load_bank(path: str):
     if isinstance(data, dict) and "bank" in data:
         data = data["bank"]
     if not isinstance(data, list) or not data:
-        raise ValueError(f"--bank {path!r} must hold a non-empty list of bodies (or the output of "
-                         "`rattlejax sensor --out`)")
+        raise ValueError(
+            f"--bank {path!r} must hold a non-empty list of bodies (or the output of `rattlejax sensor --out`)"
+        )
     return [rj.body_from_dict(d, source=f"--bank {path!r}, body {k}") for k, d in enumerate(data)]
 
 
@@ -109,8 +133,9 @@ def run(args) -> int:
     if args.bank:
         arr = rj.sensor_array_from_bodies(_load_bank(args.bank))
     else:
-        arr = rj.design_sensor_array(band[0], band[1], args.K, reference=c.body_from_args(args),
-                                     method=args.bank_method)
+        arr = rj.design_sensor_array(
+            band[0], band[1], args.K, reference=c.body_from_args(args), method=args.bank_method
+        )
     resp = rj.read_sensor_array(arr, base, t_read=args.t_read, tilt=tilt)
     spins, ok = resp["spin"].values, ~resp["failed"].values
     n0 = rj.sensor_baseline_spins(arr, t_read=args.t_read, tilt=tilt)[:, 0]
@@ -134,8 +159,10 @@ def run(args) -> int:
         with open(args.out, "w") as f:
             json.dump(result, f, indent=1)
     if args.save_bank:
-        print("rattlejax: warning: --save-bank is deprecated; use --out (it writes the bank and the reading)",
-              file=sys.stderr)
+        print(
+            "rattlejax: warning: --save-bank is deprecated; use --out (it writes the bank and the reading)",
+            file=sys.stderr,
+        )
         c.make_parent(args.save_bank)
         with open(args.save_bank, "w") as f:
             json.dump(result["bank"], f, indent=1)
@@ -149,8 +176,10 @@ def run(args) -> int:
     for k in range(arr.size):
         b = arr.body(k)
         mark = " <" if est.detected and k == est.index else ""
-        print(f"{k:3d} {float(arr.resonances_hz[k]):15.3f} {float(b.mass) * 1e3:9.3g} {float(b.semi_axes[0]) * 1e3:8.3g} "
-              f"{spins[k, 0]:13.4g} {n0[k]:9.4g} {bool(ok[k])}{mark}")
+        print(
+            f"{k:3d} {float(arr.resonances_hz[k]):15.3f} {float(b.mass) * 1e3:9.3g} {float(b.semi_axes[0]) * 1e3:8.3g} "
+            f"{spins[k, 0]:13.4g} {n0[k]:9.4g} {bool(ok[k])}{mark}"
+        )
     if not np.all(ok):
         print(f"warning: {int((~np.asarray(ok)).sum())} failed lane(s), spin NaN")
     if est.detected:

@@ -15,8 +15,9 @@ from . import _common as c
 def add_platform_options(g) -> None:
     """--accel / --displacement / --freq / --drag, as simulate and animate share them."""
     c.add_accel_option(g)
-    g.add_argument("--displacement", type=float,
-                   help="platform displacement amplitude in m (instead of --accel: A = d (2 pi f)^2)")
+    g.add_argument(
+        "--displacement", type=float, help="platform displacement amplitude in m (instead of --accel: A = d (2 pi f)^2)"
+    )
     c.add_freq_option(g)
     c.add_drag_option(g)
 
@@ -24,8 +25,10 @@ def add_platform_options(g) -> None:
 def check_platform(args) -> None:
     c.require(math.isfinite(args.accel) and args.accel >= 0, f"--accel must be >= 0 m/s^2, got {args.accel!r}")
     if args.displacement is not None:
-        c.require(math.isfinite(args.displacement) and args.displacement >= 0,
-                  f"--displacement must be >= 0 m, got {args.displacement!r}")
+        c.require(
+            math.isfinite(args.displacement) and args.displacement >= 0,
+            f"--displacement must be >= 0 m, got {args.displacement!r}",
+        )
     if args.accel > 0 or args.displacement:
         c.positive(args.freq, "--freq", "Hz")
 
@@ -39,7 +42,8 @@ def base_from_args(args):
 
 def register(sub) -> None:
     p = sub.add_parser(
-        "simulate", help="integrate one run and write its time series (NetCDF or CSV), optionally a plot",
+        "simulate",
+        help="integrate one run and write its time series (NetCDF or CSV), optionally a plot",
         description="Integrate one rattleback run (diffrax) and write its time series: t, w1..w3, u1..u3, "
         "spin, energy, normal force, friction demand. SI units, Hz.",
     )
@@ -75,8 +79,13 @@ def run(args) -> int:
     sol = rj.simulate(model, y0, args.t1, n_save=args.n_save, rtol=args.rtol, atol=args.atol)
     cols = rj.solution_table(sol, model)
     amp = 0.0 if model.base is None else float(model.base.accel_amplitude)  # pyright: ignore[reportAttributeAccessIssue]  # a Sinusoid here
-    attrs = {"command": "rattlejax simulate", "body": label, "accel_amplitude_m_s2": amp,
-             "freq_hz": args.freq if model.base is not None else 0.0, "drag": args.drag}
+    attrs = {
+        "command": "rattlejax simulate",
+        "body": label,
+        "accel_amplitude_m_s2": amp,
+        "freq_hz": args.freq if model.base is not None else 0.0,
+        "drag": args.drag,
+    }
     c.make_parent(out)
     with tempfile.TemporaryDirectory(dir=os.path.dirname(os.path.abspath(out))) as tmp:
         written = rj.write_solution_table(cols, os.path.join(tmp, "run"), attrs)
@@ -85,8 +94,10 @@ def run(args) -> int:
     forcing = f"{amp:g} m/s^2 at {args.freq:g} Hz" if model.base is not None else "fixed platform"
     title = f"{label}, {forcing}, drag {args.drag}: spin from w3 = {float(y0[2]):.3g} rad/s"
     lift = bool((cols["normal_force"] <= 0).any())
-    print(f"steps: {int(sol.stats['num_steps'])}; spin at t1 = {cols['spin'][-1]:.4f} rad/s; "
-          f"max friction demand {cols['friction_demand'].max():.3g}; lift-off: {'YES (model invalid)' if lift else 'no'}")
+    print(
+        f"steps: {int(sol.stats['num_steps'])}; spin at t1 = {cols['spin'][-1]:.4f} rad/s; "
+        f"max friction demand {cols['friction_demand'].max():.3g}; lift-off: {'YES (model invalid)' if lift else 'no'}"
+    )
     print(f"wrote {out}")
     if args.plot:
         print(f"wrote {rj.plot_solution_table(cols, args.plot, title=title)}")

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import os
 
 import rattlejax as rj
 
@@ -31,8 +30,9 @@ def _executor(args):
         except OSError as e:
             raise ValueError(f"--scheduler {args.scheduler}: cannot reach the Dask scheduler ({e})") from None
         return client, client.close
-    cluster = distributed.LocalCluster(n_workers=args.workers, threads_per_worker=1, processes=True,
-                                       dashboard_address=None)
+    cluster = distributed.LocalCluster(
+        n_workers=args.workers, threads_per_worker=1, processes=True, dashboard_address=None
+    )
     client = distributed.Client(cluster)
 
     def close():
@@ -60,24 +60,41 @@ def register(sub) -> None:
     g = p.add_argument_group("read-out and solver")
     g.add_argument("--t1", type=float, default=10.0, help="horizon and read-out time in s (default 10)")
     g.add_argument("--window", metavar="TA,TB", help="average the spin over [TA, TB] s instead")
-    g.add_argument("--method", default="auto",
-                   help="auto (the fastest method that meets --tol), dopri8|tsit5|dopri5 (adaptive) or "
-                        "rk4|fixed-tsit5|fixed-dopri5|fixed-dopri8 (default auto)")
-    g.add_argument("--tol", type=float,
-                   help="--method auto: target spin error at t1 in rad/s (default 1e-6); picks method and steps")
+    g.add_argument(
+        "--method",
+        default="auto",
+        help="auto (the fastest method that meets --tol), dopri8|tsit5|dopri5 (adaptive) or "
+        "rk4|fixed-tsit5|fixed-dopri5|fixed-dopri8 (default auto)",
+    )
+    g.add_argument(
+        "--tol",
+        type=float,
+        help="--method auto: target spin error at t1 in rad/s (default 1e-6); picks method and steps",
+    )
     g.add_argument("--rtol", type=float, default=1e-8, help="adaptive methods: relative tolerance (default 1e-8)")
-    g.add_argument("--atol", type=float, default=1e-10,
-                   help="adaptive methods: absolute tolerance, rad/s and 1 (default 1e-10)")
-    g.add_argument("--steps-per-period", type=float,
-                   help="fixed-step methods: steps per period of max(platform frequency, fastest body mode) "
-                        "(default per method)")
-    g.add_argument("--friction-limit", type=float,
-                   help="flag lanes needing a friction coefficient (dimensionless) above this as invalid")
+    g.add_argument(
+        "--atol", type=float, default=1e-10, help="adaptive methods: absolute tolerance, rad/s and 1 (default 1e-10)"
+    )
+    g.add_argument(
+        "--steps-per-period",
+        type=float,
+        help="fixed-step methods: steps per period of max(platform frequency, fastest body mode) (default per method)",
+    )
+    g.add_argument(
+        "--friction-limit",
+        type=float,
+        help="flag lanes needing a friction coefficient (dimensionless) above this as invalid",
+    )
     g = p.add_argument_group("where to run (default: here, on every local device)")
-    g.add_argument("--workers", type=int, metavar="N",
-                   help="start a local Dask cluster of N worker processes on this machine and run the chunks there")
-    g.add_argument("--scheduler", metavar="ADDRESS",
-                   help="run the chunks on an existing Dask scheduler, e.g. tcp://HOST:8786")
+    g.add_argument(
+        "--workers",
+        type=int,
+        metavar="N",
+        help="start a local Dask cluster of N worker processes on this machine and run the chunks there",
+    )
+    g.add_argument(
+        "--scheduler", metavar="ADDRESS", help="run the chunks on an existing Dask scheduler, e.g. tcp://HOST:8786"
+    )
     g = p.add_argument_group("second axis: a body parameter")
     g.add_argument("--param", choices=PARAMS, help="sweep this body parameter too (solid ellipsoid rebuilt per value)")
     g.add_argument("--pmin", type=float, help="lowest value of --param (SI)")
@@ -118,8 +135,10 @@ def param_batch(body, name: str, values):
 def _check(args) -> None:
     c.check_body_args(args)
     c.require(args.n_freq >= 1, f"--n-freq must be >= 1, got {args.n_freq}")
-    c.require(math.isfinite(args.fmin) and math.isfinite(args.fmax) and 0 < args.fmin <= args.fmax,
-              f"need 0 < --fmin <= --fmax (Hz), got {args.fmin}, {args.fmax}")
+    c.require(
+        math.isfinite(args.fmin) and math.isfinite(args.fmax) and 0 < args.fmin <= args.fmax,
+        f"need 0 < --fmin <= --fmax (Hz), got {args.fmin}, {args.fmax}",
+    )
     c.require(math.isfinite(args.accel) and args.accel >= 0, f"--accel must be >= 0 m/s^2, got {args.accel!r}")
     c.positive(args.t1, "--t1", "s")
     c.require(args.chunk_size >= 1, f"--chunk-size must be >= 1, got {args.chunk_size}")
@@ -127,8 +146,10 @@ def _check(args) -> None:
         ta, tb = c.parse_floats(args.window, "--window", 2, "s (TA,TB)")
         c.require(0 <= ta < tb <= args.t1, f"--window needs 0 <= TA < TB <= --t1 (s), got {args.window!r}")
     if args.param:
-        c.require(args.pmin is not None and args.pmax is not None and args.n_param >= 1,
-                  "--param needs --pmin, --pmax and --n-param >= 1")
+        c.require(
+            args.pmin is not None and args.pmax is not None and args.n_param >= 1,
+            "--param needs --pmin, --pmax and --n-param >= 1",
+        )
     c.out_path("sweep", args, (".nc", ".csv"))
 
 
@@ -158,18 +179,33 @@ def run(args) -> int:
     executor, close = _executor(args)
     try:
         ds = rj.sweep(
-            body, freqs, accel_amplitude=args.accel, displacement_amplitude=args.displacement, t1=args.t1,
-            window=window, drag=c.drag_from_args(args), method=args.method, tol=args.tol, rtol=args.rtol,
-            atol=args.atol, steps_per_period=args.steps_per_period, friction_limit=args.friction_limit,
-            chunk_size=args.chunk_size, output=out, resume=not args.no_resume, progress=not args.quiet,
-            body_dim=args.param or "body", executor=executor,
+            body,
+            freqs,
+            accel_amplitude=args.accel,
+            displacement_amplitude=args.displacement,
+            t1=args.t1,
+            window=window,
+            drag=c.drag_from_args(args),
+            method=args.method,
+            tol=args.tol,
+            rtol=args.rtol,
+            atol=args.atol,
+            steps_per_period=args.steps_per_period,
+            friction_limit=args.friction_limit,
+            chunk_size=args.chunk_size,
+            output=out,
+            resume=not args.no_resume,
+            progress=not args.quiet,
+            body_dim=args.param or "body",
+            executor=executor,
         )
     except (OSError, ValueError) as e:
         unreadable = "xarray's currently installed IO backends" in str(e) or (
             isinstance(e, OSError)
-            and not isinstance(e, (FileNotFoundError, PermissionError, IsADirectoryError, NotADirectoryError)))
+            and not isinstance(e, (FileNotFoundError, PermissionError, IsADirectoryError, NotADirectoryError))
+        )
         if not unreadable:
-            raise _rephrase(e) if isinstance(e, ValueError) else e
+            raise _rephrase(e) if isinstance(e, ValueError) else e  # noqa: B904 - the user's error itself
         why = "neither NetCDF nor CSV" if isinstance(e, ValueError) else c.one_line(e)
         raise ValueError(
             f"an earlier output of this sweep could not be read ({why}); delete {out!r} and {out + '.parts'!r} "
@@ -191,9 +227,13 @@ def run(args) -> int:
         print(f"all {spin.size} lanes failed -> {out}")
     elif spin.ndim == 1:
         i = int(np.nanargmax(spin))
-        print(f"peak spin {spin[i]:.4g} rad/s at {float(ds.freq[i]):.4g} Hz "
-              f"({n_failed} failed, {n_invalid} invalid lanes) -> {out}")
+        print(
+            f"peak spin {spin[i]:.4g} rad/s at {float(ds.freq[i]):.4g} Hz "
+            f"({n_failed} failed, {n_invalid} invalid lanes) -> {out}"
+        )
     else:
-        print(f"max spin {np.nanmax(spin):.4g} rad/s over {spin.size} lanes "
-              f"({n_failed} failed, {n_invalid} invalid) -> {out}")
+        print(
+            f"max spin {np.nanmax(spin):.4g} rad/s over {spin.size} lanes "
+            f"({n_failed} failed, {n_invalid} invalid) -> {out}"
+        )
     return 0
