@@ -365,9 +365,10 @@ def test_ctrl_c_of_a_running_sweep(tmp_path):
         text=True,
         env=env,
     )
-    deadline = time.time() + 120
+    deadline = time.time() + 600  # start-up and the first compile on a busy machine
     while not (tmp_path / "s.nc.parts").exists() and proc.poll() is None and time.time() < deadline:
         time.sleep(0.1)
+    assert (tmp_path / "s.nc.parts").exists(), "the sweep never started its chunk store"
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err
