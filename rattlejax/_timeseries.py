@@ -72,14 +72,14 @@ def write_table(cols: dict[str, np.ndarray], path: str | pathlib.Path, attrs: di
 
 def plot_run(cols: dict[str, np.ndarray], path: str | pathlib.Path, title: str = "") -> pathlib.Path:
     """Spin rate (top) and roll/pitch rates (bottom) against time, as in the paper's Fig. reversal."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
 
     path = pathlib.Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig, (a, b) = plt.subplots(2, 1, figsize=(8, 5.5), sharex=True)
+    fig = Figure(figsize=(8, 5.5))  # its own Agg canvas: the user's pyplot backend is untouched
+    FigureCanvasAgg(fig)
+    a, b = fig.subplots(2, 1, sharex=True)
     a.plot(cols["t"], cols["spin"], color="C3")
     a.set_ylabel(r"spin rate $n = -\omega\cdot\hat u$ (rad/s)")
     a.axhline(0, color="k", lw=0.5)
@@ -92,5 +92,4 @@ def plot_run(cols: dict[str, np.ndarray], path: str | pathlib.Path, title: str =
         a.set_title(title)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
     return path
