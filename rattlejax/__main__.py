@@ -1,5 +1,5 @@
 """`python -m rattlejax ...`: the same command line as `rattlejax ...`."""
 
-from .cli import main
+from .cli import console_main
 
-raise SystemExit(main())
+console_main()

@@ -32,7 +32,7 @@ from . import (
 )
 from ._common import Parser
 
-__all__ = ["build_parser", "main"]
+__all__ = ["build_parser", "console_main", "main"]
 
 # In the order `--help` lists them.
 _COMMANDS = (_simulate, _demo, _modes, _identify, _sweep, _plot, _design, _harvest, _sensor, _animate)
@@ -169,3 +169,18 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     finally:
         warnings.showwarning = old_show
+
+
+def console_main() -> None:
+    """Entry point of the `rattlejax` executable and `python -m rattlejax`: `main`, then exit.
+
+    After Ctrl-C the process leaves at once (`os._exit`, once the output is flushed and the
+    finished chunks are on disk): an interrupted XLA computation on other threads can
+    otherwise keep the interpreter from shutting down.
+    """
+    code = main()
+    if code == 130:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(130)
+    raise SystemExit(code)
