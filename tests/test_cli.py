@@ -404,5 +404,7 @@ def test_compile_cache_dir_is_documented_and_overridable(monkeypatch, tmp_path):
     monkeypatch.setenv("RATTLEJAX_CACHE_DIR", "none")
     assert cache_dir() is None
     monkeypatch.delenv("RATTLEJAX_CACHE_DIR")
+    assert cache_dir() is None  # opt-in
+    monkeypatch.setenv("RATTLEJAX_CACHE_DIR", "default")
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "x"))
     assert cache_dir() == str(tmp_path / "x" / "rattlejax" / "jax")

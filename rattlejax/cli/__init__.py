@@ -106,12 +106,16 @@ def _show_warning(message, category, filename, lineno, file=None, line=None):
 def cache_dir() -> str | None:
     """Where the command line keeps compiled programs between runs (None: no cache).
 
-    `RATTLEJAX_CACHE_DIR` (a folder, or `none` to turn the cache off), else
-    `$XDG_CACHE_HOME/rattlejax/jax`, else `~/.cache/rattlejax/jax`.
+    Off unless `RATTLEJAX_CACHE_DIR` names a folder (`default` for
+    `$XDG_CACHE_HOME/rattlejax/jax`, else `~/.cache/rattlejax/jax`). It is opt-in because
+    loading a cached program was seen to hang in jaxlib 0.10.1 on CPU (a deadlock in
+    `DeserializeExecutable`) in one of several runs.
     """
-    env = os.environ.get("RATTLEJAX_CACHE_DIR")
-    if env is not None:
-        return None if env.strip().lower() in ("", "none", "off", "0") else env
+    env = os.environ.get("RATTLEJAX_CACHE_DIR", "").strip()
+    if env.lower() in ("", "none", "off", "0"):
+        return None
+    if env.lower() != "default":
+        return env
     base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
     return os.path.join(base, "rattlejax", "jax")
 
