@@ -1,4 +1,5 @@
-"""`rattlejax design`: a rattleback whose spin resonance sits at a target frequency (Hz)."""
+"""`rattlejax design`: a rattleback whose spin resonance sits at a target frequency (Hz), or
+(`--objective power`) the harvester geometry and load that harvest most from a vibration."""
 
 from __future__ import annotations
 
@@ -20,38 +21,124 @@ def register(sub) -> None:
             "The starting body is --preset/--body/explicit geometry. SI units, Hz."
         ),
     )
-    p.add_argument("--target-hz", type=float, required=True, help="target base frequency in Hz")
-    p.add_argument("--free", default="a1,a2,delta",
-                   help="comma-separated free parameters among a1,a2,a3,delta,h,mass (default a1,a2,delta)")
-    p.add_argument("--stage", choices=("linear", "nonlinear"), default="linear",
-                   help="linear: predicted resonance only; nonlinear: also place the simulated peak")
-    p.add_argument("--objective", choices=("peak", "spin", "bandwidth"), default="peak",
-                   help="stage two: peak only (default), or also maximise the resonant spin or the resonance "
-                        "width with the peak kept at the target (spin/bandwidth imply --stage nonlinear)")
-    p.add_argument("--width-level", type=float, default=0.8,
-                   help="the bandwidth is the width at this fraction of the peak spin, in (0, 1) (default 0.8: "
-                        "the short-horizon resonance is broad, its half-maximum region spans more than +-20%%)")
+    p.add_argument("--target-hz", type=float, help="target base frequency in Hz (required unless --objective power)")
+    p.add_argument(
+        "--free",
+        help="comma-separated free parameters among a1,a2,a3,delta,h,mass (default a1,a2,delta; "
+        "a2,a3,delta for --objective power, which keeps the length a1 and the mass)",
+    )
+    p.add_argument(
+        "--stage",
+        choices=("linear", "nonlinear"),
+        default="linear",
+        help="linear: predicted resonance only; nonlinear: also place the simulated peak",
+    )
+    p.add_argument(
+        "--objective",
+        choices=("peak", "spin", "bandwidth", "power"),
+        default="peak",
+        help="stage two: peak only (default), or also maximise the resonant spin or the resonance "
+        "width with the peak kept at the target (spin/bandwidth imply --stage nonlinear); power: "
+        "the harvester (geometry and load) that harvests most from --vibration or the sine "
+        "--accel/--freq (rattlejax.design_harvester)",
+    )
+    p.add_argument(
+        "--width-level",
+        type=float,
+        default=0.8,
+        help="the bandwidth is the width at this fraction of the peak spin, in (0, 1) (default 0.8: "
+        "the short-horizon resonance is broad, its half-maximum region spans more than +-20%%)",
+    )
     p.add_argument("--amin", type=float, default=1e-3, help="lower bound of every free semi-axis in m (default 1e-3)")
     p.add_argument("--amax", type=float, default=0.5, help="upper bound of every free semi-axis in m (default 0.5)")
-    p.add_argument("--margin", type=float, default=0.02,
-                   help="stability margin: radii of curvature >= (1+margin) x centre-of-mass height (default 0.02)")
+    p.add_argument(
+        "--margin",
+        type=float,
+        default=0.02,
+        help="stability margin: radii of curvature >= (1+margin) x centre-of-mass height (default 0.02)",
+    )
     p.add_argument("--density", type=float, help="solid of this density in kg/m^3 (mass follows the geometry)")
     p.add_argument("--starts", type=int, default=16, help="number of initial guesses, vmapped (default 16)")
     c.add_accel_option(p)
     p.add_argument("--verify-t1", type=float, help="horizon of the verification sweep in s (default 120 periods)")
     p.add_argument("--no-verify", action="store_true", help="skip the verification sweep")
+    g = p.add_argument_group("harvester (--objective power)")
+    add_vibration_options(g)
+    c.add_freq_option(g)
+    g.add_argument("--t1", type=float, default=4.0, help="length of the optimised run in s (default 4)")
+    g.add_argument(
+        "--t-avg", type=float, default=2.0, help="averaging window [t1 - t_avg, t1] of the mean power in s (default 2)"
+    )
+    g.add_argument("--offset", type=float, default=0.0, help="start of the optimised segment of the record in s")
+    g.add_argument("--load", type=float, help="fixed load coefficient c_e in N m s (default: co-optimised)")
+    g.add_argument(
+        "--load-bounds", default="1e-9,1e-4", help="co-optimised load range lo,hi in N m s (default 1e-9,1e-4)"
+    )
+    g.add_argument("--steps", type=int, default=30, help="gradient iterations (default 30)")
+    g.add_argument(
+        "--tolerances",
+        metavar="NAME=HALF_WIDTH,...",
+        help="robust design over manufacturing tolerances of free parameters, SI units, e.g. "
+        "a2=1e-4,a3=1e-4,delta=0.0087",
+    )
+    g.add_argument(
+        "--samples", type=int, default=8, help="--tolerances: bodies averaged, the nominal one included (default 8)"
+    )
+    g.add_argument(
+        "--segments",
+        metavar="OFFSETS",
+        help="robust design over segments of the record starting at these times in s, e.g. 0,4,8",
+    )
+    g.add_argument(
+        "--remeasure-t1",
+        type=float,
+        help="length of the independent re-measurement in s, averaged over its last two thirds "
+        "(default max(5 x --t1, 60))",
+    )
     c.add_out_option(p, "output JSON (.json; readable by --body)", "out/design-<hash of the arguments>.json")
     c.add_body_options(p)
     p.set_defaults(func=run)
+
+
+def add_vibration_options(g) -> None:
+    """`--vibration CSV` (a measured record) with its column names and `--periodic`."""
+    g.add_argument(
+        "--vibration",
+        metavar="CSV",
+        help="measured platform acceleration: a CSV file with time (s) and acceleration (m/s^2) columns",
+    )
+    g.add_argument("--periodic", action="store_true", help="--vibration: repeat the record (else rest after its end)")
+    g.add_argument("--time-column", default="time", help="--vibration: name of the time column (default time)")
+    g.add_argument(
+        "--accel-column", default="accel", help="--vibration: name of the acceleration column (default accel)"
+    )
+
+
+def vibration_from_args(args):
+    """The `RecordedAccel` of --vibration, or None."""
+    if not args.vibration:
+        return None
+    try:
+        return rj.RecordedAccel.from_csv(
+            args.vibration, time_column=args.time_column, accel_column=args.accel_column, periodic=args.periodic
+        )
+    except UnicodeDecodeError:
+        raise ValueError(f"--vibration {args.vibration!r} is not a text CSV file") from None
 
 
 def run(args) -> int:
     import numpy as np
 
     c.check_body_args(args)
+    if args.objective == "power":
+        return run_power(args)
+    c.require(args.target_hz is not None, "--target-hz is required (unless --objective power)")
+    if args.free is None:
+        args.free = "a1,a2,delta"
     c.positive(args.target_hz, "--target-hz", "Hz")
-    c.require(math.isfinite(args.accel) and 0 < args.accel < 9.81,
-              f"--accel must be in (0, 9.81) m/s^2, got {args.accel!r}")
+    c.require(
+        math.isfinite(args.accel) and 0 < args.accel < 9.81, f"--accel must be in (0, 9.81) m/s^2, got {args.accel!r}"
+    )
     c.require(0 < args.width_level < 1, f"--width-level must be in (0, 1), got {args.width_level!r}")
     c.require(args.starts >= 1, f"--starts must be >= 1, got {args.starts}")
     out_file = c.out_path("design", args, (".json",))
@@ -60,41 +147,73 @@ def run(args) -> int:
         args.stage = "nonlinear"
     init = c.body_from_args(args)
     cons = rj.DesignConstraints(
-        a1=(args.amin, args.amax), a2=(args.amin, args.amax), a3=(args.amin, args.amax),
-        stability_margin=args.margin, density=args.density,
+        a1=(args.amin, args.amax),
+        a2=(args.amin, args.amax),
+        a3=(args.amin, args.amax),
+        stability_margin=args.margin,
+        density=args.density,
     )
     res = rj.design_for_resonance(
-        args.target_hz, init, free=args.free, constraints=cons, n_starts=args.starts, stage=args.stage,
+        args.target_hz,
+        init,
+        free=args.free,
+        constraints=cons,
+        n_starts=args.starts,
+        stage=args.stage,
         nonlinear_options=_nonlinear_options(args),
     )
     designs = [(name, d.body, d.predicted_hz) for name, d in res.stages.items()]
-    out = {"format": "rattlejax.design", "target_hz": args.target_hz, "free": list(res.free), "stage": args.stage, "objective": args.objective,
-           "accel_amplitude": args.accel, "linear": {}, "units": {"frequency": "Hz", "spin": "rad/s"}}
-    print(f"target {args.target_hz:.6g} Hz, free: {', '.join(res.free)}, {res.linear.report['n_converged']}"
-          f"/{res.linear.report['n_starts']} starts converged")
+    out = {
+        "format": "rattlejax.design",
+        "target_hz": args.target_hz,
+        "free": list(res.free),
+        "stage": args.stage,
+        "objective": args.objective,
+        "accel_amplitude": args.accel,
+        "linear": {},
+        "units": {"frequency": "Hz", "spin": "rad/s"},
+    }
+    print(
+        f"target {args.target_hz:.6g} Hz, free: {', '.join(res.free)}, {res.linear.report['n_converged']}"
+        f"/{res.linear.report['n_starts']} starts converged"
+    )
     # The simulated peak sits below the prediction; a widened resonance needs room above it.
     grid = np.linspace(0.7, 1.3 if args.objective == "bandwidth" else 1.1, 41) * args.target_hz
     for name, body, pred in designs:
         a = np.asarray(body.semi_axes)
-        print(f"[{name}] a = ({a[0]*1e3:.4f}, {a[1]*1e3:.4f}, {a[2]*1e3:.4f}) mm, delta = {float(body.delta):.5f} rad, "
-              f"h = {float(body.com_offset)*1e3:.4f} mm, M = {float(body.mass)*1e3:.4g} g")
+        print(
+            f"[{name}] a = ({a[0] * 1e3:.4f}, {a[1] * 1e3:.4f}, {a[2] * 1e3:.4f}) mm, delta = {float(body.delta):.5f} rad, "
+            f"h = {float(body.com_offset) * 1e3:.4f} mm, M = {float(body.mass) * 1e3:.4g} g"
+        )
         print(f"[{name}] predicted resonance 2 f_coupled = {float(rj.predicted_resonance_hz(body)):.6g} Hz")
         entry = {"body": rj.body_to_dict(body), "predicted_hz": float(pred)}
         if not args.no_verify:
-            v = rj.verification_sweep(body, grid, accel_amplitude=args.accel, t1=args.verify_t1,
-                                      width_level=args.width_level)
+            v = rj.verification_sweep(
+                body, grid, accel_amplitude=args.accel, t1=args.verify_t1, width_level=args.width_level
+            )
             spin = np.asarray(v.spin, dtype=float)
             top = f"{np.max(spin[np.isfinite(spin)]):.4g}" if np.isfinite(spin).any() else "nan (every lane failed)"
-            print(f"[{name}] simulated spin peak (verification sweep, {v.method}, t1 = {v.t1:.3g} s, "
-                  f"step {v.grid_step_hz:.3g} Hz): {v.peak_hz:.6g} Hz, spin {top} rad/s, "
-                  f"width at {args.width_level:g} x peak {v.width_hz:.4g} Hz"
-                  + (" (at the edge of the grid: the peak may lie outside it)"
-                     if v.peak_hz in (v.freqs_hz[0], v.freqs_hz[-1]) else "")
-                  + ("" if v.ok.all() else f"; {int((~v.ok).sum())} lanes FAILED"))
-            entry["verification"] = {"freqs_hz": v.freqs_hz.tolist(), "spin": [None if not np.isfinite(s) else float(s) for s in v.spin],
-                                     "ok": v.ok.tolist(), "peak_hz": v.peak_hz, "t1": v.t1, "method": v.method,
-                                     "width_hz": None if not np.isfinite(v.width_hz) else v.width_hz,
-                                     "width_level": args.width_level}
+            print(
+                f"[{name}] simulated spin peak (verification sweep, {v.method}, t1 = {v.t1:.3g} s, "
+                f"step {v.grid_step_hz:.3g} Hz): {v.peak_hz:.6g} Hz, spin {top} rad/s, "
+                f"width at {args.width_level:g} x peak {v.width_hz:.4g} Hz"
+                + (
+                    " (at the edge of the grid: the peak may lie outside it)"
+                    if v.peak_hz in (v.freqs_hz[0], v.freqs_hz[-1])
+                    else ""
+                )
+                + ("" if v.ok.all() else f"; {int((~v.ok).sum())} lanes FAILED")
+            )
+            entry["verification"] = {
+                "freqs_hz": v.freqs_hz.tolist(),
+                "spin": [None if not np.isfinite(s) else float(s) for s in v.spin],
+                "ok": v.ok.tolist(),
+                "peak_hz": v.peak_hz,
+                "t1": v.t1,
+                "method": v.method,
+                "width_hz": None if not np.isfinite(v.width_hz) else v.width_hz,
+                "width_level": args.width_level,
+            }
         out[name] = entry
     out["report"] = _jsonable(res.linear.report)
     out["history"] = np.asarray(res.linear.history).tolist()
@@ -108,6 +227,126 @@ def run(args) -> int:
     with open(out_file, "w") as f:
         json.dump(out, f, indent=1)
     print(f"wrote {out_file} (read it back with --body {out_file})")
+    return 0
+
+
+def _tolerances(text):
+    out = {}
+    for item in text.split(","):
+        name, eq, value = item.partition("=")
+        c.require(bool(eq) and bool(name.strip()), f"--tolerances must be NAME=HALF_WIDTH,... (SI units), got {text!r}")
+        out[name.strip()] = c.parse_floats(value, f"--tolerances {name.strip()}", 1)[0]
+    return out
+
+
+def run_power(args) -> int:
+    """`--objective power`: rj.design_harvester on --vibration (or the sine --accel/--freq)."""
+    c.require(args.target_hz is None, "--target-hz does not apply to --objective power (it maximises the power)")
+    c.require(
+        math.isfinite(args.accel) and 0 < args.accel < 9.81, f"--accel must be in (0, 9.81) m/s^2, got {args.accel!r}"
+    )
+    c.positive(args.freq, "--freq", "Hz")
+    c.positive(args.t1, "--t1", "s")
+    c.positive(args.t_avg, "--t-avg", "s")
+    c.require(args.t_avg <= args.t1, f"--t-avg must be <= --t1 = {args.t1:g} s, got {args.t_avg!r}")
+    c.require(args.steps >= 0, f"--steps must be >= 0, got {args.steps}")
+    c.require(args.starts >= 1, f"--starts must be >= 1, got {args.starts}")
+    c.require(args.samples >= 1, f"--samples must be >= 1, got {args.samples}")
+    lo, hi = c.parse_floats(args.load_bounds, "--load-bounds", 2, "N m s (lo,hi)")
+    tolerances = _tolerances(args.tolerances) if args.tolerances else None
+    segments = c.parse_floats(args.segments, "--segments", unit="s") if args.segments else None
+    out_file = c.out_path("design", args, (".json",))
+    base = vibration_from_args(args)
+    source = args.vibration if base is not None else f"sine {args.accel:g} m/s^2 at {args.freq:g} Hz"
+    if base is None:
+        base = rj.Sinusoid(args.accel, args.freq)
+    init = c.body_from_args(args)
+    cons = rj.DesignConstraints(
+        a1=(args.amin, args.amax),
+        a2=(args.amin, args.amax),
+        a3=(args.amin, args.amax),
+        stability_margin=args.margin,
+        density=args.density,
+    )
+    res = rj.design_harvester(
+        base,
+        init,
+        free=args.free or ("a2", "a3", "delta"),
+        constraints=cons,
+        load=args.load,
+        load_bounds=(lo, hi),
+        t1=args.t1,
+        t_avg=args.t_avg,
+        offset=args.offset,
+        n_starts=args.starts,
+        steps=args.steps,
+        tolerances=tolerances,
+        n_samples=args.samples,
+        segments=segments,
+        remeasure=None if args.remeasure_t1 is None else {"t1": args.remeasure_t1},
+    )
+    print(
+        f"vibration: {source}; strongest lines "
+        + ", ".join(f"{f:.4g} Hz ({a:.3g} m/s^2)" for f, a in zip(res.lines_hz, res.lines_accel))
+    )
+    print(res.summary())
+    out = {
+        "format": "rattlejax.design",
+        "objective": "power",
+        "vibration": source,
+        "free": list(res.report["free"]),
+        "body": rj.body_to_dict(res.body),
+        "load": res.load,
+        "load_fraction": res.load_fraction,
+        "power": res.power,
+        "objective_value": res.objective,
+        "window": list(res.window),
+        "offset": res.offset,
+        "remeasured": _jsonable(dict(vars(res.remeasured))),
+        "predicted_hz": res.predicted_hz,
+        "lines_hz": res.lines_hz.tolist(),
+        "lines_accel": res.lines_accel.tolist(),
+        "gradient": dict(res.gradient),
+        "stages": {
+            k: {
+                "body": rj.body_to_dict(s.body),
+                "load": s.load,
+                "power": s.power,
+                "predicted_hz": s.predicted_hz,
+                "origin": s.origin,
+            }
+            for k, s in res.stages.items()
+        },
+        "comparisons": {
+            k: {
+                "description": v.description,
+                "body": rj.body_to_dict(v.body),
+                "load": v.load,
+                "power": v.power,
+                "remeasured": _jsonable(dict(vars(v.remeasured))),
+                "gain": v.gain,
+                "remeasured_gain": v.remeasured_gain,
+                "predicted_hz": v.predicted_hz,
+            }
+            for k, v in res.comparisons.items()
+        },
+        "robustness": _jsonable(dict(res.robustness)) if res.robustness is not None else None,
+        "history": _jsonable(list(res.history)),
+        "report": _jsonable(dict(res.report)),
+        "start_body": c.body_label(args),
+        "units": {"power": "W", "load": "N m s", "window": "s", "frequency": "Hz"},
+    }
+    c.make_parent(out_file)
+    with open(out_file, "w") as f:
+        json.dump(out, f, indent=1)
+    print(
+        f"wrote {out_file} (harvest with it: rattlejax harvest --body {out_file}"
+        + (
+            f" --vibration {args.vibration}{' --periodic' if args.periodic else ''})"
+            if args.vibration
+            else f" --freq {args.freq:g} --accel {args.accel:g})"
+        )
+    )
     return 0
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import rattlejax as rj
 
 from . import _common as c
+from . import _design
 
 
 def register(subparsers) -> None:
@@ -20,18 +21,28 @@ def register(subparsers) -> None:
     g = p.add_argument_group("platform and load")
     c.add_freq_option(g, many=True)
     c.add_accel_option(g, many=True)
+    _design.add_vibration_options(g)
     c.add_drag_option(g)
-    g.add_argument("--load", help="load coefficient c_e in N m s (comma list for a map); default: search the optimum")
+    g.add_argument(
+        "--load",
+        help="load coefficient c_e in N m s (comma list for a map); default: the load of a --body "
+        "written by `rattlejax design --objective power`, else search the optimum",
+    )
     g.add_argument("--bounds", default="1e-9,1e-4", help="load search bracket lo,hi in N m s (default 1e-9,1e-4)")
     g.add_argument("--n-grid", type=int, default=13, help="load search: loads per round (default 13)")
     g.add_argument("--n-refine", type=int, default=2, help="load search: refinement rounds (default 2)")
-    g.add_argument("--load-fraction", type=float, default=1.0,
-                   help="R_L/(R_L+R_coil), share of c_e n^2 reaching the load (default 1)")
+    g.add_argument(
+        "--load-fraction",
+        type=float,
+        default=1.0,
+        help="R_L/(R_L+R_coil), share of c_e n^2 reaching the load (default 1)",
+    )
     g.add_argument("--t1", type=float, default=60.0, help="run length in s (default 60)")
     g.add_argument("--t-avg", type=float, default=40.0, help="averaging window [t1 - t_avg, t1] in s (default 40)")
     c.add_out_option(p, "write the result grid to this file: .nc (NetCDF) or .csv", None)
-    p.add_argument("--plot", metavar="PNG",
-                   help="also write a heat map (two swept axes) or power-vs-load plot to this PNG")
+    p.add_argument(
+        "--plot", metavar="PNG", help="also write a heat map (two swept axes) or power-vs-load plot to this PNG"
+    )
     p.set_defaults(func=run)
 
 
@@ -65,42 +76,156 @@ def plot_map(ds, path, var="power"):
     plt.close(fig)
 
 
+def _design_load(path):
+    """The load a `rattlejax design --objective power` file holds (N m s), or None."""
+    import json
+
+    try:
+        with open(path, encoding="utf-8") as f:
+            d = json.load(f)
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+        return None  # load_body reports what is wrong with the file
+    load = d.get("load") if isinstance(d, dict) else None
+    return float(load) if isinstance(load, (int, float)) else None
+
+
+def run_vibration(args) -> int:
+    """--vibration: the power on a measured record, at --load or the load of a designed harvester."""
+    import numpy as np
+    import xarray as xr
+
+    if args.load is not None:
+        loads = np.asarray(c.parse_floats(args.load, "--load", unit="N m s"))
+    else:
+        load = _design_load(args.body) if args.body else None
+        c.require(
+            load is not None,
+            "--vibration needs --load (N m s), or a --body written by "
+            "`rattlejax design --objective power` (it holds the designed load)",
+        )
+        loads = np.asarray([load])
+    c.require(bool(np.all(loads >= 0)), f"--load must be >= 0 N m s, got {args.load!r}")
+    c.positive(args.t1, "--t1", "s")
+    c.require(0 < args.t_avg <= args.t1, f"--t-avg must be in (0, --t1 = {args.t1:g}] s, got {args.t_avg!r}")
+    if args.out:
+        c.out_path("harvest", args, (".nc", ".csv"))
+    base = _design.vibration_from_args(args)
+    body = c.body_from_args(args)
+    drag = c.drag_from_args(args)
+    dur = float(base.duration)
+    print(
+        f"body {c.body_label(args)}: mass {float(body.mass) * 1e3:.4g} g, semi-axes "
+        f"{np.round(np.asarray(body.semi_axes) * 1e3, 3).tolist()} mm"
+    )
+    print(
+        f"vibration {args.vibration}: {dur:g} s, peak {float(base.peak_accel()):.3g} m/s^2"
+        + (", repeated" if args.periodic else "")
+    )
+    if not args.periodic and args.t1 > dur:
+        print(
+            f"warning: --t1 {args.t1:g} s is longer than the record ({dur:g} s): the platform rests after it "
+            "(--periodic repeats it)"
+        )
+    res = rj.harvest(body, base, load=loads, t1=args.t1, t_avg=args.t_avg, load_fraction=args.load_fraction, drag=drag)
+    print(f"window [{args.t1 - args.t_avg:g}, {args.t1:g}] s (rattlejax.harvest, dopri8)")
+    print(f"{'c_e (N m s)':>12} {'P (uW)':>10} {'n_rms (rad/s)':>14} {'eff':>6} ok")
+    for k in range(loads.size):
+        print(
+            f"{loads[k]:12.4g} {float(res.power[k]) * 1e6:10.4g} {float(res.mean_spin[k]):14.4g} "
+            f"{float(res.efficiency[k]):6.3f} {bool(res.ok[k])}"
+        )
+    if args.out:
+        ds = xr.Dataset(
+            {
+                k: (("load",), np.asarray(getattr(res, k)))
+                for k in ("power", "absorbed_power", "injected_power", "mean_spin", "efficiency", "status")
+            },
+            coords={"load": loads},
+            attrs={
+                "t1": args.t1,
+                "t_avg": args.t_avg,
+                "vibration": args.vibration,
+                "periodic": int(args.periodic),
+                "body": c.body_label(args),
+            },
+        )
+        ds["power"].attrs["units"] = "W"
+        ds["load"].attrs["units"] = "N m s"
+        c.make_parent(args.out)
+        if args.out.lower().endswith(".csv"):
+            ds.to_dataframe().to_csv(args.out)
+        else:
+            ds.to_netcdf(args.out)
+        print(f"wrote {args.out}")
+    return 0
+
+
 def run(args) -> int:
     import numpy as np
 
     c.check_body_args(args)
+    if args.vibration:
+        c.require(not args.plot, "--plot draws maps over --freq/--accel; it does not apply to --vibration")
+        return run_vibration(args)
+    if args.load is None and args.body and _design_load(args.body) is not None:
+        args.load = repr(_design_load(args.body))  # a designed harvester: its own load
+        print(f"load c_e = {args.load} N m s from {args.body}")
     freqs = np.asarray(c.parse_floats(args.freq, "--freq", unit="Hz"))
     amps = np.asarray(c.parse_floats(args.accel, "--accel", unit="m/s^2"))
     loads = np.asarray(c.parse_floats(args.load, "--load", unit="N m s")) if args.load is not None else None
     lo, hi = c.parse_floats(args.bounds, "--bounds", 2, "N m s (lo,hi)")
     if loads is None:
-        c.require(freqs.size == 1 and amps.size == 1,
-                  "the optimal-load search takes one --freq and one --accel; give --load for a map")
+        c.require(
+            freqs.size == 1 and amps.size == 1,
+            "the optimal-load search takes one --freq and one --accel; give --load for a map",
+        )
     if args.out:
         c.out_path("harvest", args, (".nc", ".csv"))
     if args.plot:
         c.require(args.plot.lower().endswith(".png"), f"--plot must end in .png, got {args.plot!r}")
     body = c.body_from_args(args)
     drag = c.drag_from_args(args)
-    print(f"body {c.body_label(args)}: mass {float(body.mass) * 1e3:.4g} g, semi-axes "
-          f"{np.round(np.asarray(body.semi_axes) * 1e3, 3).tolist()} mm")
+    print(
+        f"body {c.body_label(args)}: mass {float(body.mass) * 1e3:.4g} g, semi-axes "
+        f"{np.round(np.asarray(body.semi_axes) * 1e3, 3).tolist()} mm"
+    )
     if loads is None:
-        opt = rj.optimal_load(body, float(freqs[0]), accel_amplitude=float(amps[0]), t1=args.t1, t_avg=args.t_avg,
-                              bounds=(lo, hi), load_fraction=args.load_fraction, drag=drag,
-                              n_grid=args.n_grid, n_refine=args.n_refine)
+        opt = rj.optimal_load(
+            body,
+            float(freqs[0]),
+            accel_amplitude=float(amps[0]),
+            t1=args.t1,
+            t_avg=args.t_avg,
+            bounds=(lo, hi),
+            load_fraction=args.load_fraction,
+            drag=drag,
+            n_grid=args.n_grid,
+            n_refine=args.n_refine,
+        )
         print(f"platform {freqs[0]:g} Hz, {amps[0]:g} m/s^2, window [{args.t1 - args.t_avg:g}, {args.t1:g}] s")
         print(f"optimal load c_e = {opt.load:.3g} N m s -> mean power {opt.power * 1e6:.3g} uW")
         loads = opt.loads
-    ds = rj.harvest_dataset(body, freqs, amps, loads, t1=args.t1, t_avg=args.t_avg,
-                            load_fraction=args.load_fraction, drag=drag, progress=False)
+    ds = rj.harvest_dataset(
+        body,
+        freqs,
+        amps,
+        loads,
+        t1=args.t1,
+        t_avg=args.t_avg,
+        load_fraction=args.load_fraction,
+        drag=drag,
+        progress=False,
+    )
     if args.load is not None:
         print(f"{'f (Hz)':>8} {'A (m/s^2)':>10} {'c_e (N m s)':>12} {'P (uW)':>10} {'n_rms (rad/s)':>14} {'eff':>6} ok")
         for f in ds.freq.values:
             for a in ds.accel_amplitude.values:
                 for ce in ds["load"].values:
                     r = ds.sel(freq=f, accel_amplitude=a, load=ce)
-                    print(f"{f:8.3g} {a:10.3g} {ce:12.3g} {float(r.power) * 1e6:10.4g} {float(r.mean_spin):14.4g} "
-                          f"{float(r.efficiency):6.3f} {not bool(r.failed)}")
+                    print(
+                        f"{f:8.3g} {a:10.3g} {ce:12.3g} {float(r.power) * 1e6:10.4g} {float(r.mean_spin):14.4g} "
+                        f"{float(r.efficiency):6.3f} {not bool(r.failed)}"
+                    )
     bad = int(ds.failed.sum())
     if bad:
         print(f"warning: {bad} of {ds.failed.size} lanes failed, marked NaN")
