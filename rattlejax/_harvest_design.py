@@ -566,8 +566,11 @@ def design_harvester(
     - `load_bounds`: `(lo, hi)` of the co-optimised load (N m s), 0 < lo < hi.
     - `load_fraction`: $\phi = R_L/(R_L+R_c)$ in [0, 1].
     - `t1`: length of the optimised run (s); `t_avg`: its averaging window (s),
-        $0 < t_{avg} \le t_1$. Keep $t_1$ to a few seconds: gradients through long
-        horizons of this bursting system grow without bound.
+        $0 < t_{avg} \le t_1$. The power of a rattleback harvester is not steady: a
+        window in the first seconds can reward a transient that dies later (the
+        re-measurement shows it); 10 to 20 s runs gave designs that keep their power.
+        Gradients of longer runs grow, and the power has cliffs (a step across one loses
+        almost all of it): hence the clipping and the per-start step control.
     - `offset`: start of the optimised segment in the record (s, >= 0).
     - `drag`: other dissipation (e.g. `paper_drag()`), default none.
     - `n_starts`: number of starts, vmapped (>= 1).

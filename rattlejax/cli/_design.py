@@ -65,9 +65,17 @@ def register(sub) -> None:
     g = p.add_argument_group("harvester (--objective power)")
     add_vibration_options(g)
     c.add_freq_option(g)
-    g.add_argument("--t1", type=float, default=4.0, help="length of the optimised run in s (default 4)")
     g.add_argument(
-        "--t-avg", type=float, default=2.0, help="averaging window [t1 - t_avg, t1] of the mean power in s (default 2)"
+        "--t1",
+        type=float,
+        default=20.0,
+        help="length of the optimised run in s (default 20; a short run can reward a transient that dies later)",
+    )
+    g.add_argument(
+        "--t-avg",
+        type=float,
+        default=10.0,
+        help="averaging window [t1 - t_avg, t1] of the mean power in s (default 10)",
     )
     g.add_argument("--offset", type=float, default=0.0, help="start of the optimised segment of the record in s")
     g.add_argument("--load", type=float, help="fixed load coefficient c_e in N m s (default: co-optimised)")
@@ -332,6 +340,7 @@ def run_power(args) -> int:
         },
         "robustness": _jsonable(dict(res.robustness)) if res.robustness is not None else None,
         "history": _jsonable(list(res.history)),
+        "starts": _jsonable(list(res.starts)),
         "report": _jsonable(dict(res.report)),
         "start_body": c.body_label(args),
         "units": {"power": "W", "load": "N m s", "window": "s", "frequency": "Hz"},
