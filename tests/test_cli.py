@@ -19,6 +19,18 @@ COMMANDS = ("simulate", "demo", "modes", "identify", "sweep", "plot", "design", 
 TINY_SWEEP = ["sweep", "--t1", "0.2", "--n-freq", "2", "--fmin", "10", "--fmax", "20", "--quiet", "--drag", "cgs"]
 
 
+@pytest.fixture(autouse=True)
+def _no_user_cache(monkeypatch):
+    """No test writes compiled programs into the user's cache folder, and the lane runner
+    is left as it was found."""
+    from rattlejax import _cache, _runner
+
+    monkeypatch.setenv("RATTLEJAX_CACHE_DIR", "off")
+    monkeypatch.setattr(_runner, "chunk_program", _runner.chunk_program)
+    monkeypatch.setattr(_cache, "_original", None)
+    monkeypatch.setattr(_cache, "_folder", None)
+
+
 def _one_line_error(capsys, match=""):
     err = capsys.readouterr().err
     lines = [ln for ln in err.splitlines() if ln.strip()]
@@ -343,7 +355,7 @@ def test_interrupt_names_the_kept_chunks(tmp_path, monkeypatch, capsys):
 def test_ctrl_c_of_a_running_sweep(tmp_path):
     """A real SIGINT while `rattlejax sweep` runs: one line, exit 130, the chunk folder kept."""
     out = tmp_path / "s.nc"
-    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    env = dict(os.environ, PYTHONUNBUFFERED="1", RATTLEJAX_CACHE_DIR=str(tmp_path / "cache"))
     proc = subprocess.Popen(
         [
             sys.executable,
@@ -396,15 +408,79 @@ def test_modes_json_and_unstable_rest(capsys):
     assert d["uncoupled"]["freq_hz"] is None
 
 
-def test_compile_cache_dir_is_documented_and_overridable(monkeypatch, tmp_path):
+def test_compile_cache_dir_is_on_by_default_and_overridable(monkeypatch, tmp_path):
     from rattlejax.cli import cache_dir
 
     monkeypatch.setenv("RATTLEJAX_CACHE_DIR", str(tmp_path / "c"))
     assert cache_dir() == str(tmp_path / "c")
-    monkeypatch.setenv("RATTLEJAX_CACHE_DIR", "none")
-    assert cache_dir() is None
-    monkeypatch.delenv("RATTLEJAX_CACHE_DIR")
-    assert cache_dir() is None  # opt-in
-    monkeypatch.setenv("RATTLEJAX_CACHE_DIR", "default")
+    for off in ("off", "0", "none", "OFF", "false"):
+        monkeypatch.setenv("RATTLEJAX_CACHE_DIR", off)
+        assert cache_dir() is None
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "x"))
-    assert cache_dir() == str(tmp_path / "x" / "rattlejax" / "jax")
+    for default in ("", "default"):
+        monkeypatch.setenv("RATTLEJAX_CACHE_DIR", default)
+        assert cache_dir() == str(tmp_path / "x" / "rattlejax")
+    monkeypatch.delenv("RATTLEJAX_CACHE_DIR")
+    assert cache_dir() == str(tmp_path / "x" / "rattlejax")  # on by default
+
+
+@pytest.mark.slow
+def test_a_repeated_sweep_loads_its_compiled_program(tmp_path, monkeypatch, capsys):
+    """The second identical sweep loads the chunk program written by the first (compiling
+    is made to fail), and its numbers are bit-identical; `off` writes nothing."""
+    from rattlejax import _cache
+
+    def run(name):
+        _cache._cached_chunk_program.cache_clear()  # as in a new process: only the disk remembers
+        assert main([*TINY_SWEEP, "--fmax", "30", "--n-freq", "3", "--out", str(tmp_path / name)]) == 0
+        return xr.load_dataset(tmp_path / name)
+
+    monkeypatch.setenv("RATTLEJAX_CACHE_DIR", "off")
+    plain = run("plain.nc")
+    cache = tmp_path / "cache"
+    monkeypatch.setenv("RATTLEJAX_CACHE_DIR", str(cache))
+    first = run("first.nc")
+    written = sorted(p.name for p in (cache / "programs").iterdir())
+    assert len(written) == 1 and written[0].endswith(".jaxexe"), written
+
+    def no_compiling(self, leaves, treedef):
+        raise AssertionError("compiled again instead of loading the cached program")
+
+    compile_ = _cache.DiskCached._compile
+    monkeypatch.setattr(_cache.DiskCached, "_compile", no_compiling)
+    second = run("second.nc")
+    monkeypatch.setattr(_cache.DiskCached, "_compile", compile_)
+    assert sorted(p.name for p in (cache / "programs").iterdir()) == written
+    for ds in (first, second):
+        for k in plain.data_vars:
+            np.testing.assert_array_equal(ds[k].values, plain[k].values, err_msg=k)
+    assert capsys.readouterr().err == ""  # no messages from the cache
+
+    # A damaged entry is a miss: compiled again and rewritten, not an error.
+    (cache / "programs" / written[0]).write_bytes(b"not a program")
+    third = run("third.nc")
+    np.testing.assert_array_equal(third.spin.values, plain.spin.values)
+    assert (cache / "programs" / written[0]).stat().st_size > 1000
+    assert capsys.readouterr().err == ""
+
+
+def test_an_interrupt_python_drops_is_sent_again(monkeypatch):
+    """Python drops a KeyboardInterrupt raised in a garbage-collector callback; the command
+    line's SIGINT handler sends the signal again until the run has seen it."""
+    from rattlejax.cli import _Interrupts
+
+    it = _Interrupts()
+    it.install()
+    try:
+        assert signal.getsignal(signal.SIGINT) == it._handle
+        try:  # the first interrupt, dropped
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(1.0)
+        except KeyboardInterrupt:
+            pass
+        with pytest.raises(KeyboardInterrupt):
+            time.sleep(10.0)  # the second one comes after about 2 s
+        it.seen = True
+    finally:
+        it.uninstall()
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler

@@ -32,7 +32,7 @@ from . import (
 )
 from ._common import Parser
 
-__all__ = ["build_parser", "console_main", "main"]
+__all__ = ["build_parser", "cache_dir", "console_main", "main", "program_cache"]
 
 # In the order `--help` lists them.
 _COMMANDS = (_simulate, _demo, _modes, _identify, _sweep, _plot, _design, _harvest, _sensor, _animate)
@@ -106,30 +106,83 @@ def _show_warning(message, category, filename, lineno, file=None, line=None):
 def cache_dir() -> str | None:
     """Where the command line keeps compiled programs between runs (None: no cache).
 
-    Off unless `RATTLEJAX_CACHE_DIR` names a folder (`default` for
-    `$XDG_CACHE_HOME/rattlejax/jax`, else `~/.cache/rattlejax/jax`). It is opt-in because
-    loading a cached program was seen to hang in jaxlib 0.10.1 on CPU (a deadlock in
-    `DeserializeExecutable`) in one of several runs.
+    `$RATTLEJAX_CACHE_DIR` if set (`off`, `0`, `none` or `false` turn the cache off;
+    `default` names the default), else `$XDG_CACHE_HOME/rattlejax`, else
+    `~/.cache/rattlejax`. It holds `programs/` (the sweep's compiled chunk programs, keyed
+    by their configuration: a repeated sweep skips tracing, lowering and compiling) and
+    `xla/` (JAX's persistent compilation cache, for every other jitted function). Deleting
+    the folder is always safe.
     """
     env = os.environ.get("RATTLEJAX_CACHE_DIR", "").strip()
-    if env.lower() in ("", "none", "off", "0"):
+    if env.lower() in ("none", "off", "0", "false", "no"):
         return None
-    if env.lower() != "default":
-        return env
+    if env and env.lower() != "default":
+        return os.path.abspath(os.path.expanduser(env))
     base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    return os.path.join(base, "rattlejax", "jax")
+    return os.path.join(base, "rattlejax")
 
 
-def _use_compile_cache() -> None:
-    """Turn on JAX's persistent compilation cache for this process (before jax is imported):
-    a repeated command loads its compiled programs instead of compiling them again."""
+def _use_compile_cache() -> str | None:
+    """Turn on JAX's persistent compilation cache for this process (before jax is imported)
+    and return the cache folder (None: off). An explicit `JAX_COMPILATION_CACHE_DIR` wins."""
     d = cache_dir()
-    if d is None or "JAX_COMPILATION_CACHE_DIR" in os.environ or "jax" in sys.modules:
-        return
-    os.environ["JAX_COMPILATION_CACHE_DIR"] = d
-    os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0")  # small programs too
-    # XLA:CPU logs a harmless feature-name mismatch for every program it loads from the cache.
-    os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "3")
+    if d is None:
+        return None
+    if "JAX_COMPILATION_CACHE_DIR" not in os.environ and "jax" not in sys.modules:
+        os.environ["JAX_COMPILATION_CACHE_DIR"] = os.path.join(d, "xla")
+        os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0")  # small programs too
+        # XLA:CPU logs a harmless feature-name mismatch (+prefer-no-gather) for every program
+        # it loads from the cache on some CPUs; errors that matter still raise.
+        os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "3")
+    return d
+
+
+def program_cache(enable: bool = True) -> None:
+    """Keep the lane runner's compiled chunk programs under `cache_dir()/programs` in this
+    process (called by a subcommand once its arguments are checked; imports jax)."""
+    from .. import _cache
+
+    d = cache_dir() if enable else None
+    _cache.use(os.path.join(d, "programs") if d is not None else None)
+
+
+class _Interrupts:
+    """SIGINT raises KeyboardInterrupt, and is sent again every 2 s until `main` has seen it:
+    Python drops an interrupt that lands in a garbage-collector callback (jax has one),
+    which would otherwise leave a Ctrl-C unanswered while the run goes on."""
+
+    def __init__(self):
+        self.seen = False
+        self.old = None
+
+    def install(self) -> None:
+        import signal
+        import threading
+
+        if threading.current_thread() is not threading.main_thread():
+            return
+        if signal.getsignal(signal.SIGINT) is not signal.default_int_handler:
+            return  # someone else's handler (or SIGINT ignored): leave it
+        self.old = signal.signal(signal.SIGINT, self._handle)
+
+    def uninstall(self) -> None:
+        import signal
+
+        if self.old is not None:
+            signal.signal(signal.SIGINT, self.old)
+            self.old = None
+
+    def _handle(self, signum, frame):
+        import threading
+
+        t = threading.Timer(2.0, self._again, args=(signum,))
+        t.daemon = True
+        t.start()
+        raise KeyboardInterrupt
+
+    def _again(self, signum) -> None:
+        if not self.seen and self.old is not None:
+            os.kill(os.getpid(), signum)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -148,9 +201,12 @@ def main(argv: list[str] | None = None) -> int:
     _use_compile_cache()
     old_show = warnings.showwarning
     warnings.showwarning = _show_warning
+    interrupts = _Interrupts()
+    interrupts.install()
     try:
         return int(args.func(args) or 0)
     except KeyboardInterrupt:
+        interrupts.seen = True
         kept = getattr(args, "resume_dir", None)
         if kept and os.path.isdir(kept):
             msg = f"interrupted; finished chunks are kept in {kept}, rerun the same command to resume"
@@ -172,6 +228,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"rattlejax: error: {_one_line(_describe(e))}", file=sys.stderr)
         return 2
     finally:
+        interrupts.seen = True
+        interrupts.uninstall()
         warnings.showwarning = old_show
 
 

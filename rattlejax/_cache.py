@@ -1,0 +1,261 @@
+"""A disk cache of compiled lane programs, so that a repeated run skips tracing, lowering and
+compiling.
+
+JAX's persistent compilation cache (`jax_compilation_cache_dir`) skips only the last of
+the three steps: it is keyed by the lowered program, so every process still traces and
+lowers the sweep's chunk program (several seconds) before it can look the result up. This
+cache is keyed instead by what determines the program before it is traced: the lane
+function and its static configuration, the shapes, dtypes and static values of the
+arguments, the rattlejax source files, the versions of jax, jaxlib, equinox and diffrax,
+the devices, `XLA_FLAGS` and the CPU model. A hit deserialises the compiled executable
+(`jax.experimental.serialize_executable`); a miss compiles as usual and writes it. Any
+problem with an entry (unreadable, stale, refused by XLA) is a miss, never an error.
+
+The command line turns it on (see `rattlejax.cli.cache_dir`); the library never writes to
+the user's disk by itself. `use(folder)` wraps the lane runner's `chunk_program` in this
+process; `use(None)` restores it.
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import logging
+import os
+import pickle
+import sys
+import tempfile
+import time
+import typing
+
+logger = logging.getLogger(__name__)
+
+#: Entries not used for this long are deleted when a new one is written.
+MAX_AGE_S = 30 * 24 * 3600
+#: The newest entries are kept up to this total size (bytes).
+MAX_BYTES = 512 * 2**20
+_SUFFIX = ".jaxexe"
+
+_folder: str | None = None
+_original = None
+
+
+def use(folder: str | None) -> None:
+    """Keep the lane runner's compiled chunk programs in `folder` (None: stop)."""
+    global _folder, _original
+    from . import _runner
+
+    _folder = os.fspath(folder) if folder is not None else None
+    if _folder is not None and _original is None:
+        _original = _runner.chunk_program
+        _runner.chunk_program = _cached_chunk_program
+    elif _folder is None and _original is not None:
+        _runner.chunk_program = _original
+        _original = None
+
+
+@functools.lru_cache(maxsize=64)
+def _cached_chunk_program(lane_fn: typing.Callable, cfg: typing.Hashable, ndev: int):
+    assert _original is not None
+    name = f"{getattr(lane_fn, '__module__', '?')}.{getattr(lane_fn, '__qualname__', '?')}"
+    return DiskCached(_original(lane_fn, cfg, ndev), (name, repr(cfg), ndev), name.rsplit(".", 1)[-1])
+
+
+@functools.cache
+def _source_digest() -> str:
+    """A hash of every source file of the package: an edit makes every entry stale."""
+    root = os.path.dirname(os.path.abspath(__file__))
+    h = hashlib.sha256()
+    for dirpath, dirnames, filenames in os.walk(root):
+        dirnames.sort()
+        for f in sorted(filenames):
+            if f.endswith(".py"):
+                p = os.path.join(dirpath, f)
+                h.update(os.path.relpath(p, root).encode())
+                with open(p, "rb") as fh:
+                    h.update(hashlib.sha256(fh.read()).digest())
+    return h.hexdigest()
+
+
+def _cpu_identity() -> str:
+    try:
+        with open("/proc/cpuinfo") as f:
+            lines = [ln for ln in f if ln.startswith(("model name", "flags", "Features", "CPU part"))]
+        return "".join(sorted(set(lines)))
+    except OSError:
+        import platform
+
+        return platform.processor() or platform.machine()
+
+
+@functools.cache
+def _environment_digest() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    import jax
+
+    def ver(p):
+        try:
+            return version(p)
+        except PackageNotFoundError:
+            return "-"
+
+    devices = jax.devices()
+    parts = [
+        sys.version,
+        *(f"{p}={ver(p)}" for p in ("rattlejax", "jax", "jaxlib", "equinox", "diffrax")),
+        devices[0].client.platform,
+        devices[0].client.platform_version,
+        repr([(d.id, d.device_kind) for d in devices]),
+        repr(bool(jax.config.read("jax_enable_x64"))),
+        os.environ.get("XLA_FLAGS", ""),
+        _cpu_identity(),
+        _source_digest(),
+    ]
+    return hashlib.sha256("\x00".join(parts).encode()).hexdigest()
+
+
+def _is_array(x) -> bool:
+    import jax
+    import numpy as np
+
+    return isinstance(x, (jax.Array, np.ndarray, np.generic))
+
+
+def _signature(leaves) -> str | None:
+    """Shapes, dtypes and static values of the arguments; None if a static value has no
+    stable text (then the call is not cached)."""
+    out = []
+    for x in leaves:
+        if _is_array(x):
+            out.append(f"A{tuple(x.shape)}{x.dtype}{getattr(x, 'weak_type', False)}")
+        else:
+            r = repr(x)
+            if " at 0x" in r:
+                return None
+            out.append(f"S{type(x).__qualname__}:{r}")
+    return "|".join(out)
+
+
+class DiskCached:
+    """`fn(*args)` (jittable, returning arrays) compiled once per argument signature and kept
+    on disk under the cache folder: arrays are its inputs, everything else is static."""
+
+    def __init__(self, fn: typing.Callable, key: typing.Hashable, label: str):
+        self.fn, self.key, self.label = fn, key, label
+        self._compiled: dict[str, typing.Any] = {}
+
+    def __call__(self, *args):
+        import jax
+
+        folder = _folder
+        leaves, treedef = jax.tree_util.tree_flatten(args)
+        sig = _signature(leaves)
+        if folder is None or sig is None:
+            return self.fn(*args)
+        sig = f"{treedef}|{sig}"
+        dynamic = [x for x in leaves if _is_array(x)]
+        compiled = self._compiled.get(sig)
+        if compiled is None:
+            digest = hashlib.sha256(f"{_environment_digest()}\x00{self.key!r}\x00{sig}".encode()).hexdigest()
+            path = os.path.join(folder, f"{self.label}-{digest[:40]}{_SUFFIX}")
+            compiled = _load(path)
+            if compiled is None:
+                compiled = self._compile(leaves, treedef)
+                if compiled is None:  # not compilable on its own: run it as it is
+                    self._compiled[sig] = False
+                    return self.fn(*args)
+                _store(path, compiled)
+            self._compiled[sig] = compiled
+        if compiled is False:
+            return self.fn(*args)
+        return compiled(dynamic)
+
+    def _compile(self, leaves, treedef):
+        import jax
+
+        is_dyn = [_is_array(x) for x in leaves]
+        static = [None if d else x for x, d in zip(leaves, is_dyn)]
+        fn = self.fn
+
+        def program(dynamic):
+            it = iter(dynamic)
+            full = [next(it) if d else s for d, s in zip(is_dyn, static)]
+            return fn(*jax.tree_util.tree_unflatten(treedef, full))
+
+        try:
+            return jax.jit(program).lower([x for x, d in zip(leaves, is_dyn) if d]).compile()
+        except Exception as e:  # noqa: BLE001 - the plain call reports real errors
+            logger.debug("rattlejax program cache: %s not compiled ahead of time: %s", self.label, e)
+            return None
+
+
+def _load(path: str):
+    """The compiled program at `path`, or None (absent, unreadable or refused)."""
+    try:
+        with open(path, "rb") as f:
+            entry = pickle.load(f)
+    except FileNotFoundError:
+        return None
+    except Exception as e:  # noqa: BLE001 - a damaged entry is a miss
+        logger.debug("rattlejax program cache: unreadable %s: %s", path, e)
+        _remove(path)
+        return None
+    try:
+        from jax.experimental.serialize_executable import deserialize_and_load
+
+        compiled = deserialize_and_load(entry["executable"], entry["in_tree"], entry["out_tree"])
+    except Exception as e:  # noqa: BLE001 - refused by this XLA: compile again
+        logger.debug("rattlejax program cache: could not load %s: %s", path, e)
+        _remove(path)
+        return None
+    try:
+        os.utime(path)  # least recently used goes first
+    except OSError:
+        pass
+    return compiled
+
+
+def _store(path: str, compiled) -> None:
+    try:
+        from jax.experimental.serialize_executable import serialize
+
+        blob, in_tree, out_tree = serialize(compiled)
+        data = pickle.dumps({"executable": blob, "in_tree": in_tree, "out_tree": out_tree})
+        folder = os.path.dirname(path)
+        os.makedirs(folder, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=folder, suffix=".tmp")
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        os.replace(tmp, path)  # readers see a whole entry or none
+        _prune(folder)
+    except Exception as e:  # noqa: BLE001 - a cache that cannot be written is no cache, not an error
+        logger.debug("rattlejax program cache: not written %s: %s", path, e)
+
+
+def _remove(path: str) -> None:
+    try:
+        os.remove(path)
+    except OSError:
+        pass
+
+
+def _prune(folder: str) -> None:
+    """Delete entries unused for `MAX_AGE_S`, then the oldest beyond `MAX_BYTES`."""
+    now = time.time()
+    entries = []
+    for name in os.listdir(folder):
+        p = os.path.join(folder, name)
+        try:
+            st = os.stat(p)
+        except OSError:
+            continue
+        if name.endswith(".tmp") and now - st.st_mtime > 3600:
+            _remove(p)  # left by a process that was killed while writing
+        elif name.endswith(_SUFFIX):
+            entries.append((st.st_mtime, st.st_size, p))
+    total = 0
+    for mtime, size, p in sorted(entries, reverse=True):
+        total += size
+        if now - mtime > MAX_AGE_S or total > MAX_BYTES:
+            _remove(p)
