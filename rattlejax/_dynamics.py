@@ -137,6 +137,158 @@ def vector_field(t: Float[ArrayLike, ""], y: Float[Array, 6], model: Model) -> F
     return jnp.concatenate([wdot, udot])
 
 
+class _Prepared(eqx.Module):
+    """The constants of a `Model` that the component field reads, computed once per lane
+    (outside any integration loop): mass, squared semi-axes, the six entries of the
+    symmetric inertia tensor, the centre-of-mass offset, gravity, base and drag."""
+
+    mass: Array
+    a_sq: tuple
+    inertia: tuple  # (I11, I12, I13, I22, I23, I33)
+    com_offset: Array
+    g: Array
+    base: AbstractExcitation | None
+    drag: AbstractDissipation | None
+
+
+def prepare(model: Model) -> _Prepared:
+    """Precompute what `field_components` needs from `model` (trigonometry of the body
+    axes included), so that a fixed-step loop does not redo it at every stage."""
+    body = model.body
+    a = body.semi_axes
+    I = body.inertia_matrix
+    return _Prepared(
+        mass=body.mass,
+        a_sq=tuple(a[i] * a[i] for i in range(3)),
+        inertia=(I[0, 0], I[0, 1], I[0, 2], I[1, 1], I[1, 2], I[2, 2]),
+        com_offset=body.com_offset,
+        g=model.g,
+        base=model.base,
+        drag=model.drag,
+    )
+
+
+class _Given(AbstractExcitation):
+    """A platform acceleration already evaluated at the stage time (the fixed-step loop)."""
+
+    value: Array
+
+    def accel(self, t):
+        return self.value
+
+    def peak_accel(self):
+        return jnp.abs(self.value)
+
+
+def stage_table(p: _Prepared, dt, offsets):
+    """Per-run table of the base's stage accelerations (`AbstractExcitation.stage_table`)."""
+    return None if p.base is None else p.base.stage_table(dt, offsets)
+
+
+def at_stages(p: _Prepared, t, dt, offsets, table) -> tuple:
+    """One `_Prepared` per stage time `t + c dt`, each with its platform acceleration
+    evaluated (`AbstractExcitation.stage_accels`: a sinusoid costs one cosine and one
+    sine per step instead of one cosine per stage)."""
+    if p.base is None:
+        return (p,) * len(offsets)
+    accs = p.base.stage_accels(t, dt, offsets, table)
+    return tuple(eqx.tree_at(lambda q: q.base, p, _Given(jnp.asarray(a, jnp.float64))) for a in accs)
+
+
+def _identity_stage(fn, *args):
+    return fn(*args)
+
+
+def field_components(t, yc: tuple, p: _Prepared, stage=_identity_stage) -> tuple:
+    r"""`vector_field` written on the six state components one scalar at a time.
+
+    Same equations and the same closed-form 3x3 solve as `vector_field` (equal to it to
+    round-off; see tests); `p` is `prepare(model)`. Under `vmap` every operation acts on a
+    contiguous `(lanes,)` array, which XLA vectorises across lanes (the stacked form works
+    on a minor axis of length 3 or 6). The fixed-step path of `integrate` uses it.
+
+    The work is split in three parts, each computed by `stage(fn, *args)` (default: just
+    `fn(*args)`): the kinematics, the right-hand side with the matrix, the solve. The
+    integrator passes a fusion barrier, so that XLA computes the shared pieces once instead
+    of once per output (see `rattlejax._integrate`).
+    """
+    kin = stage(_kinematics_c, t, yc, p)
+    rhs = stage(_rhs_c, yc, kin, p)
+    return stage(_solve_c, yc, kin, rhs)
+
+
+def _kinematics_c(t, yc, p):
+    w1, w2, w3, u1, u2, u3 = yc
+    s1, s2, s3 = p.a_sq
+    # r = -k (a^2 u) - (0, 0, h), k = (u . a^2 u)^(-1/2)    (paper eqs. rdef, kdef)
+    Au1, Au2, Au3 = s1 * u1, s2 * u2, s3 * u3
+    k = 1.0 / jnp.sqrt(u1 * Au1 + u2 * Au2 + u3 * Au3)
+    r1, r2, r3 = -k * Au1, -k * Au2, -k * Au3 - p.com_offset
+    # u' = u x w    (paper eq. udot)
+    ud1 = u2 * w3 - u3 * w2
+    ud2 = u3 * w1 - u1 * w3
+    ud3 = u1 * w2 - u2 * w1
+    kd = -(k * k * k) * (Au1 * ud1 + Au2 * ud2 + Au3 * ud3)
+    rd1 = -(k * s1 * ud1 + kd * Au1)  # paper eq. rdotdef
+    rd2 = -(k * s2 * ud2 + kd * Au2)
+    rd3 = -(k * s3 * ud3 + kd * Au3)
+    g_app = p.g if p.base is None else p.g + p.base.accel(t)
+    return (r1, r2, r3), (ud1, ud2, ud3), (rd1, rd2, rd3), jnp.asarray(g_app, jnp.float64)
+
+
+def _rhs_c(yc, kin, p):
+    w1, w2, w3, u1, u2, u3 = yc
+    (r1, r2, r3), _, (rd1, rd2, rd3), g_app = kin
+    M = p.mass
+    I11, I12, I13, I22, I23, I33 = p.inertia
+    # q = r' x w + (w x r) x w + g_app u
+    c1 = w2 * r3 - w3 * r2
+    c2 = w3 * r1 - w1 * r3
+    c3 = w1 * r2 - w2 * r1
+    q1 = (rd2 * w3 - rd3 * w2) + (c2 * w3 - c3 * w2) + g_app * u1
+    q2 = (rd3 * w1 - rd1 * w3) + (c3 * w1 - c1 * w3) + g_app * u2
+    q3 = (rd1 * w2 - rd2 * w1) + (c1 * w2 - c2 * w1) + g_app * u3
+    # b = M r x q + (I w) x w
+    Iw1 = I11 * w1 + I12 * w2 + I13 * w3
+    Iw2 = I12 * w1 + I22 * w2 + I23 * w3
+    Iw3 = I13 * w1 + I23 * w2 + I33 * w3
+    b1 = M * (r2 * q3 - r3 * q2) + (Iw2 * w3 - Iw3 * w2)
+    b2 = M * (r3 * q1 - r1 * q3) + (Iw3 * w1 - Iw1 * w3)
+    b3 = M * (r1 * q2 - r2 * q1) + (Iw1 * w2 - Iw2 * w1)
+    if p.drag is not None:
+        # v = r x w (no slip); the dissipation takes and returns 3-vectors
+        v = jnp.stack([r2 * w3 - r3 * w2, r3 * w1 - r1 * w3, r1 * w2 - r2 * w1])
+        f_d, tau_d = p.drag(jnp.stack([w1, w2, w3]), jnp.stack([u1, u2, u3]), v)
+        b1 = b1 + tau_d[0] - (r2 * f_d[2] - r3 * f_d[1])
+        b2 = b2 + tau_d[1] - (r3 * f_d[0] - r1 * f_d[2])
+        b3 = b3 + tau_d[2] - (r1 * f_d[1] - r2 * f_d[0])
+    # S = I + M (|r|^2 E - r r^T), solved by its adjugate C / det
+    rr = r1 * r1 + r2 * r2 + r3 * r3
+    S11 = I11 + M * (rr - r1 * r1)
+    S12 = I12 - M * r1 * r2
+    S13 = I13 - M * r1 * r3
+    S22 = I22 + M * (rr - r2 * r2)
+    S23 = I23 - M * r2 * r3
+    S33 = I33 + M * (rr - r3 * r3)
+    C11 = S22 * S33 - S23 * S23
+    C12 = S13 * S23 - S12 * S33
+    C13 = S12 * S23 - S13 * S22
+    C22 = S11 * S33 - S13 * S13
+    C23 = S12 * S13 - S11 * S23
+    C33 = S11 * S22 - S12 * S12
+    det = S11 * C11 + S12 * C12 + S13 * C13
+    return (b1, b2, b3), (C11, C12, C13, C22, C23, C33), det
+
+
+def _solve_c(yc, kin, rhs):
+    _, (ud1, ud2, ud3), _, _ = kin
+    (b1, b2, b3), (C11, C12, C13, C22, C23, C33), det = rhs
+    wd1 = (C11 * b1 + C12 * b2 + C13 * b3) / det
+    wd2 = (C12 * b1 + C22 * b2 + C23 * b3) / det
+    wd3 = (C13 * b1 + C23 * b2 + C33 * b3) / det
+    return wd1, wd2, wd3, ud1, ud2, ud3
+
+
 def spin_rate(y: Float[Array, 6]) -> Float[Array, ""]:
     r"""Spin rate about the vertical $n = -\omega\cdot\hat u$ (rad/s, paper section 3).
 

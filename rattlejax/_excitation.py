@@ -28,6 +28,17 @@ class AbstractExcitation(eqx.Module):
     def peak_accel(self) -> Float[Array, ""]:
         """An upper bound of $|a(t)|$ over all t (m/s^2)."""
 
+    def stage_table(self, dt, offsets: tuple[float, ...]):
+        """What `stage_accels` needs that stays fixed over a run of equal steps `dt`
+        (computed once, before the loop). Default: nothing."""
+        return None
+
+    def stage_accels(self, t, dt, offsets: tuple[float, ...], table) -> tuple:
+        """`accel(t + c dt)` for each `c` in `offsets` (the stage times of one step of a
+        fixed-step Runge-Kutta method); `table` is `stage_table(dt, offsets)`.
+        Subclasses may compute them more cheaply than one `accel` call each."""
+        return tuple(self.accel(t + c * dt) for c in offsets)
+
 
 class Sinusoid(AbstractExcitation):
     r"""The paper's harmonic platform motion: $a(t) = A \cos(2\pi f t + \phi)$.
@@ -72,6 +83,18 @@ class Sinusoid(AbstractExcitation):
 
     def accel(self, t):
         return self.accel_amplitude * jnp.cos(2 * jnp.pi * self.freq_hz * t + self.phase)
+
+    def stage_table(self, dt, offsets):
+        # cos and sin of the stage offsets' phase advances, fixed over the run
+        om = 2 * jnp.pi * self.freq_hz
+        return tuple((jnp.cos(om * c * dt), jnp.sin(om * c * dt)) for c in offsets)
+
+    def stage_accels(self, t, dt, offsets, table):
+        # one cosine and one sine per step: cos(th + d) = cos th cos d - sin th sin d
+        th = 2 * jnp.pi * self.freq_hz * t + self.phase
+        c0, s0 = jnp.cos(th), jnp.sin(th)
+        A = self.accel_amplitude
+        return tuple(A * c0 if c == 0.0 else A * (c0 * cd - s0 * sd) for c, (cd, sd) in zip(offsets, table))
 
     def peak_accel(self):
         return jnp.abs(self.accel_amplitude)

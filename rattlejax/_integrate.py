@@ -27,7 +27,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array
 
-from ._dynamics import vector_field
+from ._dynamics import at_stages, field_components, prepare, stage_table, vector_field
 
 
 class LaneStatus(eqx.Enumeration):
@@ -329,6 +329,29 @@ def _integrate_adaptive(y0, t0, t1, args, st: Adaptive, field, ts, save_fn, extr
     )
 
 
+#: Fields with a component form for the fixed-step loop: field -> (prepare, components,
+#: stage_table, at_stages), with `components(t, y_tuple, prepare(args), stage)` equal to
+#: `_split(field(t, y, args))` to round-off, and `at_stages` the prepared arguments at the
+#: stage times of one step (the excitation evaluated there once per step).
+COMPONENT_FIELDS = {vector_field: (prepare, field_components, stage_table, at_stages)}
+
+
+def _barrier(i, fn, *operands):
+    """`fn(*operands)` behind a fusion barrier (a `lax.cond` on `i >= 0`, always true).
+
+    XLA:CPU fuses elementwise producers into each of their consumers, duplicating them:
+    an unrolled 12-stage step of the component field compiled to ~57,000 operations (264
+    cosines for 12 stage times) and ran 4x slower than with each stage evaluated once.
+    A conditional's branch is a separate computation, so its operands and results are
+    materialised and nothing is duplicated across it. `i` (the loop counter) is not
+    batched, so under `vmap` the conditional stays a conditional.
+    """
+    shapes = jax.eval_shape(fn, *operands)
+    return jax.lax.cond(
+        i >= 0, fn, lambda *_: jax.tree_util.tree_map(lambda x: jnp.zeros(x.shape, x.dtype), shapes), *operands
+    )
+
+
 def _integrate_fixed(y0, t0, t1, args, st: Fixed, field, ts, save_fn, extrema, window_mean):
     c, a_lower, b = _tableau(st.method)
     n_steps = jnp.asarray(st.n_steps)
@@ -338,11 +361,43 @@ def _integrate_fixed(y0, t0, t1, args, st: Fixed, field, ts, save_fn, extrema, w
     ts = None if ts is None else jnp.asarray(ts, jnp.float64)
     if window_mean is not None:
         ta, tb = window_mean.window[0], window_mean.window[1]
+    y0 = jnp.asarray(y0, jnp.float64)
+    offsets = (0.0,) + tuple(float(ci) for ci in c)
+    if field in COMPONENT_FIELDS:
+        prep_fn, comp_fn, table_fn, stages_fn = COMPONENT_FIELDS[field]
+        prepared = prep_fn(args)
+        table = table_fn(prepared, dt, offsets)
 
-    def record(t, y, dy, carry_obs):
+        def evaluator(i, t):
+            """The field at the stage times of the step from `t`: `fs(s, yc)` for stage s."""
+            ps = stages_fn(prepared, t, dt, offsets, table)
+
+            def stage(fn, *a):
+                return _barrier(i, fn, *a)
+
+            def fs(s, yc):
+                return tuple(jnp.asarray(x, jnp.float64) for x in comp_fn(t + offsets[s] * dt, yc, ps[s], stage))
+
+            return fs
+
+        def fc(t, yc):
+            return tuple(jnp.asarray(x, jnp.float64) for x in comp_fn(t, yc, prepared))
+    else:
+
+        def evaluator(i, t):
+            def fs(s, yc):
+                return _barrier(i, lambda t, yc: _split(field(t, jnp.stack(yc), args)), t + offsets[s] * dt, yc)
+
+            return fs
+
+        def fc(t, yc):
+            return _split(field(t, jnp.stack(yc), args))
+
+    def record(t, yc, dyc, carry_obs):
         ext, wsum, wcnt, snap_y, snap_t = carry_obs
+        y = jnp.stack(yc)
         if extrema is not None:
-            ext = _merge(ops, ext, extrema.fn(t, y, args, dy))
+            ext = _merge(ops, ext, extrema.fn(t, y, args, jnp.stack(dyc)))
         if window_mean is not None:
             inwin = (t >= ta) & (t <= tb)
             wsum = wsum + jnp.where(inwin, window_mean.fn(t, y, args), 0.0)
@@ -354,21 +409,22 @@ def _integrate_fixed(y0, t0, t1, args, st: Fixed, field, ts, save_fn, extrema, w
         return ext, wsum, wcnt, snap_y, snap_t
 
     def step(i, carry):
-        # The state is carried as a tuple of its components: under vmap each becomes a
-        # contiguous (lanes,) array, so XLA fuses a stage into one loop over the lanes
-        # instead of working on a minor axis of length 6.
+        # The state is carried as a tuple of its components and the field is evaluated on
+        # components: under vmap each is a contiguous (lanes,) array, so XLA vectorises a
+        # stage across the lanes. Each evaluation sits behind a fusion barrier.
         yc, obs = carry
-        y = jnp.stack(yc)
         t = t0 + i * dt
-        k1 = field(t, y, args)
-        obs = record(t, y, k1, obs)
-        ks = [_split(k1)]
-        for ci, ai in zip(c, a_lower):
+        fs = evaluator(i, t)
+        k1 = fs(0, yc)
+        if extrema is not None or window_mean is not None or ts is not None:
+            obs = _barrier(i, record, t, yc, k1, obs)
+        ks = [k1]
+        for si, ai in enumerate(a_lower, start=1):
             yi = yc
             for aij, kj in zip(ai, ks):
                 if aij != 0.0:
                     yi = tuple(a + (dt * float(aij)) * b for a, b in zip(yi, kj))
-            ks.append(_split(field(t + float(ci) * dt, jnp.stack(yi), args)))
+            ks.append(fs(si, yi))
         incr = None
         for bi, ki in zip(b, ks):
             if bi != 0.0:
@@ -384,7 +440,6 @@ def _integrate_fixed(y0, t0, t1, args, st: Fixed, field, ts, save_fn, extrema, w
             carry = jax.tree_util.tree_map(lambda a, b: jnp.where(active, a, b), new, carry)
         return carry
 
-    y0 = jnp.asarray(y0, jnp.float64)
     m = len(ops)
     init_ext = jnp.array([-jnp.inf if op == "max" else jnp.inf for op in ops]) if m else jnp.zeros(0)
     n_ts = 0 if ts is None else ts.shape[0]
@@ -398,7 +453,7 @@ def _integrate_fixed(y0, t0, t1, args, st: Fixed, field, ts, save_fn, extrema, w
     n_loop = n_steps if st.n_loop is None else st.n_loop
     y1c, obs = jax.lax.fori_loop(0, -(-n_loop // K), block, (_split(y0), obs0))
     y1 = jnp.stack(y1c)
-    ext, wsum, wcnt, snap_y, snap_t = record(t1, y1, field(t1, y1, args) if extrema is not None else None, obs)
+    ext, wsum, wcnt, snap_y, snap_t = record(t1, y1c, fc(t1, y1c) if extrema is not None else None, obs)
     finite = jnp.all(jnp.isfinite(y1))
     if extrema is not None:
         finite &= ~jnp.any(jnp.isnan(ext))

@@ -145,3 +145,33 @@ def test_vector_field_is_jittable_vmappable_differentiable(paper1):
         lambda d: rj.vector_field(0.0, ys[0], rj.Model(rj.Rattleback.solid_ellipsoid(7e-4, paper1.semi_axes, d)))[1]
     )(0.16)
     assert np.isfinite(float(g))
+
+
+@pytest.mark.parametrize("seed", range(3))
+@pytest.mark.parametrize("dissipative", [False, True])
+def test_component_field_equals_vector_field(seed, dissipative):
+    """The fixed-step loop's component form (with and without stage barriers, with the
+    excitation evaluated per stage by `at_stages`) is `vector_field` to round-off."""
+    from rattlejax import _dynamics
+
+    rng = np.random.default_rng(100 + seed)
+    body = random_body(rng)
+    drag = None
+    if dissipative:
+        drag = rj.Dissipations(
+            (rj.QuadraticDrag(rng.uniform(0, 1e-2, 3), rng.uniform(0, 1e-9, 3)), rj.SpinLoad(rng.uniform(0, 1e-8)))
+        )
+    model = rj.Model(body, base=rj.Sinusoid(rng.uniform(0, 5), rng.uniform(1, 40), rng.uniform(-3, 3)), drag=drag)
+    p = _dynamics.prepare(model)
+    dt, offsets = 1e-3, (0.0, 0.25, 0.5, 1.0)
+    table = _dynamics.stage_table(p, dt, offsets)
+    for _ in range(5):
+        y = random_state(rng)
+        t = rng.uniform(0, 2)
+        ps = _dynamics.at_stages(p, t, dt, offsets, table)
+        for c, pc in zip(offsets, ps):
+            ref = np.asarray(rj.vector_field(t + c * dt, y, model))
+            scale = np.max(np.abs(ref))
+            for stage in (_dynamics._identity_stage, lambda fn, *a: jax.jit(fn)(*a)):
+                got = np.array(_dynamics.field_components(t + c * dt, tuple(y), pc, stage))
+                np.testing.assert_allclose(got, ref, rtol=1e-12, atol=1e-13 * scale)

@@ -70,3 +70,37 @@ def test_nonfinite_state_is_a_status_not_an_exception(paper1):
     for stepping in (rj.Fixed(jnp.asarray(4), "rk4"), rj.Adaptive(1e-8, 1e-10)):
         out = rj.integrate(y0, t1=0.01, args=m, stepping=stepping, max_steps=100)
         assert rj.STATUS_MEANINGS[int(out.status)] != "successful"
+
+
+@pytest.mark.parametrize("method", ["dopri8", "rk4"])
+def test_component_path_equals_generic_path(paper1, method):
+    """`vector_field` runs on the fixed path in component form (`COMPONENT_FIELDS`, one
+    cosine and sine per step for the sinusoid); any other callable runs stacked. Both give
+    the same trajectory, extrema and window mean to round-off, batched or not."""
+    y0 = rj.upright_state()
+    assert rj.vector_field in _integrate.COMPONENT_FIELDS
+
+    def run(field, freq):
+        m = rj.Model(paper1, rj.Sinusoid(3.0, freq, 0.4), rj.paper_drag())
+        out = _integrate.integrate(
+            y0,
+            t1=1.0,
+            args=m,
+            stepping=_integrate.Fixed(jnp.asarray(480), method),
+            field=field,
+            ts=jnp.array([0.25, 0.5]),
+            extrema=_integrate.Extrema(lambda t, y, a, dy: jnp.stack([y[0], dy[0]]), ("max", "min")),
+            window_mean=_integrate.WindowMean(lambda t, y, a: rj.spin_rate(y), jnp.array([0.5, 1.0])),
+        )
+        return out.y1, out.ys, out.extrema, out.window_mean
+
+    def generic(t, y, m):
+        return rj.vector_field(t, y, m)
+
+    freqs = jnp.array([7.0, 19.0, 31.0])
+    a = jax.jit(jax.vmap(lambda f: run(rj.vector_field, f)))(freqs)
+    b = jax.jit(jax.vmap(lambda f: run(generic, f)))(freqs)
+    for x, y in zip(jax.tree_util.tree_leaves(a), jax.tree_util.tree_leaves(b)):
+        np.testing.assert_allclose(np.asarray(x), np.asarray(y), rtol=1e-11, atol=1e-12 * float(np.max(np.abs(y))))
+    one = run(rj.vector_field, 19.0)
+    np.testing.assert_allclose(np.asarray(one[0]), np.asarray(a[0][1]), rtol=1e-12, atol=1e-14)
