@@ -25,6 +25,10 @@ free body parameters and, unless fixed, the load coefficient $c_e$:
    re-measured by an independent run: adaptive Dopri8 (`rattlejax.harvest`,
    rtol 1e-8) over a longer horizon or another segment of the record.
 
+Every evaluation (starts x robustness samples, each lane with its derivative) goes through
+`rattlejax.run_lanes` in chunks of `chunk_size` lanes, the last one padded: one compiled
+program for the whole design, memory bounded by the chunk.
+
 The load is parametrised as $\log c_e = \log c_{lo} + (\log c_{hi} - \log c_{lo})\,
 \sigma(u)$ inside `load_bounds`. Robust designs average the power over sampled
 manufacturing tolerances of the free parameters, or over several segments of the
@@ -35,8 +39,10 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import inspect
 import math
 import types
+import typing
 from collections.abc import Mapping, Sequence
 
 import equinox as eqx
@@ -69,6 +75,7 @@ from ._harvest import _Cfg, _check_load, _check_times, _Lane, _lane, _shared, ha
 from ._integrate import UNROLL, lane_dtmax
 from ._linear import rest_eigenvalues
 from ._presets import PAPER_DELTA, PRESETS
+from ._runner import run_lanes
 from ._simulate import upright_state
 from ._spectrum import amplitude_spectrum, find_peaks
 from ._sweep import lane_step_estimate, parse_method
@@ -78,6 +85,11 @@ from ._waveforms import RecordedAccel
 #: Ratios of predicted resonance to a record line tried as starts: the prediction itself,
 #: and the prediction whose simulated peak (about 0.9 of it) falls on the line.
 START_RATIOS = (1.0 / 0.9, 1.0)
+
+
+#: Rows of `design_for_resonance`'s batched resonance (its default `n_starts`): the predicted
+#: resonances of the design and the comparisons are padded to it, so they reuse its compile.
+_RESONANCE_ROWS = inspect.signature(design_for_resonance).parameters["n_starts"].default
 
 
 class _Shifted(AbstractExcitation):
@@ -176,8 +188,8 @@ class HarvesterComparison:
 
     **Fields:**
 
-    - `name`: `"paper-I"` (paper-I's proportions and delta at the starting body's length
-        $a_1$ and mass) or `"resonance"` (`design_for_resonance` at the record's dominant
+    - `name`: `"paper-I"` (paper-I's proportions, delta and centre of mass at the design's
+        length $a_1$ and mass, or with `constraints.density` its density) or `"resonance"` (`design_for_resonance` at the record's dominant
         line, same free parameters and constraints).
     - `description`: a sentence saying what it is.
     - `body`, `load` (N m s, best on a log grid, as `optimal_load`), `power` (W, the
@@ -345,31 +357,45 @@ def _row_power(x, log_c, offset, n_steps, n_loop, prob, *, cfg, inertia, density
     return _lane(cfg, lane, shared, n_loop)["power"]
 
 
-@eqx.filter_jit
-def _power_and_jacobian(x, log_c, offset, n_steps, n_loop, prob, *, cfg, moved, inertia, density_mode):
-    """Every lane (leading axis; a lane is one start on one robustness sample) at once: its power
-    (W) and the forward-mode derivative with respect to `x[moved]` and `log c_e`."""
-    moved_idx = jnp.asarray(moved)
+class _DesignCfg(typing.NamedTuple):
+    """Static part of the design lanes (the compile key of their chunk program)."""
 
-    def per_lane(x, log_c, offset, n):
-        def f(v):
-            p = _row_power(
-                x.at[moved_idx].set(v[:-1]),
-                v[-1],
-                offset,
-                n,
-                n_loop,
-                prob,
-                cfg=cfg,
-                inertia=inertia,
-                density_mode=density_mode,
-            )
-            return p, p
+    harvest: _Cfg
+    moved: tuple[int, ...]  # indices in `PARAMS` of the free parameters
+    inertia: str
+    density_mode: bool
 
-        jac, val = jax.jacfwd(f, has_aux=True)(jnp.concatenate([x[moved_idx], log_c[None]]))
-        return val, jac
 
-    return jax.vmap(per_lane)(x, log_c, offset, n_steps)
+class _DesignLane(eqx.Module):
+    """One design lane (one start on one robustness sample): parameters, log load, segment, steps."""
+
+    x: jax.Array  # (9,) in the order of `PARAMS`
+    log_c: jax.Array
+    offset: jax.Array  # s
+    n_steps: jax.Array
+
+
+def _design_lane(cfg: _DesignCfg, lane: _DesignLane, prob: _Problem, n_loop) -> dict:
+    """One lane for `run_lanes`: its power (W) and the forward-mode derivative with respect to
+    `x[moved]` and `log c_e` (`jac`, length `len(moved) + 1`)."""
+    moved_idx = jnp.asarray(cfg.moved)
+
+    def f(v):
+        p = _row_power(
+            lane.x.at[moved_idx].set(v[:-1]),
+            v[-1],
+            lane.offset,
+            lane.n_steps,
+            n_loop,
+            prob,
+            cfg=cfg.harvest,
+            inertia=cfg.inertia,
+            density_mode=cfg.density_mode,
+        )
+        return p, p
+
+    jac, val = jax.jacfwd(f, has_aux=True)(jnp.concatenate([lane.x[moved_idx], lane.log_c[None]]))
+    return dict(power=val, jac=jac)
 
 
 @functools.partial(jax.jit, static_argnames=("free", "density_mode"))
@@ -495,8 +521,9 @@ def _record_lines(base, t0: float, t1: float, n_lines: int):
 
 
 def _paper_geometry(x: np.ndarray, density: float | None) -> Rattleback:
-    """Paper-I's proportions and delta at the length a1 and mass of parameters `x` (a homogeneous
-    solid; with a `density`, the mass of that solid)."""
+    """Paper-I's proportions, delta and centre of mass at the length a1 of parameters `x`: a
+    homogeneous solid of the mass of `x`, or, with a `density` (the design's mass follows its
+    volume), of that density, so that the comparison is made of the same material."""
     ref = PRESETS["paper-I"]
     a = np.asarray(ref.semi_axes) * (x[_IDX["a1"]] / float(ref.semi_axes[0]))
     mass = x[_IDX["mass"]] if density is None else density * 4.0 / 3.0 * math.pi * np.prod(a)
@@ -541,6 +568,7 @@ def design_harvester(
     segments: Sequence[float] | None = None,
     remeasure: Mapping | None = None,
     compare: bool = True,
+    chunk_size: int = 32,
     seed: int = 0,
     g: float = G,
 ) -> HarvesterDesign:
@@ -595,6 +623,12 @@ def design_harvester(
         (for 60 s the window [20, 60] s of `rattlejax harvest`), from the same offset,
         `rtol = 1e-8`; a `t1` given alone is also averaged over its last two thirds.
     - `compare`: also compute and re-measure the comparisons.
+    - `chunk_size`: lanes per compiled chunk (>= 1). One evaluation runs `n_starts`
+        x (robustness samples) lanes, each with its forward-mode derivative, through
+        `rattlejax.run_lanes` in chunks of this many (the last padded; split over the
+        local devices): one compiled program for the whole design, whatever the number of
+        starts, tolerance draws and segments, and memory bounded by the chunk; the time per
+        iteration grows linearly with the lanes.
     - `seed`: seeds the jittered starts and the tolerance samples.
     - `g`: gravity (m/s^2).
 
@@ -617,6 +651,8 @@ def design_harvester(
     _, cons, free, xbase = _prepare(1.0, init, free, fixed, constraints)
     init = PRESETS["paper-I"] if init is None else init
     density_mode = cons.density is not None
+    if np.shape(load_bounds) != (2,):
+        raise ValueError(f"load_bounds must be (lo, hi) in N m s with 0 < lo < hi, got {load_bounds!r}")
     lo, hi = (float(v) for v in load_bounds)
     if not (0 < lo < hi and math.isfinite(hi)):
         raise ValueError(f"load_bounds must satisfy 0 < lo < hi (N m s), got {load_bounds!r}")
@@ -633,6 +669,7 @@ def design_harvester(
         ("n_grid", n_grid, 3),
         ("n_samples", n_samples, 1),
         ("polish_rounds", polish_rounds, 0),
+        ("chunk_size", chunk_size, 1),
     ):
         if not (isinstance(v, int) and not isinstance(v, bool) and v >= low):
             raise ValueError(f"{name} must be an int >= {low}, got {v!r}")
@@ -722,27 +759,46 @@ def design_harvester(
         gj,
     )
     # With a density the mass follows the semi-axes inside the lane, so their derivatives include it.
-    moved = tuple(_IDX[n] for n in free)
-    program = functools.partial(
-        _power_and_jacobian, cfg=s.cfg, moved=moved, inertia=cons.inertia, density_mode=density_mode
-    )
+    dcfg = _DesignCfg(s.cfg, tuple(_IDX[n] for n in free), cons.inertia, density_mode)
+    m = len(dcfg.moved)
+    # Every evaluation runs its lanes (rows x samples) through `run_lanes` in chunks of `C` lanes,
+    # the last padded: one compiled program for the whole design, memory bounded by the chunk.
+    C = max(2, min(int(chunk_size), n_starts * dxs.shape[0]))
+
+    def lanes_power(xr, lc, of, n):
+        """Power (W) and derivative of flat lanes (parameters `xr`, log loads, offsets, step counts)."""
+        n_l = len(xr)
+        idx = np.concatenate([np.arange(n_l), np.full(-n_l % C, n_l - 1)])
+        lanes = _DesignLane(
+            np.asarray(xr, np.float64)[idx],
+            np.asarray(lc, np.float64)[idx],
+            np.asarray(of, np.float64)[idx],
+            np.asarray(n, np.int64)[idx],
+        )
+        nn = lanes.n_steps
+        out, _ = run_lanes(
+            _design_lane,
+            dcfg,
+            lanes,
+            prob,
+            n_lanes=idx.size,
+            cost=nn,
+            per_chunk=lambda i: np.asarray(nn[i].max()),
+            chunk_size=C,
+            progress=False,
+            desc="design",
+        )
+        return np.asarray(out["power"])[:n_l], np.asarray(out["jac"])[:n_l]
 
     def evaluate(xs, log_c):
-        """Objective (mean power over the samples, W), its derivative and every sample's power, per start.
-        The lanes are every start on every sample: `len(xs) * K` lanes in one call."""
+        """Objective (mean power over the samples, W), its derivative and every sample's power, per row
+        of `xs`: `len(xs) * K` lanes, each sample with its row's step count."""
         S_ = xs.shape[0]
         n = _steps(s, xs, cons.inertia)
         xr = (xs[:, None, :] + dxs[None, :, :]).reshape(S_ * K, 9)
-        val, jac = program(
-            jnp.asarray(xr),
-            jnp.asarray(np.repeat(log_c, K)),
-            jnp.asarray(np.tile(ofs, S_)),
-            jnp.asarray(np.repeat(n, K)),
-            jnp.asarray(int(n.max())),
-            prob,
-        )
-        val = np.asarray(val).reshape(S_, K)
-        return val.mean(axis=1), np.asarray(jac).reshape(S_, K, -1).mean(axis=1), val
+        val, jac = lanes_power(xr, np.repeat(log_c, K), np.tile(ofs, S_), np.repeat(n, K))
+        val = val.reshape(S_, K)
+        return val.mean(axis=1), jac.reshape(S_, K, -1).mean(axis=1), val
 
     # ---- starts: the given body and resonance designs at the record's strongest lines
     lines_hz, lines_acc = _record_lines(base, offset, t1, n_lines)
@@ -803,7 +859,6 @@ def design_harvester(
     best_grad = np.zeros_like(p)
     start_power = None
     scale = np.ones(S)  # per-start step scale: halved when a step loses much of the best power
-    m = len(moved)
     for it in range(steps + 1):
         zz, uu = p[:, :-1], p[:, -1]
         xs = np.asarray(_decode_batch(jnp.asarray(zz), jbase, free, ca, density_mode))
@@ -812,7 +867,7 @@ def design_harvester(
         if it == 0:
             start_power = ps[:, 0].copy()
         J = np.asarray(_decode_jacobian_batch(jnp.asarray(zz), jbase, free, ca, density_mode))
-        g_z = np.einsum("sm,smf->sf", jac[:, :m], J[:, list(moved), :])
+        g_z = np.einsum("sm,smf->sf", jac[:, :m], J[:, list(dcfg.moved), :])
         sig = 1 / (1 + np.exp(-uu))
         g_u = jac[:, m] * (lhi - llo) * sig * (1 - sig) if load is None else np.zeros(S)
         grad = np.concatenate([g_z, g_u[:, None]], axis=1) / np.where(val > 0, val, np.nan)[:, None]
@@ -870,7 +925,7 @@ def design_harvester(
     gradient = {}
     for k, n in enumerate(free):
         gradient[n] = float(jac_fin[k])
-    gradient["load"] = float(jac_fin[len(moved)]) / c_fin
+    gradient["load"] = float(jac_fin[m]) / c_fin
 
     # ---- constraint report, resonance, stages
     viol, act = check_design(x_fin, cons, free=free)
@@ -882,8 +937,38 @@ def design_harvester(
         tu = (lc_fin - llo) / (lhi - llo)
         if tu < 1e-3 or tu > 1 - 1e-3:
             act.append(f"load at its {'lower' if tu < 0.5 else 'upper'} bound ({c_fin:.3g} N m s)")
-    pred_all, _ = _true_resonance_batch(jnp.asarray(np.stack([xs0[kbest], x_fin])), gj, cons.inertia)
-    pred_all = np.asarray(pred_all)
+    # the comparisons' bodies, and every predicted resonance in one call of the shape that
+    # design_for_resonance (the starts) has compiled already
+    refs = []
+    if compare:
+        paper = _paper_geometry(x_fin, cons.density)
+        size = (
+            f"mass {float(paper.mass) * 1e3:.4g} g"
+            if cons.density is None
+            else f"density {cons.density:.4g} kg/m^3 (mass {float(paper.mass) * 1e3:.4g} g)"
+        )
+        refs.append(
+            (
+                "paper-I",
+                paper,
+                f"paper-I's proportions and delta at the design's length a1 = {x_fin[0] * 1e3:.4g} mm and {size}, "
+                "its best load",
+            )
+        )
+        if resonance is not None:
+            refs.append(
+                (
+                    "resonance",
+                    resonance.body,
+                    f"design_for_resonance at the dominant line {lines_hz[0]:.4g} Hz (predicted resonance there), "
+                    "its best load",
+                )
+            )
+        else:
+            skipped.append("resonance comparison: design_for_resonance at the dominant line failed")
+    rows = [xs0[kbest], x_fin] + [params_from_body(b) for _, b, _ in refs]
+    rows += [x_fin] * (_RESONANCE_ROWS - len(rows))  # the shape design_for_resonance compiled
+    pred_all = np.asarray(_true_resonance_batch(jnp.asarray(np.stack(rows)), gj, cons.inertia)[0])
     start_body = body_from_params(jnp.asarray(xs0[kbest]), cons.inertia)
     stages = {
         "spectrum": HarvesterStage(
@@ -901,34 +986,14 @@ def design_harvester(
     comparisons = {}
     comp_bodies = []
     if compare:
-        refs = [
-            (
-                "paper-I",
-                _paper_geometry(xbase, cons.density),
-                "paper-I's proportions and delta at the starting body's length a1 and mass, its best load",
-            )
-        ]
-        if resonance is not None:
-            refs.append(
-                (
-                    "resonance",
-                    resonance.body,
-                    f"design_for_resonance at the dominant line {lines_hz[0]:.4g} Hz (predicted resonance there), "
-                    "its best load",
-                )
-            )
-        else:
-            skipped.append("resonance comparison: design_for_resonance at the dominant line failed")
-        for name, b, desc in refs:
+        for i, (name, b, desc) in enumerate(refs):
             c_b, p_b = (
-                (load, float(_grid_powers(s, b, [load])[0]))
+                (load, float(_grid_powers(s, b, np.full(n_grid, load))[0]))  # the grid's batch: no new compile
                 if load is not None
                 else _search_load(s, b, (lo, hi), n_grid, 2)
             )
             chk = _remeasure(s, b, c_b, rm)
-            pred = float(
-                np.asarray(_true_resonance_batch(jnp.asarray(params_from_body(b))[None], gj, cons.inertia)[0])[0]
-            )
+            pred = float(pred_all[2 + i])
             comparisons[name] = HarvesterComparison(
                 name, desc, b, c_b, p_b, pred, chk, power / p_b, checked.power / chk.power
             )
@@ -949,7 +1014,7 @@ def design_harvester(
         )
         if comp_bodies:
             xs_c = np.stack([params_from_body(b) for _, b, _ in comp_bodies])
-            ps_c = _rows(evaluate, xs_c, np.log([c for _, _, c in comp_bodies]), S)
+            ps_c = evaluate(xs_c, np.log([c for _, _, c in comp_bodies]))[2]
             robustness["comparisons"] = {name: _spread(ps_c[i]) for i, (name, _, _) in enumerate(comp_bodies)}
 
     report = dict(
@@ -968,6 +1033,8 @@ def design_harvester(
         t_avg=t_avg,
         remeasure=dict(rm),
         n_starts=S,
+        n_lanes=S * K,
+        chunk_size=C,
         chosen_start=kbest,
         skipped_starts=skipped,
         drag=None if drag is None else repr(drag),
@@ -1067,18 +1134,6 @@ def _polish_load(evaluate, aux, best, S, m, llo, lhi, rounds):
                 )
             )
     return (x, lc, jac, ps), best, hist
-
-
-def _rows(evaluate, xs, log_c, S):
-    """Every sample's power for parameter rows `xs`, through the compiled program of `S` rows (padded)."""
-    out = []
-    for i in range(0, len(xs), S):
-        x, c = xs[i : i + S], log_c[i : i + S]
-        n = len(x)
-        x = np.concatenate([x, np.repeat(x[-1:], S - n, axis=0)])
-        c = np.concatenate([c, np.repeat(c[-1:], S - n)])
-        out.append(evaluate(x, c)[2][:n])
-    return np.concatenate(out)
 
 
 def _spread(ps) -> dict:

@@ -100,7 +100,46 @@ def test_body_is_buildable_final_stage_and_its_power_is_harvests(two_tone):
     for c in res.comparisons.values():
         assert c.remeasured.window == res.remeasured.window
         assert c.remeasured_gain == pytest.approx(res.remeasured_power / c.remeasured_power)
+        assert c.remeasured_gain > 1 and c.gain > 1, c.name  # the design beats both, re-measured too
     assert "stages['power']" in str(res)
+
+
+@pytest.mark.slow
+def test_comparisons_are_the_same_size_at_their_best_loads(two_tone):
+    """paper-I: its proportions and delta at the design's a1 and mass; resonance-only: the predicted
+    resonance on the dominant line. Each at the best load of the refined grid (as `optimal_load`)."""
+    base, res = two_tone
+    paper, reso = res.comparisons["paper-I"], res.comparisons["resonance"]
+    ref = rj.PRESETS["paper-I"]
+    a = np.asarray(paper.body.semi_axes)
+    assert a[0] == pytest.approx(float(res.body.semi_axes[0]), rel=1e-12)
+    assert a / a[0] == pytest.approx(np.asarray(ref.semi_axes) / float(ref.semi_axes[0]), rel=1e-12)
+    assert float(paper.body.mass) == pytest.approx(float(res.body.mass), rel=1e-12)
+    assert float(paper.body.delta) == pytest.approx(float(ref.delta), rel=1e-12)
+    assert res.lines_hz[0] == pytest.approx(24.0, rel=2e-3)  # the dominant line is the 3 m/s^2 tone
+    assert reso.predicted_hz == pytest.approx(res.lines_hz[0], rel=1e-6)
+    assert float(rj.predicted_resonance_hz(reso.body)) == pytest.approx(reso.predicted_hz, rel=1e-9)
+    for c in (paper, reso):
+        p = _fixed_step_power(c.body, base, [c.load, c.load * 1.25, c.load / 1.25])
+        assert p[0] == pytest.approx(c.power, rel=1e-10)
+        assert c.power >= p[1:].max(), c.name
+
+
+def test_paper_geometry_of_a_density_is_a_solid_of_that_density():
+    """With `constraints.density` the paper-I comparison is made of the design's material (its mass
+    follows its volume), without it it has the design's mass."""
+    from rattlejax._design import params_from_body
+    from rattlejax._harvest_design import _paper_geometry
+
+    x = params_from_body(rj.Rattleback.solid_ellipsoid(2e-3, (60e-3, 9e-3, 8e-3), 0.1, 0.0))
+    ref = rj.PRESETS["paper-I"]
+    a = np.asarray(ref.semi_axes) * 60e-3 / float(ref.semi_axes[0])
+    fixed_mass = _paper_geometry(x, None)
+    assert float(fixed_mass.mass) == pytest.approx(2e-3, rel=1e-12)
+    assert np.asarray(fixed_mass.semi_axes) == pytest.approx(a, rel=1e-12)
+    solid = _paper_geometry(x, 1200.0)
+    assert float(solid.mass) == pytest.approx(1200.0 * 4 / 3 * math.pi * np.prod(a), rel=1e-12)
+    assert float(solid.delta) == pytest.approx(float(ref.delta))
 
 
 @pytest.mark.slow
@@ -143,6 +182,14 @@ def test_bad_input_is_refused_before_compiling():
     rec = rj.RecordedAccel(np.linspace(0, 2, 201), np.sin(2 * np.pi * 19 * np.linspace(0, 2, 201)))
     with pytest.raises(ValueError, match="past the end of the record"):
         rj.design_harvester(rec, t1=3.0, t_avg=1.0)
+    with pytest.raises(ValueError, match=r"chunk_size must be an int >= 1, got 0"):
+        rj.design_harvester(base, t1=2.0, t_avg=1.0, chunk_size=0)
+    with pytest.raises(ValueError, match=r"n_starts must be an int >= 1, got 2.5"):
+        rj.design_harvester(base, t1=2.0, t_avg=1.0, n_starts=2.5)
+    with pytest.raises(ValueError, match=r"load_bounds must be .*got \(1e-09,\)"):
+        rj.design_harvester(base, t1=2.0, t_avg=1.0, load_bounds=(1e-9,))
+    with pytest.raises(ValueError, match=r"segments must be .* >= 0 s, got \[-1.0\]"):
+        rj.design_harvester(base, t1=2.0, t_avg=1.0, segments=[-1.0])
 
 
 def test_cli_refuses_bad_power_arguments(tmp_path, capsys):
@@ -156,6 +203,13 @@ def test_cli_refuses_bad_power_arguments(tmp_path, capsys):
     assert "NAME=HALF_WIDTH" in capsys.readouterr().err
     assert main(["harvest", "--vibration", str(tmp_path / "rec.csv")]) == 2
     assert "--vibration needs --load" in capsys.readouterr().err
+    # design_harvester's own checks reach the command line as one error line, before any run
+    assert main(["design", "--objective", "power", "--tolerances", "a1=1e-4"]) == 2
+    err = capsys.readouterr().err
+    assert "tolerances names 'a1', which is not free (free: a2, a3, delta)" in err and "Traceback" not in err
+    assert main(["design", "--objective", "power", "--load-bounds", "1e-4,1e-6"]) == 2
+    err = capsys.readouterr().err
+    assert "--load-bounds must be lo,hi with 0 < lo < hi (N m s), got '1e-4,1e-6'" in err
 
 
 @pytest.mark.slow
@@ -216,27 +270,43 @@ def test_cli_design_power_writes_what_harvest_reads(two_tone, tmp_path, monkeypa
 
 @pytest.mark.slow
 def test_robust_design_averages_its_samples_and_reports_the_spread(two_tone):
-    """Tolerances x segments: one start on 2 x 2 samples is the fixtures' lane count (no new compile)."""
+    """Tolerances x segments: two starts on 2 x 2 samples are 8 lanes, run in two chunks of the
+    fixtures' 4 lanes (`chunk_size=4`: the compiled program is reused); every sample's power,
+    the design's and the comparisons', equals an independent `harvest` run of that sample."""
     base, _ = two_tone
-    settings = {**SETTINGS, "n_starts": 1, "steps": 2}
+    settings = {**SETTINGS, "n_starts": 2, "steps": 2}
     res = rj.design_harvester(
         base,
         rj.PRESETS["paper-I"],
         free=FREE,
         tolerances={"a2": 1e-4, "delta": 0.0087},
         n_samples=2,
-        segments=[0.0, 0.5],
+        segments=[0.0, 0.1],  # 0.5 s would be the same segment: a whole number of periods of both tones
+        chunk_size=4,
         **settings,
     )
+    assert (res.report["n_lanes"], res.report["chunk_size"]) == (8, 4)
     rb = res.robustness
     assert rb["kind"] == "tolerances and segments" and rb["n_samples"] == len(rb["powers"]) == 4
     assert res.objective == pytest.approx(np.mean(rb["powers"]), rel=1e-12)
     assert rb["powers"][0] == res.power and rb["min"] <= res.objective <= rb["max"]
+    assert len({round(p, 15) for p in rb["powers"]}) == 4  # four different samples, not one repeated
+
+    def sample_power(body_params, sample, load):
+        body = _body(body_params, **{k: body_params[k] + d for k, d in sample["dx"].items()})
+        # a segment from offset t0 on is the record with its phases advanced by 2 pi f t0
+        seg = rj.MultiTone(base.accel_amplitudes, base.freq_hz, 2 * np.pi * np.asarray(base.freq_hz) * sample["offset"])
+        return _fixed_step_power(body, seg, [load])[0]
+
     params = res.report["params"]
     for sample, p in zip(rb["samples"], rb["powers"]):
         assert all(abs(d) <= tol for d, tol in zip(sample["dx"].values(), (1e-4, 0.0087)))
-        body = _body(params, **{k: params[k] + d for k, d in sample["dx"].items()})
-        # a segment from offset t0 on is the record with its phases advanced by 2 pi f t0
-        seg = rj.MultiTone(base.accel_amplitudes, base.freq_hz, 2 * np.pi * np.asarray(base.freq_hz) * sample["offset"])
-        assert _fixed_step_power(body, seg, [res.load])[0] == pytest.approx(p, rel=1e-8)
+        assert sample_power(params, sample, res.load) == pytest.approx(p, rel=1e-8)
     assert set(rb["comparisons"]) == {"paper-I", "resonance"}
+    c = res.comparisons["resonance"]
+    a = np.asarray(c.body.semi_axes)
+    c_params = dict(
+        a1=a[0], a2=a[1], a3=a[2], delta=float(c.body.delta), h=float(c.body.com_offset), mass=float(c.body.mass)
+    )
+    for sample, p in zip(rb["samples"], rb["comparisons"]["resonance"]["powers"]):
+        assert sample_power(c_params, sample, c.load) == pytest.approx(p, rel=1e-8)

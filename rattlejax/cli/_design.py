@@ -261,6 +261,9 @@ def run_power(args) -> int:
     c.require(args.starts >= 1, f"--starts must be >= 1, got {args.starts}")
     c.require(args.samples >= 1, f"--samples must be >= 1, got {args.samples}")
     lo, hi = c.parse_floats(args.load_bounds, "--load-bounds", 2, "N m s (lo,hi)")
+    c.require(0 < lo < hi, f"--load-bounds must be lo,hi with 0 < lo < hi (N m s), got {args.load_bounds!r}")
+    if args.load is not None:
+        c.positive(args.load, "--load", "N m s")
     tolerances = _tolerances(args.tolerances) if args.tolerances else None
     segments = c.parse_floats(args.segments, "--segments", unit="s") if args.segments else None
     out_file = c.out_path("design", args, (".json",))
