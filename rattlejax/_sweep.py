@@ -75,12 +75,13 @@ class _Cfg(typing.NamedTuple):
     max_steps: int
     has_drag: bool
     has_window: bool
+    shared_body: bool = False  # one body for every lane: it travels with the shared inputs
 
 
 class _Lanes(eqx.Module):
     """Per-lane inputs, leading axis = lanes."""
 
-    body: Rattleback
+    body: Rattleback | None  # None when the body is shared
     freq: jax.Array
     amp: jax.Array
     y0: jax.Array
@@ -97,6 +98,7 @@ class _Shared(eqx.Module):
     rtol: jax.Array
     atol: jax.Array
     dtmax_periods: jax.Array
+    body: Rattleback | None = None  # the one body of a single-body sweep
 
 
 def _contact_stats(t, y, model, ydot):
@@ -111,7 +113,8 @@ def _spin(t, y, model):
 
 def _lane(cfg: _Cfg, lane: _Lanes, shared: _Shared, n_loop):
     """One sweep lane: a dict of scalars. Traced once per static configuration (see tests)."""
-    model = Model(lane.body, Sinusoid(lane.amp, lane.freq), shared.drag if cfg.has_drag else None, shared.g)
+    body = shared.body if cfg.shared_body else lane.body
+    model = Model(body, Sinusoid(lane.amp, lane.freq), shared.drag if cfg.has_drag else None, shared.g)
     if cfg.adaptive:
         stepping = Adaptive(shared.rtol, shared.atol, shared.dtmax_periods / lane.freq, ADAPTIVE_METHODS[cfg.method]())
     else:
@@ -429,7 +432,9 @@ def sweep(
         max_steps = 0
     if not (isinstance(max_steps, (int, np.integer)) and max_steps >= 1) and adaptive:
         raise ValueError(f"max_steps must be a positive int, got {max_steps!r}")
-    cfg = _Cfg(core, adaptive, n_stats, n_window, int(max_steps), drag is not None, window is not None)
+    # one body: unbatched, so that the loop reads its constants once instead of per lane
+    shared_body = B == 1
+    cfg = _Cfg(core, adaptive, n_stats, n_window, int(max_steps), drag is not None, window is not None, shared_body)
 
     shared = _Shared(
         drag=drag,
@@ -439,6 +444,7 @@ def sweep(
         rtol=jnp.asarray(float(rtol)),
         atol=jnp.asarray(float(atol)),
         dtmax_periods=jnp.asarray(float(dtmax_periods)),
+        body=Rattleback(*(jnp.asarray(leaves[k][0]) for k in _BODY_FIELDS)) if shared_body else None,
     )
     y0_flat = np.asarray(y0_lanes, np.float64).reshape(L, 6)
 
@@ -470,7 +476,7 @@ def sweep(
 
     # ---------------- run ----------------
     lanes = _Lanes(
-        body=Rattleback(*(leaves[k][bi] for k in _BODY_FIELDS)),
+        body=None if shared_body else Rattleback(*(leaves[k][bi] for k in _BODY_FIELDS)),
         freq=lane_freq,
         amp=amp[fi],
         y0=y0_flat,
