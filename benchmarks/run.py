@@ -627,6 +627,9 @@ def main(argv=None):
         os.environ["XLA_FLAGS"] = (
             os.environ.get("XLA_FLAGS", "") + f" --xla_force_host_platform_device_count={args.host_devices}"
         ).strip()
+    # rattlejax before jax: it gives JAX one CPU device per core (as a user gets by default)
+    import rattlejax  # noqa: F401
+
     t_start = time.perf_counter()
 
     def log(msg):

@@ -31,6 +31,18 @@ def _c(z):
     return [float(z.real), float(z.imag)]
 
 
+def _analysis(body, spin, g):
+    """`modes` and `mode_frequencies` as one jitted program: one compilation (kept in the
+    CLI's compile cache, see `rattlejax.cli.cache_dir`) instead of one per operation."""
+    import jax
+    import jax.numpy as jnp
+
+    def both(body, spin, g):
+        return rj.modes(body, spin, g=g), rj.mode_frequencies(body, g)
+
+    return jax.jit(both)(body, jnp.asarray(float(spin)), jnp.asarray(float(g)))
+
+
 def run(args) -> int:
     import numpy as np
 
@@ -41,8 +53,8 @@ def run(args) -> int:
         c.out_path("modes", args, (".json",))
     body = c.body_from_args(args)
     rj.check_body(body, warn_unstable=False)  # an unstable rest is reported below, from its eigenvalues
-    m = rj.modes(body, args.spin, g=args.g)
-    fc, fu = (float(f) for f in rj.mode_frequencies(body, args.g))
+    m, (fc, fu) = _analysis(body, args.spin, args.g)
+    fc, fu = float(fc), float(fu)
     eig = np.asarray(m.eigenvalues, dtype=np.complex128)
     # A real eigenvalue with a positive real part: the upright state diverges without oscillating.
     scale = max(float(np.max(np.abs(eig))), 1e-300)
