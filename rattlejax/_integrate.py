@@ -363,35 +363,33 @@ def _integrate_fixed(y0, t0, t1, args, st: Fixed, field, ts, save_fn, extrema, w
         ta, tb = window_mean.window[0], window_mean.window[1]
     y0 = jnp.asarray(y0, jnp.float64)
     offsets = (0.0,) + tuple(float(ci) for ci in c)
-    if field in COMPONENT_FIELDS:
-        prep_fn, comp_fn, table_fn, stages_fn = COMPONENT_FIELDS[field]
+    component = COMPONENT_FIELDS.get(field)
+    if component is not None:
+        prep_fn, comp_fn, table_fn, stages_fn = component
         prepared = prep_fn(args)
         table = table_fn(prepared, dt, offsets)
 
-        def evaluator(i, t):
-            """The field at the stage times of the step from `t`: `fs(s, yc)` for stage s."""
-            ps = stages_fn(prepared, t, dt, offsets, table)
-
-            def stage(fn, *a):
-                return _barrier(i, fn, *a)
-
-            def fs(s, yc):
-                return tuple(jnp.asarray(x, jnp.float64) for x in comp_fn(t + offsets[s] * dt, yc, ps[s], stage))
-
-            return fs
-
-        def fc(t, yc):
-            return tuple(jnp.asarray(x, jnp.float64) for x in comp_fn(t, yc, prepared))
-    else:
-
-        def evaluator(i, t):
-            def fs(s, yc):
-                return _barrier(i, lambda t, yc: _split(field(t, jnp.stack(yc), args)), t + offsets[s] * dt, yc)
-
-            return fs
-
-        def fc(t, yc):
+    def fc(t, yc):
+        """The field at one state, unbarriered (outside the loop)."""
+        if component is None:
             return _split(field(t, jnp.stack(yc), args))
+        return tuple(jnp.asarray(x, jnp.float64) for x in comp_fn(t, yc, prepared))
+
+    def evaluator(i, t):
+        """The field at the stage times of the step from `t`: `fs(s, yc)` for stage s, each
+        evaluation behind fusion barriers."""
+        ps = None if component is None else stages_fn(prepared, t, dt, offsets, table)
+
+        def stage(fn, *a):
+            return _barrier(i, fn, *a)
+
+        def fs(s, yc):
+            ts = t + offsets[s] * dt
+            if ps is None:
+                return stage(lambda t, yc: _split(field(t, jnp.stack(yc), args)), ts, yc)
+            return tuple(jnp.asarray(x, jnp.float64) for x in comp_fn(ts, yc, ps[s], stage))
+
+        return fs
 
     def record(t, yc, dyc, carry_obs):
         ext, wsum, wcnt, snap_y, snap_t = carry_obs
