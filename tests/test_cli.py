@@ -376,6 +376,8 @@ def test_ctrl_c_of_a_running_sweep(tmp_path):
         stderr=subprocess.PIPE,
         text=True,
         env=env,
+        # a shell's background job inherits SIGINT ignored; the user at a terminal does not
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     deadline = time.time() + 600  # start-up and the first compile on a busy machine
     while not (tmp_path / "s.nc.parts").exists() and proc.poll() is None and time.time() < deadline:
@@ -469,6 +471,8 @@ def test_an_interrupt_python_drops_is_sent_again(monkeypatch):
     line's SIGINT handler sends the signal again until the run has seen it."""
     from rattlejax.cli import _Interrupts
 
+    # as at a terminal (a shell's background job inherits SIGINT ignored)
+    inherited = signal.signal(signal.SIGINT, signal.default_int_handler)
     it = _Interrupts()
     it.install()
     try:
@@ -483,4 +487,6 @@ def test_an_interrupt_python_drops_is_sent_again(monkeypatch):
         it.seen = True
     finally:
         it.uninstall()
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+        after = signal.getsignal(signal.SIGINT)
+        signal.signal(signal.SIGINT, inherited)
+    assert after is signal.default_int_handler
