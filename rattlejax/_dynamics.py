@@ -50,21 +50,31 @@ def _cross(a, b):
     )
 
 
+def _adjugate_sym3(S11, S12, S13, S22, S23, S33):
+    """Upper triangle of the adjugate of a symmetric 3x3 matrix, and its determinant."""
+    C11 = S22 * S33 - S23 * S23
+    C12 = S13 * S23 - S12 * S33
+    C13 = S12 * S23 - S13 * S22
+    C22 = S11 * S33 - S13 * S13
+    C23 = S12 * S13 - S11 * S23
+    C33 = S11 * S22 - S12 * S12
+    return (C11, C12, C13, C22, C23, C33), S11 * C11 + S12 * C12 + S13 * C13
+
+
+def _adjugate_solve(C, det, b1, b2, b3):
+    """The solution of S x = b from `_adjugate_sym3` of S, by components."""
+    C11, C12, C13, C22, C23, C33 = C
+    return (
+        (C11 * b1 + C12 * b2 + C13 * b3) / det,
+        (C12 * b1 + C22 * b2 + C23 * b3) / det,
+        (C13 * b1 + C23 * b2 + C33 * b3) / det,
+    )
+
+
 def _solve_sym3(S, b):
     """Solve S x = b for a symmetric 3x3 S by its adjugate (no LU on the hot path)."""
-    a, bb, c = S[0, 0], S[0, 1], S[0, 2]
-    d, e, f = S[1, 1], S[1, 2], S[2, 2]
-    A11 = d * f - e * e
-    A12 = c * e - bb * f
-    A13 = bb * e - c * d
-    A22 = a * f - c * c
-    A23 = bb * c - a * e
-    A33 = a * d - bb * bb
-    det = a * A11 + bb * A12 + c * A13
-    x0 = A11 * b[0] + A12 * b[1] + A13 * b[2]
-    x1 = A12 * b[0] + A22 * b[1] + A23 * b[2]
-    x2 = A13 * b[0] + A23 * b[1] + A33 * b[2]
-    return jnp.stack([x0, x1, x2]) / det
+    C, det = _adjugate_sym3(S[0, 0], S[0, 1], S[0, 2], S[1, 1], S[1, 2], S[2, 2])
+    return jnp.stack(_adjugate_solve(C, det, b[0], b[1], b[2]))
 
 
 def contact_vector(u: Float[Array, 3], body: Rattleback) -> Float[Array, 3]:
@@ -195,11 +205,12 @@ def at_stages(p: _Prepared, t, dt, offsets, table) -> tuple:
     return tuple(eqx.tree_at(lambda q: q.base, p, _Given(jnp.asarray(a, jnp.float64))) for a in accs)
 
 
-def _identity_stage(fn, *args):
+def direct_stage(fn, *args):
+    """`field_components`' default `stage`: `fn(*args)`, no barrier."""
     return fn(*args)
 
 
-def field_components(t, yc: tuple, p: _Prepared, stage=_identity_stage) -> tuple:
+def field_components(t, yc: tuple, p: _Prepared, stage=direct_stage) -> tuple:
     r"""`vector_field` written on the six state components one scalar at a time.
 
     Same equations and the same closed-form 3x3 solve as `vector_field` (equal to it to
@@ -270,23 +281,14 @@ def _rhs_c(yc, kin, p):
     S22 = I22 + M * (rr - r2 * r2)
     S23 = I23 - M * r2 * r3
     S33 = I33 + M * (rr - r3 * r3)
-    C11 = S22 * S33 - S23 * S23
-    C12 = S13 * S23 - S12 * S33
-    C13 = S12 * S23 - S13 * S22
-    C22 = S11 * S33 - S13 * S13
-    C23 = S12 * S13 - S11 * S23
-    C33 = S11 * S22 - S12 * S12
-    det = S11 * C11 + S12 * C12 + S13 * C13
-    return (b1, b2, b3), (C11, C12, C13, C22, C23, C33), det
+    C, det = _adjugate_sym3(S11, S12, S13, S22, S23, S33)
+    return (b1, b2, b3), C, det
 
 
 def _solve_c(yc, kin, rhs):
     _, (ud1, ud2, ud3), _, _ = kin
-    (b1, b2, b3), (C11, C12, C13, C22, C23, C33), det = rhs
-    wd1 = (C11 * b1 + C12 * b2 + C13 * b3) / det
-    wd2 = (C12 * b1 + C22 * b2 + C23 * b3) / det
-    wd3 = (C13 * b1 + C23 * b2 + C33 * b3) / det
-    return wd1, wd2, wd3, ud1, ud2, ud3
+    (b1, b2, b3), C, det = rhs
+    return (*_adjugate_solve(C, det, b1, b2, b3), ud1, ud2, ud3)
 
 
 def spin_rate(y: Float[Array, 6]) -> Float[Array, ""]:

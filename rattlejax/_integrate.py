@@ -27,7 +27,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array
 
-from ._dynamics import at_stages, field_components, prepare, stage_table, vector_field
+from ._dynamics import at_stages, direct_stage, field_components, prepare, stage_table, vector_field
 
 
 class LaneStatus(eqx.Enumeration):
@@ -369,11 +369,12 @@ def _integrate_fixed(y0, t0, t1, args, st: Fixed, field, ts, save_fn, extrema, w
         prepared = prep_fn(args)
         table = table_fn(prepared, dt, offsets)
 
-    def fc(t, yc):
-        """The field at one state, unbarriered (outside the loop)."""
+    def fc(t, yc, p=None, stage=direct_stage):
+        """The field at one state as a tuple; `p` the prepared arguments at `t` (component
+        fields), `stage(fn, *args)` the fusion barrier (default: none)."""
         if component is None:
-            return _split(field(t, jnp.stack(yc), args))
-        return tuple(jnp.asarray(x, jnp.float64) for x in comp_fn(t, yc, prepared))
+            return stage(lambda t, yc: _split(field(t, jnp.stack(yc), args)), t, yc)
+        return tuple(jnp.asarray(x, jnp.float64) for x in comp_fn(t, yc, prepared if p is None else p, stage))
 
     def evaluator(i, t):
         """The field at the stage times of the step from `t`: `fs(s, yc)` for stage s, each
@@ -384,10 +385,7 @@ def _integrate_fixed(y0, t0, t1, args, st: Fixed, field, ts, save_fn, extrema, w
             return _barrier(i, fn, *a)
 
         def fs(s, yc):
-            ts = t + offsets[s] * dt
-            if ps is None:
-                return stage(lambda t, yc: _split(field(t, jnp.stack(yc), args)), ts, yc)
-            return tuple(jnp.asarray(x, jnp.float64) for x in comp_fn(ts, yc, ps[s], stage))
+            return fc(t + offsets[s] * dt, yc, None if ps is None else ps[s], stage)
 
         return fs
 

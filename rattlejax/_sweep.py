@@ -75,7 +75,6 @@ class _Cfg(typing.NamedTuple):
     max_steps: int
     has_drag: bool
     has_window: bool
-    shared_body: bool = False  # one body for every lane: it travels with the shared inputs
 
 
 class _Lanes(eqx.Module):
@@ -113,7 +112,7 @@ def _spin(t, y, model):
 
 def _lane(cfg: _Cfg, lane: _Lanes, shared: _Shared, n_loop):
     """One sweep lane: a dict of scalars. Traced once per static configuration (see tests)."""
-    body = shared.body if cfg.shared_body else lane.body
+    body = lane.body if lane.body is not None else shared.body  # a single-body sweep shares it
     model = Model(body, Sinusoid(lane.amp, lane.freq), shared.drag if cfg.has_drag else None, shared.g)
     if cfg.adaptive:
         stepping = Adaptive(shared.rtol, shared.atol, shared.dtmax_periods / lane.freq, ADAPTIVE_METHODS[cfg.method]())
@@ -434,7 +433,7 @@ def sweep(
         raise ValueError(f"max_steps must be a positive int, got {max_steps!r}")
     # one body: unbatched, so that the loop reads its constants once instead of per lane
     shared_body = B == 1
-    cfg = _Cfg(core, adaptive, n_stats, n_window, int(max_steps), drag is not None, window is not None, shared_body)
+    cfg = _Cfg(core, adaptive, n_stats, n_window, int(max_steps), drag is not None, window is not None)
 
     shared = _Shared(
         drag=drag,

@@ -172,6 +172,6 @@ def test_component_field_equals_vector_field(seed, dissipative):
         for c, pc in zip(offsets, ps):
             ref = np.asarray(rj.vector_field(t + c * dt, y, model))
             scale = np.max(np.abs(ref))
-            for stage in (_dynamics._identity_stage, lambda fn, *a: jax.jit(fn)(*a)):
+            for stage in (_dynamics.direct_stage, lambda fn, *a: jax.jit(fn)(*a)):
                 got = np.array(_dynamics.field_components(t + c * dt, tuple(y), pc, stage))
                 np.testing.assert_allclose(got, ref, rtol=1e-12, atol=1e-13 * scale)
