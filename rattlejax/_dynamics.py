@@ -195,13 +195,13 @@ def stage_table(p: _Prepared, dt, offsets):
     return None if p.base is None else p.base.stage_table(dt, offsets)
 
 
-def at_stages(p: _Prepared, t, dt, offsets, table) -> tuple:
+def at_stages(p: _Prepared, t, dt, offsets, table, stage=None) -> tuple:
     """One `_Prepared` per stage time `t + c dt`, each with its platform acceleration
     evaluated (`AbstractExcitation.stage_accels`: a sinusoid costs one cosine and one
     sine per step instead of one cosine per stage)."""
     if p.base is None:
         return (p,) * len(offsets)
-    accs = p.base.stage_accels(t, dt, offsets, table)
+    accs = p.base.stage_accels(t, dt, offsets, table, stage)
     return tuple(eqx.tree_at(lambda q: q.base, p, _Given(jnp.asarray(a, jnp.float64))) for a in accs)
 
 
@@ -233,7 +233,8 @@ def _kinematics_c(t, yc, p):
     s1, s2, s3 = p.a_sq
     # r = -k (a^2 u) - (0, 0, h), k = (u . a^2 u)^(-1/2)    (paper eqs. rdef, kdef)
     Au1, Au2, Au3 = s1 * u1, s2 * u2, s3 * u3
-    k = 1.0 / jnp.sqrt(u1 * Au1 + u2 * Au2 + u3 * Au3)
+    uAu = u1 * Au1 + u2 * Au2 + u3 * Au3
+    k = jnp.sqrt(uAu) / uAu  # = uAu^(-1/2); vectorised (XLA:CPU emits its rsqrt as a scalar loop)
     r1, r2, r3 = -k * Au1, -k * Au2, -k * Au3 - p.com_offset
     # u' = u x w    (paper eq. udot)
     ud1 = u2 * w3 - u3 * w2

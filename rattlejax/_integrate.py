@@ -379,10 +379,11 @@ def _integrate_fixed(y0, t0, t1, args, st: Fixed, field, ts, save_fn, extrema, w
     def evaluator(i, t):
         """The field at the stage times of the step from `t`: `fs(s, yc)` for stage s, each
         evaluation behind fusion barriers."""
-        ps = None if component is None else stages_fn(prepared, t, dt, offsets, table)
 
         def stage(fn, *a):
             return _barrier(i, fn, *a)
+
+        ps = None if component is None else stages_fn(prepared, t, dt, offsets, table, stage)
 
         def fs(s, yc):
             return fc(t + offsets[s] * dt, yc, None if ps is None else ps[s], stage)
