@@ -54,7 +54,7 @@ AMPLITUDE = 3.0
 #: rattlejax configurations per method: (label, sweep keyword arguments).
 RJ_CONFIGS = {
     "dopri8": [(f"rtol {r:.0e}", dict(rtol=r, atol=r * 1e-2)) for r in (1e-6, 1e-8, 1e-10)],
-    "fixed-dopri8": [(f"spp {s}", dict(steps_per_period=s)) for s in (5, 6, 8, 10, 12, 16)],
+    "fixed-dopri8": [(f"spp {s}", dict(steps_per_period=s)) for s in (5, 6, 7, 8, 9, 10, 12, 14, 16)],
     "fixed-tsit5": [(f"spp {s}", dict(steps_per_period=s)) for s in (8, 16, 32)],
     "rk4": [(f"spp {s}", dict(steps_per_period=s)) for s in (20, 40, 80)],
     # not in the default set (`--methods` adds them)
@@ -63,7 +63,7 @@ RJ_CONFIGS = {
     "fixed-dopri5": [(f"spp {s}", dict(steps_per_period=s)) for s in (16, 32)],
 }
 DEFAULT_METHODS = ("dopri8", "fixed-dopri8", "fixed-tsit5", "rk4")
-NUMBA_SPP = (5, 6, 8, 10, 12, 16)
+NUMBA_SPP = (5, 6, 7, 8, 9, 10, 12, 14, 16)
 SCIPY_RTOLS = (1e-6, 1e-8, 1e-10)
 
 
@@ -329,6 +329,7 @@ def run_rattlejax(T, ref, args, watch, log):
             max_err=float(np.max(np.abs(spin[T["err_idx"]] - ref))),
             steps_per_lane=float(np.mean(ds.num_steps.values)),
             failed=int(np.sum(ds.failed.values)),
+            computed_with=json.loads(ds.attrs.get("computed_with", "{}")),
         )
         rows.append(row)
         log(
@@ -582,6 +583,14 @@ def render(R):
             f"rattlejax with no options (`rattlejax.sweep(body, freqs)`): {d['lanes_per_s']:.3g} lanes/s "
             f"at error {d['max_err']:.1e}."
         )
+    ran = next((r.get("computed_with") for r in R["rows"] if r["tool"] == "rattlejax" and r.get("computed_with")), None)
+    if ran:
+        where = (
+            f'{ran["workers"]} local worker processes (`executor="auto"`, one single-threaded process per core)'
+            if "WorkerPool" in str(ran.get("executor"))
+            else f"{ran.get('devices', '?')} JAX device(s) in one process ({ran.get('executor')})"
+        )
+        lines.append(f"rattlejax sweeps ran on {where}.")
     elif d is not None:
         lines.append(
             f"rattlejax with no options (`rattlejax.sweep(body, freqs)`) failed: {str(d.get('error')).rstrip('.')}."

@@ -54,6 +54,11 @@ def use(folder: str | None) -> None:
         _original = None
 
 
+def folder() -> str | None:
+    """The folder `use` set in this process (None: not caching)."""
+    return _folder
+
+
 @functools.lru_cache(maxsize=64)
 def _cached_chunk_program(lane_fn: typing.Callable, cfg: typing.Hashable, ndev: int):
     assert _original is not None

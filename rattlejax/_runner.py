@@ -62,6 +62,25 @@ def compute_chunk(lane_fn, cfg, ndev, lanes, shared, per_chunk) -> dict:
     return {k: np.asarray(v) for k, v in out.items()}
 
 
+def choose_executor(executor, n_lanes: int, chunk_size: int, devices: int | None = None):
+    """What `executor="auto"` means for a batch: the local worker pool (`rattlejax._pool`,
+    one single-threaded process per core) when JAX runs on a multi-core CPU in one process,
+    the batch has two or more chunks and `devices` is not given; else `None` (this process,
+    on its local devices). Any other value is returned as it is."""
+    if not (isinstance(executor, str) and executor == "auto"):
+        if isinstance(executor, str):
+            raise ValueError(f"executor must be 'auto', None or a concurrent.futures.Executor, got {executor!r}")
+        return executor
+    if devices is not None or n_lanes <= max(int(chunk_size), 2):
+        return None
+    if jax.default_backend() != "cpu" or jax.process_count() > 1:
+        return None
+    from . import _pool
+
+    n = _pool.default_workers()
+    return _pool.worker_pool(n) if n > 1 else None
+
+
 def _fit_devices(ndev: int, size: int) -> int:
     """Most devices (<= `ndev`) that split a chunk of `size` lanes evenly, two or more lanes
     each: a vmap of one lane compiles to scalar code whose last bits can differ from the
@@ -118,7 +137,8 @@ def run_lanes(
         on a rerun), or `None`.
     - `progress`, `desc`: tqdm bar counting finished lanes.
     - `executor`: a `concurrent.futures.Executor` (or `dask.distributed.Client`) that
-        runs the chunks; `None` runs them here.
+        runs the chunks; `None` runs them here; `"auto"`: `choose_executor` (worker
+        processes on a multi-core CPU for two or more chunks).
 
     **Returns:**
 
@@ -131,6 +151,7 @@ def run_lanes(
     validation did not catch); `KeyboardInterrupt` passes through after the finished
     chunks are stored.
     """
+    executor = choose_executor(executor, n_lanes, chunk_size, devices)
     nd_avail = len(jax.local_devices())
     ndev = nd_avail if devices is None else int(devices)
     if not 1 <= ndev <= nd_avail:
@@ -179,6 +200,10 @@ def run_lanes(
                     raise LaneFailure(idx, e) from e
                 finish(c, idx, out)
         else:
+            # the costliest chunks first, so that the last ones to finish are short (the
+            # lanes are sorted by cost: chunk c's last lane bounds its loop)
+            chunk_cost = {c: float(np.max(cost[order[c * C : (c + 1) * C]])) for c in todo}
+            todo = sorted(todo, key=lambda c: -chunk_cost[c])
             _run_on_executor(executor, todo, chunk_inputs, lane_fn, cfg, shared, finish)
     finally:
         if bar is not None:

@@ -33,7 +33,7 @@ from ._integrate import (
     integrate,
 )
 from ._integrate import STATUS_MEANINGS as STATUS_MEANINGS
-from ._runner import run_lanes
+from ._runner import choose_executor, run_lanes
 from ._simulate import upright_state
 from ._validate import check_body, check_finite, check_nonnegative, check_state
 
@@ -233,7 +233,7 @@ def sweep(
     progress: bool = True,
     body_dim: str = "body",
     body_coords: dict | None = None,
-    executor=None,
+    executor="auto",
 ):
     r"""Steady spin rate over a grid of base frequencies (and bodies), in fixed-shape chunks.
 
@@ -291,6 +291,10 @@ def sweep(
     - `executor`: a `concurrent.futures.Executor` or `dask.distributed.Client` that runs
         the chunks (each a task; finished chunks stream into `output` in any order); the
         result is the same as without one. `None`: here, on the local devices.
+        `"auto"` (default): on a multi-core CPU, a sweep of two or more chunks runs on a
+        pool of local worker processes, one per core, each single-threaded (faster than
+        one device per core in one process; started on first use and kept for the
+        session; `RATTLEJAX_WORKERS=N` sets their number, 1 turns them off); else `None`.
 
     **Returns:**
 
@@ -481,6 +485,7 @@ def sweep(
         y0=y0_flat,
         n_steps=n_steps_lane,
     )
+    executor = choose_executor(executor, L, chunk_size, devices)
     flat, computed = run_lanes(
         _lane,
         cfg,

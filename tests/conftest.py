@@ -1,6 +1,9 @@
 import os
 
 os.environ.setdefault("MPLBACKEND", "Agg")
+# Sweeps run in this process unless a test asks for worker processes (tests/test_pool.py):
+# a pool per test process would recompile every program in every worker.
+os.environ.setdefault("RATTLEJAX_WORKERS", "1")
 
 import jax
 

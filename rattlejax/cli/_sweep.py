@@ -13,9 +13,10 @@ PARAMS = ("delta", "a1", "a2", "a3", "com_offset", "mass")
 
 
 def _executor(args):
-    """The Dask client named by --workers / --scheduler (and how to close it), or (None, no-op)."""
+    """The Dask client named by --workers / --scheduler (and how to close it), or ("auto", no-op):
+    the sweep's default (local worker processes for a sweep of two or more chunks)."""
     if args.workers is None and args.scheduler is None:
-        return None, lambda: None
+        return "auto", lambda: None
     if args.workers is not None and args.scheduler is not None:
         raise ValueError("give --workers N (a local cluster) or --scheduler ADDRESS (an existing one), not both")
     if args.workers is not None and args.workers < 1:
