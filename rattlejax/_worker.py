@@ -42,9 +42,14 @@ def main(argv: list[str]) -> int:
         except BaseException as e:  # noqa: BLE001 - sent back to the caller, which reports it
             reply = (False, e)
         try:
-            _pool.send(fd_out, reply)
-        except Exception as e:  # noqa: BLE001 - an exception or result that does not pickle
-            _pool.send(fd_out, (False, RuntimeError(f"{type(reply[1]).__name__}: {reply[1]} ({e})")))
+            try:
+                _pool.send(fd_out, reply)
+            except OSError:
+                raise
+            except Exception as e:  # noqa: BLE001 - an exception or result that does not pickle
+                _pool.send(fd_out, (False, RuntimeError(f"{type(reply[1]).__name__}: {reply[1]} ({e})")))
+        except OSError:  # the caller has gone (stopped the pool, or was interrupted)
+            return 0
 
 
 if __name__ == "__main__":
