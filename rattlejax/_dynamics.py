@@ -13,7 +13,7 @@ from jaxtyping import Array, ArrayLike, Float
 from ._body import Rattleback
 from ._constants import G
 from ._dissipation import AbstractDissipation
-from ._excitation import AbstractExcitation
+from ._excitation import AbstractExcitation, direct_stage
 
 
 class Model(eqx.Module):
@@ -195,7 +195,7 @@ def stage_table(p: _Prepared, dt, offsets):
     return None if p.base is None else p.base.stage_table(dt, offsets)
 
 
-def at_stages(p: _Prepared, t, dt, offsets, table, stage=None) -> tuple:
+def at_stages(p: _Prepared, t, dt, offsets, table, stage=direct_stage) -> tuple:
     """One `_Prepared` per stage time `t + c dt`, each with its platform acceleration
     evaluated (`AbstractExcitation.stage_accels`: a sinusoid costs one cosine and one
     sine per step instead of one cosine per stage)."""
@@ -203,11 +203,6 @@ def at_stages(p: _Prepared, t, dt, offsets, table, stage=None) -> tuple:
         return (p,) * len(offsets)
     accs = p.base.stage_accels(t, dt, offsets, table, stage)
     return tuple(eqx.tree_at(lambda q: q.base, p, _Given(jnp.asarray(a, jnp.float64))) for a in accs)
-
-
-def direct_stage(fn, *args):
-    """`field_components`' default `stage`: `fn(*args)`, no barrier."""
-    return fn(*args)
 
 
 def field_components(t, yc: tuple, p: _Prepared, stage=direct_stage) -> tuple:

@@ -11,6 +11,12 @@ from jaxtyping import Array, ArrayLike, Float
 from ._validate import to_float64
 
 
+def direct_stage(fn, *args):
+    """The default `stage` of `AbstractExcitation.stage_accels` and of
+    `rattlejax._dynamics.field_components`: `fn(*args)`, no fusion barrier."""
+    return fn(*args)
+
+
 class AbstractExcitation(eqx.Module):
     """Vertical acceleration of the platform, upward positive, in m/s^2.
 
@@ -33,19 +39,15 @@ class AbstractExcitation(eqx.Module):
         (computed once, before the loop). Default: nothing."""
         return None
 
-    def stage_accels(self, t, dt, offsets: tuple[float, ...], table, stage=None) -> tuple:
+    def stage_accels(self, t, dt, offsets: tuple[float, ...], table, stage=direct_stage) -> tuple:
         """`accel(t + c dt)` for each `c` in `offsets` (the stage times of one step of a
         fixed-step Runge-Kutta method); `table` is `stage_table(dt, offsets)`.
         Subclasses may compute them more cheaply than one `accel` call each.
 
-        `stage(fn, *args)`, when given, evaluates `fn(*args)` behind a fusion barrier
+        `stage(fn, *args)` evaluates `fn(*args)`, in the fixed-step loop behind a fusion barrier
         (see `rattlejax._integrate`): wrap in it what several stages share, so that the
         compiler computes it once per step instead of once per stage."""
         return tuple(self.accel(t + c * dt) for c in offsets)
-
-
-def _call(fn, *args):
-    return fn(*args)
 
 
 def _cos_sin(th):
@@ -101,11 +103,11 @@ class Sinusoid(AbstractExcitation):
         om = 2 * jnp.pi * self.freq_hz
         return tuple((jnp.cos(om * c * dt), jnp.sin(om * c * dt)) for c in offsets)
 
-    def stage_accels(self, t, dt, offsets, table, stage=None):
+    def stage_accels(self, t, dt, offsets, table, stage=direct_stage):
         # one cosine and one sine per step: cos(th + d) = cos th cos d - sin th sin d;
         # behind the barrier, so that XLA does not recompute them in every stage's kernel
         th = 2 * jnp.pi * self.freq_hz * t + self.phase
-        c0, s0 = (stage or _call)(_cos_sin, th)
+        c0, s0 = stage(_cos_sin, th)
         A = self.accel_amplitude
         return tuple(A * c0 if c == 0.0 else A * (c0 * cd - s0 * sd) for c, (cd, sd) in zip(offsets, table))
 

@@ -171,12 +171,12 @@ class _Worker:
 class WorkerPool(Executor):
     """A `concurrent.futures.Executor` of `n` local worker processes (see the module)."""
 
-    def __init__(self, n: int, env: dict, pin: bool = True):
+    def __init__(self, n: int, env: dict):
         self.n, self.env = int(n), dict(env)
         self._max_workers = self.n  # as concurrent.futures' executors (read by provenance)
         self.tasks: queue.SimpleQueue = queue.SimpleQueue()
         cores = cpu_cores()
-        pin = pin and len(cores) >= self.n
+        pin = len(cores) >= self.n  # one core each, when there are enough
         self._workers = [_Worker(self, cores[i] if pin else None) for i in range(self.n)]
         self._shutdown = False
 
