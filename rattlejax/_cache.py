@@ -9,7 +9,9 @@ function and its static configuration, the shapes, dtypes and static values of t
 arguments, the rattlejax source files, the versions of jax, jaxlib, equinox and diffrax,
 the devices, `XLA_FLAGS` and the CPU model. A hit deserialises the compiled executable
 (`jax.experimental.serialize_executable`); a miss compiles as usual and writes it. Any
-problem with an entry (unreadable, stale, refused by XLA) is a miss, never an error.
+problem with an entry (unreadable, stale, refused by XLA, failing on its first run) is a
+miss, never an error. The programs are compiled with JAX's persistent cache off: on XLA:CPU
+an executable loaded from that cache serialises without its kernels.
 
 The command line turns it on (see `rattlejax.cli.cache_dir`); the library never writes to
 the user's disk by itself. `use(folder)` wraps the lane runner's `chunk_program` in this
@@ -18,6 +20,7 @@ process; `use(None)` restores it.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import hashlib
 import logging
@@ -25,6 +28,7 @@ import os
 import pickle
 import sys
 import tempfile
+import threading
 import time
 import typing
 
@@ -37,6 +41,7 @@ MAX_BYTES = 512 * 2**20
 _SUFFIX = ".jaxexe"
 
 _folder: str | None = None
+_compile_lock = threading.Lock()
 _original = None
 
 
@@ -165,12 +170,19 @@ class DiskCached:
             digest = hashlib.sha256(f"{_environment_digest()}\x00{self.key!r}\x00{sig}".encode()).hexdigest()
             path = os.path.join(folder, f"{self.label}-{digest[:40]}{_SUFFIX}")
             compiled = _load(path)
-            if compiled is None:
-                compiled = self._compile(leaves, treedef)
-                if compiled is None:  # not compilable on its own: run it as it is
-                    self._compiled[sig] = False
-                    return self.fn(*args)
-                _store(path, compiled)
+            if compiled is not None:
+                try:  # an entry that loads can still fail on its first run: then it is a miss
+                    out = compiled(dynamic)
+                    self._compiled[sig] = compiled
+                    return out
+                except Exception as e:  # noqa: BLE001 - compiled afresh below; real errors recur there
+                    logger.debug("rattlejax program cache: %s failed to run, compiling again: %s", path, e)
+                    _remove(path)
+            compiled = self._compile(leaves, treedef)
+            if compiled is None:  # not compilable on its own: run it as it is
+                self._compiled[sig] = False
+                return self.fn(*args)
+            _store(path, compiled)
             self._compiled[sig] = compiled
         if compiled is False:
             return self.fn(*args)
@@ -189,10 +201,31 @@ class DiskCached:
             return fn(*jax.tree_util.tree_unflatten(treedef, full))
 
         try:
-            return jax.jit(program).lower([x for x, d in zip(leaves, is_dyn) if d]).compile()
+            lowered = jax.jit(program).lower([x for x, d in zip(leaves, is_dyn) if d])
+            with _without_persistent_cache():
+                return lowered.compile()
         except Exception as e:  # noqa: BLE001 - the plain call reports real errors
             logger.debug("rattlejax program cache: %s not compiled ahead of time: %s", self.label, e)
             return None
+
+
+@contextlib.contextmanager
+def _without_persistent_cache():
+    """Compile afresh, not from JAX's persistent cache: on XLA:CPU an executable that was
+    itself loaded from that cache serialises without its kernels, and the entry written
+    from it fails when it runs ("NOT_FOUND: Function ... not found")."""
+    import jax
+    from jax.experimental.compilation_cache import compilation_cache as cc
+
+    was = bool(jax.config.jax_enable_compilation_cache)  # pyright: ignore[reportAttributeAccessIssue]
+    with _compile_lock:
+        cc.reset_cache()  # JAX decides once per process whether the cache is used
+        jax.config.update("jax_enable_compilation_cache", False)
+        try:
+            yield
+        finally:
+            jax.config.update("jax_enable_compilation_cache", was)
+            cc.reset_cache()  # opened again, from the same folder, by the next compile
 
 
 def _load(path: str):

@@ -1,0 +1,88 @@
+"""The disk cache of compiled programs (`rattlejax._cache`) beside JAX's persistent cache.
+
+What goes wrong only shows across processes: an executable that XLA:CPU loaded from JAX's
+persistent cache serialises without its kernels, and an entry written from it fails when a
+later process runs it. Each stage below is a fresh interpreter.
+"""
+
+import json
+import os
+import subprocess
+import sys
+import textwrap
+
+import pytest
+
+_STAGE = textwrap.dedent(
+    """
+    import contextlib, json, os, sys
+    root, programs, mode = sys.argv[1], sys.argv[2], sys.argv[3]
+    import jax, jax.numpy as jnp
+    jax.config.update("jax_enable_x64", True)
+    jax.config.update("jax_compilation_cache_dir", os.path.join(root, "xla"))
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0)
+    jax.config.update("jax_persistent_cache_min_entry_size_bytes", -1)
+    from rattlejax import _cache
+
+    if mode == "as-before":  # the cache as it was: compiled through JAX's persistent cache
+        _cache._without_persistent_cache = contextlib.nullcontext
+    compiled = []
+    if mode == "load-only":
+        def no_compiling(self, leaves, treedef):
+            raise AssertionError("compiled instead of loading")
+        _cache.DiskCached._compile = no_compiling
+
+    def f(x, n):
+        return jax.lax.fori_loop(0, n, lambda i, y: jnp.sin(y) * 1.1 + jnp.cos(y[::-1]), x)
+
+    _cache._folder = os.path.join(root, programs)
+    x = jnp.linspace(0.0, 1.0, 64)
+    out = _cache.DiskCached(f, "test-program", "f")(x, 10)
+    ref = jax.jit(f, static_argnums=1)(x, 10)
+    print(json.dumps({"out": [float(v) for v in out], "ref": [float(v) for v in ref],
+                      "entries": sorted(os.listdir(_cache._folder))}))
+    """
+)
+
+
+def _stage(tmp_path, programs, mode="plain"):
+    script = tmp_path / "stage.py"
+    script.write_text(_STAGE)
+    env = {**os.environ, "JAX_PLATFORMS": "cpu", "TF_CPP_MIN_LOG_LEVEL": "3"}
+    r = subprocess.run(
+        [sys.executable, str(script), str(tmp_path), programs, mode],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=300,
+    )
+    assert r.returncode == 0, r.stderr[-3000:]
+    res = json.loads(r.stdout.strip().splitlines()[-1])
+    assert res["out"] == res["ref"]  # bit for bit
+    return res
+
+
+@pytest.mark.slow
+def test_an_entry_written_while_jax_cache_holds_the_program_runs_later(tmp_path):
+    """A fresh program folder beside a JAX cache that already holds the program (a source
+    edit, a pruned folder): the entry written then runs in the next process, and the chunk
+    program does not go into JAX's cache at all."""
+    _stage(tmp_path, "first")  # compiles; the small eager programs go into JAX's cache
+    _stage(tmp_path, "second")  # the same program, its entry written anew
+    res = _stage(tmp_path, "second", "load-only")
+    assert len(res["entries"]) == 1 and res["entries"][0].endswith(".jaxexe")
+    assert not [n for n in os.listdir(tmp_path / "xla") if n.startswith("jit_program")]
+
+
+@pytest.mark.slow
+def test_an_entry_that_loads_but_fails_to_run_is_a_miss(tmp_path):
+    """An entry written the old way (through JAX's cache) loads but cannot run: the next
+    process compiles afresh, gives the right numbers without an error, and replaces it."""
+    _stage(tmp_path, "warm", "as-before")  # puts the program into JAX's cache
+    before = _stage(tmp_path, "broken", "as-before")  # loaded from JAX's cache, then written
+    name = before["entries"][0]
+    broken = (tmp_path / "broken" / name).read_bytes()
+    after = _stage(tmp_path, "broken")  # runs, recompiles, rewrites
+    assert after["entries"] == [name]
+    assert (tmp_path / "broken" / name).read_bytes() != broken
+    _stage(tmp_path, "broken", "load-only")
