@@ -18,14 +18,20 @@ message per failure (solver failures and non-finite states alike).
 from __future__ import annotations
 
 import typing
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 
-import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array
+
+from ._lazy import LazyModule
+
+if typing.TYPE_CHECKING:
+    import diffrax
+else:
+    diffrax = LazyModule("diffrax")  # imported when an adaptive solve or a trace needs it
 
 from ._dynamics import at_stages, direct_stage, field_components, prepare, stage_table, vector_field
 
@@ -88,7 +94,7 @@ class Adaptive(eqx.Module):
     rtol: Array = eqx.field(converter=lambda x: jnp.asarray(x, jnp.float64))
     atol: Array = eqx.field(converter=lambda x: jnp.asarray(x, jnp.float64))
     dtmax: Array = eqx.field(default=jnp.inf, converter=lambda x: jnp.asarray(x, jnp.float64))
-    solver: diffrax.AbstractSolver = eqx.field(default_factory=diffrax.Dopri8)
+    solver: diffrax.AbstractSolver = eqx.field(default_factory=lambda: diffrax.Dopri8())
     norm: Callable | None = eqx.field(default=None, static=True)
 
 
@@ -118,8 +124,24 @@ FIXED_METHODS = {"rk4": 4, "tsit5": 6, "dopri5": 6, "dopri8": 12}
 #: Step counts are rounded up to a multiple of this.
 UNROLL = {"rk4": 8, "tsit5": 2, "dopri5": 2, "dopri8": 1}
 
+
+class _Solvers(Mapping):
+    """Adaptive diffrax solver classes by name (diffrax imported on first lookup)."""
+
+    _classes = {"dopri8": "Dopri8", "tsit5": "Tsit5", "dopri5": "Dopri5"}
+
+    def __getitem__(self, name: str):
+        return getattr(diffrax, self._classes[name])
+
+    def __iter__(self):
+        return iter(self._classes)
+
+    def __len__(self) -> int:
+        return len(self._classes)
+
+
 #: Adaptive diffrax solvers by name.
-ADAPTIVE_SOLVERS = {"dopri8": diffrax.Dopri8, "tsit5": diffrax.Tsit5, "dopri5": diffrax.Dopri5}
+ADAPTIVE_SOLVERS = _Solvers()
 
 
 def _tableau(name: str):

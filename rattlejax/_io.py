@@ -69,14 +69,14 @@ _LONG = {
 
 def software_attrs() -> dict:
     """Versions of the software that produced a file (attributes)."""
-    import diffrax
+    from importlib.metadata import version
 
     from . import __version__
 
     return {
         "rattlejax_version": __version__,
         "jax_version": jax.__version__,
-        "diffrax_version": diffrax.__version__,
+        "diffrax_version": version("diffrax"),
     }
 
 

@@ -36,6 +36,17 @@ _lock = threading.Lock()
 _pool: WorkerPool | None = None
 _pool_key = None
 
+#: The least expected work (lane-steps) of a batch for which `executor="auto"` starts the
+#: pool; a pool already running takes any batch of two or more chunks. 0 in the library (a
+#: session's later batches reuse the workers); the command line, one batch per process,
+#: sets `CLI_START_WORK`.
+start_work: float = 0.0
+#: Where starting the workers pays off in a one-batch process (2-core Zen 3, warm caches:
+#: two workers start in about 2.5 s more than the calling process needs, and then run a
+#: fixed-step sweep about 0.3 us per lane-step faster): ~8e6 lane-steps, some five default
+#: 1024-lane sweeps. See BENCHMARKS.md.
+CLI_START_WORK = 1e7
+
 
 def cpu_cores() -> list[int]:
     """The CPU cores this process may run on."""
@@ -228,6 +239,7 @@ def _worker_env() -> dict:
         d = jax.config.read("jax_compilation_cache_dir") if jax is not None else None
     except Exception:  # noqa: BLE001 - no cache then
         d = None
+    d = d or os.environ.get("JAX_COMPILATION_CACHE_DIR")
     if d:
         env["JAX_COMPILATION_CACHE_DIR"] = str(d)
         env.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0")
@@ -253,6 +265,13 @@ def worker_pool(n: int | None = None) -> WorkerPool:
             _pool.close()
         _pool, _pool_key = WorkerPool(n, env), key
         return _pool
+
+
+def running(n: int | None = None) -> bool:
+    """Whether this session's pool (of `n` workers, default `default_workers()`) is up."""
+    n = default_workers() if n is None else int(n)
+    with _lock:
+        return _pool is not None and _pool.n == n and not _pool._shutdown
 
 
 def shutdown() -> None:

@@ -62,11 +62,14 @@ def compute_chunk(lane_fn, cfg, ndev, lanes, shared, per_chunk) -> dict:
     return {k: np.asarray(v) for k, v in out.items()}
 
 
-def choose_executor(executor, n_lanes: int, chunk_size: int, devices: int | None = None):
+def choose_executor(executor, n_lanes: int, chunk_size: int, devices: int | None = None, work: float | None = None):
     """What `executor="auto"` means for a batch: the local worker pool (`rattlejax._pool`,
     one single-threaded process per core) when JAX runs on a multi-core CPU in one process,
     the batch has two or more chunks and `devices` is not given; else `None` (this process,
-    on its local devices). Any other value is returned as it is."""
+    on its local devices). A pool that is not running yet is started only if the batch's
+    expected `work` (lane-steps; None: unknown) reaches `_pool.start_work` (0 in the
+    library; the command line raises it, see `rattlejax._pool`). Any other value is
+    returned as it is."""
     if not (isinstance(executor, str) and executor == "auto"):
         if isinstance(executor, str):
             raise ValueError(f"executor must be 'auto', None or a concurrent.futures.Executor, got {executor!r}")
@@ -78,7 +81,11 @@ def choose_executor(executor, n_lanes: int, chunk_size: int, devices: int | None
     from . import _pool
 
     n = _pool.default_workers()
-    return _pool.worker_pool(n) if n > 1 else None
+    if n <= 1:
+        return None
+    if work is not None and work < _pool.start_work and not _pool.running(n):
+        return None  # starting the workers would cost more than they save
+    return _pool.worker_pool(n)
 
 
 def _fit_devices(ndev: int, size: int) -> int:

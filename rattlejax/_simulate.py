@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-import diffrax
+import typing
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -10,6 +11,12 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
 from ._constants import PAPER_TILT
+from ._lazy import LazyModule
+
+if typing.TYPE_CHECKING:
+    import diffrax
+else:
+    diffrax = LazyModule("diffrax")
 from ._dynamics import Model, spin_rate, vector_field
 from ._integrate import STATUS_MEANINGS, SUCCESSFUL, Adaptive, Outcome, default_dtmax, integrate
 from ._validate import check_model, check_state, check_times, is_traced

@@ -179,12 +179,19 @@ def _as_body_batch(body):
     return (nd == 1), B, leaves
 
 
-def body_mode_hz(leaves: dict, g: float) -> np.ndarray:
-    """Fastest small-oscillation frequency (Hz) of each body at upright rest (`rest_eigenvalues`)."""
+@jax.jit
+def _rest_eigenvalues_batch(bodies, g):
+    """`rest_eigenvalues` of a batch of bodies (one jitted program: op by op, the vmap ran
+    some forty small programs on every call)."""
     from ._linear import rest_eigenvalues
 
+    return jax.vmap(lambda b: rest_eigenvalues(b, g))(bodies)
+
+
+def body_mode_hz(leaves: dict, g: float) -> np.ndarray:
+    """Fastest small-oscillation frequency (Hz) of each body at upright rest (`rest_eigenvalues`)."""
     bodies = Rattleback(*(jnp.asarray(leaves[k]) for k in _BODY_FIELDS))
-    lam = np.asarray(jax.vmap(lambda b: rest_eigenvalues(b, g))(bodies))
+    lam = np.asarray(_rest_eigenvalues_batch(bodies, jnp.asarray(g, jnp.float64)))
     f = np.max(np.abs(lam), axis=-1) / (2 * np.pi)
     return np.where(np.isfinite(f), f, 0.0)
 
@@ -485,7 +492,8 @@ def sweep(
         y0=y0_flat,
         n_steps=n_steps_lane,
     )
-    executor = choose_executor(executor, L, chunk_size, devices)
+    work = None if adaptive else float(n_steps_lane.sum())  # lane-steps
+    executor = choose_executor(executor, L, chunk_size, devices, work)
     flat, computed = run_lanes(
         _lane,
         cfg,

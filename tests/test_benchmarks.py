@@ -115,3 +115,19 @@ def test_quick_run_with_the_numba_anchor(tmp_path):
     p = R["frontier"][0]["paired"]  # re-timed alternately: one run of each in a quick run
     assert len(p["rattlejax_runs_s"]) == len(p["numba_runs_s"]) == 1 and p["ratio_rattlejax_numba"] > 0
     assert "numba anchor:" in (tmp_path / "results.md").read_text()
+
+
+@pytest.mark.slow
+def test_startup_benchmark_runs(tmp_path):
+    """`benchmarks/startup.py --quick`: a first run from an empty cache and a repeat, both
+    successful, recorded with the machine (no timing is checked)."""
+    st = _load("startup")
+    out = tmp_path / "startup.json"
+    assert st.main(["--quick", "--out", str(out)]) == 0
+    R = json.loads(out.read_text())
+    assert R["machine"]["cores"] >= 1 and R["machine"]["cpu_model"]
+    rows = {r["command"]: r for r in R["rows"]}
+    assert set(rows) == {label for label, _ in st.QUICK}
+    for r in rows.values():
+        assert r["exit_status"] == [0], r
+        assert len(r["first_wall_s"]) == 1 and len(r["repeated_wall_s"]) == 1

@@ -490,3 +490,27 @@ def test_an_interrupt_python_drops_is_sent_again(monkeypatch):
         after = signal.getsignal(signal.SIGINT)
         signal.signal(signal.SIGINT, inherited)
     assert after is signal.default_int_handler
+
+
+def test_lean_xarray_keeps_dask_out_and_dask_arrays_working(tmp_path):
+    """In a fresh process, after `lean_xarray`: building and writing a dataset imports neither
+    dask nor distributed, and once dask is imported xarray still knows its arrays."""
+    pytest.importorskip("dask.array")
+    script = f"""
+import sys
+from rattlejax.cli import lean_xarray
+lean_xarray()
+import numpy as np, xarray as xr
+ds = xr.Dataset({{"a": ("x", np.arange(4.0), {{"units": "m"}})}}, coords={{"x": np.arange(4)}})
+ds.to_netcdf({str(tmp_path / "a.nc")!r}, engine="h5netcdf")
+print([m in sys.modules for m in ("dask", "dask.array", "distributed")])
+import dask.array as da
+v = xr.DataArray(da.ones(4, chunks=2), dims="x")
+print(v.chunks, type(v.data).__name__, float((v * 2).sum().compute()))
+xr.Dataset({{"v": v}}).to_netcdf({str(tmp_path / "b.nc")!r}, engine="h5netcdf")
+print(float(xr.load_dataset({str(tmp_path / "b.nc")!r}).v.sum()))
+"""
+    r = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr[-2000:]
+    lines = r.stdout.strip().splitlines()
+    assert lines == ["[False, False, False]", "((2, 2),) Array 8.0", "4.0"], lines

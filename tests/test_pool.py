@@ -40,6 +40,21 @@ def test_auto_sweep_on_worker_processes_equals_local(paper1, two_workers):
     assert isinstance(_runner.choose_executor("auto", 8, 2), _pool.WorkerPool)
 
 
+def test_a_small_batch_does_not_start_the_pool_where_start_work_is_set(monkeypatch, two_workers):
+    """With `start_work` set (the command line's one-batch processes), a batch below it stays
+    here unless the pool is already running; the library's default (0) starts it."""
+    assert _pool.start_work == 0.0 and not _pool.running()
+    assert isinstance(_runner.choose_executor("auto", 8, 2, work=1.0), _pool.WorkerPool)
+    _pool.shutdown()
+    monkeypatch.setattr(_pool, "start_work", 1e7)
+    assert _runner.choose_executor("auto", 8, 2, work=1e6) is None
+    assert not _pool.running()  # nothing was started
+    assert isinstance(_runner.choose_executor("auto", 8, 2, work=2e7), _pool.WorkerPool)
+    assert _pool.running()
+    assert isinstance(_runner.choose_executor("auto", 8, 2, work=1e6), _pool.WorkerPool)  # running: used
+    assert isinstance(_runner.choose_executor("auto", 8, 2, work=None), _pool.WorkerPool)
+
+
 def test_no_pool_when_turned_off(monkeypatch):
     monkeypatch.setenv("RATTLEJAX_WORKERS", "1")
     assert _runner.choose_executor("auto", 10_000, 256) is None

@@ -146,6 +146,76 @@ def program_cache(enable: bool = True) -> None:
     _cache.use(os.path.join(d, "programs") if d is not None else None)
 
 
+def lean_xarray() -> None:
+    """Spare this process the import of `dask.array` and `distributed` (about 1.5 s) that
+    xarray performs, when dask is installed, to check each new variable against dask's
+    array type and to choose a lock for each file it writes. Exact as long as dask is not
+    imported: a dask array, collection or scheduler cannot exist before then, and from then
+    on the checks are xarray's own. Called by the subcommands that build datasets; without the
+    xarray internals it expects, it does nothing."""
+    import importlib
+    import importlib.util
+
+    try:
+        from xarray.backends import locks, writers
+        from xarray.namedarray import pycompat, utils
+    except ImportError:
+        return
+    table = getattr(pycompat, "_cached_duck_array_modules", None)
+    base = getattr(pycompat, "DuckArrayModule", None)
+    if not isinstance(table, dict) or base is None or "dask" in table or "dask" in sys.modules:
+        return
+    if importlib.util.find_spec("dask") is None:
+        return
+
+    class _DaskArrayType(type):
+        def __instancecheck__(cls, obj):
+            m = sys.modules.get("dask.array")
+            return m is not None and isinstance(obj, m.Array)
+
+        def __subclasscheck__(cls, sub):
+            m = sys.modules.get("dask.array")
+            return m is not None and issubclass(sub, m.Array)
+
+    class _LazyDask(base):
+        """xarray's record of dask, which imports dask only when it is read."""
+
+        def __init__(self):
+            self.type = (_DaskArrayType("DaskArray", (), {}),)
+            self.available = True
+
+        @property
+        def module(self):
+            return importlib.import_module("dask")
+
+        @property
+        def version(self):
+            return base("dask").version
+
+    get_scheduler = getattr(locks, "get_dask_scheduler", None)
+    is_collection = getattr(utils, "is_dask_collection", None)
+    if (
+        get_scheduler is None
+        or is_collection is None
+        or getattr(writers, "get_dask_scheduler", None) is not get_scheduler
+    ):
+        return
+    table["dask"] = _LazyDask()
+
+    def is_dask_collection(x):
+        return "dask" in sys.modules and is_collection(x)  # nothing is one before dask is imported
+
+    utils.is_dask_collection = is_dask_collection
+
+    def get_dask_scheduler(get=None, collection=None):
+        if "dask" not in sys.modules:
+            return None  # no dask scheduler can be running
+        return get_scheduler(get, collection)
+
+    for module in (locks, writers):
+        setattr(module, "get_dask_scheduler", get_dask_scheduler)  # noqa: B010 - not exported names
+
+
 class _Interrupts:
     """SIGINT raises KeyboardInterrupt, and is sent again every 2 s until `main` has seen it:
     Python drops an interrupt that lands in a garbage-collector callback (jax has one),
@@ -199,6 +269,11 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return 2
     _use_compile_cache()
+    from .. import _pool
+
+    start_work, _pool.start_work = _pool.start_work, _pool.CLI_START_WORK  # one batch: workers if large
+    if getattr(args, "datasets", False):
+        lean_xarray()
     old_show = warnings.showwarning
     warnings.showwarning = _show_warning
     interrupts = _Interrupts()
@@ -228,6 +303,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"rattlejax: error: {_one_line(_describe(e))}", file=sys.stderr)
         return 2
     finally:
+        _pool.start_work = start_work
         interrupts.seen = True
         interrupts.uninstall()
         warnings.showwarning = old_show

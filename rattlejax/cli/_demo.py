@@ -30,7 +30,7 @@ def register(sub) -> None:
     p.add_argument(
         "--t1", type=float, default=10.0, help="horizon of both runs in s (default 10, the paper's read-out time)"
     )
-    p.set_defaults(func=run)
+    p.set_defaults(func=run, datasets=True)
 
 
 def run(args) -> int:

@@ -105,7 +105,7 @@ def register(sub) -> None:
     )
     c.add_out_option(p, "output JSON (.json; readable by --body)", "out/design-<hash of the arguments>.json")
     c.add_body_options(p)
-    p.set_defaults(func=run)
+    p.set_defaults(func=run, datasets=True)
 
 
 def add_vibration_options(g) -> None:

@@ -43,7 +43,7 @@ def register(subparsers) -> None:
     p.add_argument(
         "--plot", metavar="PNG", help="also write a heat map (two swept axes) or power-vs-load plot to this PNG"
     )
-    p.set_defaults(func=run)
+    p.set_defaults(func=run, datasets=True)
 
 
 def plot_map(ds, path, var="power"):

@@ -20,7 +20,7 @@ def register(sub) -> None:
     p.add_argument("path", help="sweep output of `rattlejax sweep` (.nc or .csv)")
     c.add_out_option(p, "PNG file", "the input with .png")
     p.add_argument("--var", default="spin", help="variable to plot (default spin)")
-    p.set_defaults(func=run)
+    p.set_defaults(func=run, datasets=True)
 
 
 def load(path: str):

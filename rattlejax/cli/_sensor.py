@@ -69,7 +69,7 @@ def register(subparsers) -> None:
     c.add_out_option(p, "write the bank and the reading as JSON (.json; readable by --bank)", None)
     p.add_argument("--save-bank", metavar="JSON", help=argparse.SUPPRESS)  # deprecated: the bank alone, as a list
     c.add_json_option(p)
-    p.set_defaults(func=run)
+    p.set_defaults(func=run, datasets=True)
 
 
 def _base(args):

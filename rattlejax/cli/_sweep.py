@@ -107,7 +107,7 @@ def register(sub) -> None:
     c.add_out_option(g, "sweep file: .nc (resumable NetCDF) or .csv", "out/sweep-<hash of the arguments>.nc")
     g.add_argument("--no-resume", action="store_true", help="recompute even if finished chunks exist")
     g.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.set_defaults(func=run)
+    p.set_defaults(func=run, datasets=True)
 
 
 def param_batch(body, name: str, values):
