@@ -178,17 +178,20 @@ class DiskCached:
                 except Exception as e:  # noqa: BLE001 - compiled afresh below; real errors recur there
                     logger.debug("rattlejax program cache: %s failed to run, compiling again: %s", path, e)
                     _remove(path)
-            compiled = self._compile(leaves, treedef)
-            if compiled is None:  # not compilable on its own: run it as it is
+            made = self._compile(leaves, treedef)
+            if made is None:  # not compilable on its own: run it as it is
                 self._compiled[sig] = False
                 return self.fn(*args)
-            _store(path, compiled)
+            compiled, storable = made
+            if storable:
+                _store(path, compiled)
             self._compiled[sig] = compiled
         if compiled is False:
             return self.fn(*args)
         return compiled(dynamic)
 
     def _compile(self, leaves, treedef):
+        """`(compiled, storable)`, or None if `fn` cannot be compiled ahead of time."""
         import jax
 
         is_dyn = [_is_array(x) for x in leaves]
@@ -202,8 +205,13 @@ class DiskCached:
 
         try:
             lowered = jax.jit(program).lower([x for x, d in zip(leaves, is_dyn) if d])
+            if "custom_call" in lowered.as_text():
+                # A custom call (LAPACK, a Python callback) does not survive serialisation on
+                # XLA:CPU: a LAPACK program written and loaded again crashed the process.
+                logger.debug("rattlejax program cache: %s has custom calls, not written", self.label)
+                return lowered.compile(), False
             with _without_persistent_cache():
-                return lowered.compile()
+                return lowered.compile(), True
         except Exception as e:  # noqa: BLE001 - the plain call reports real errors
             logger.debug("rattlejax program cache: %s not compiled ahead of time: %s", self.label, e)
             return None

@@ -86,3 +86,32 @@ def test_an_entry_that_loads_but_fails_to_run_is_a_miss(tmp_path):
     assert after["entries"] == [name]
     assert (tmp_path / "broken" / name).read_bytes() != broken
     _stage(tmp_path, "broken", "load-only")
+
+
+def test_programs_with_custom_calls_run_but_are_not_written(tmp_path, monkeypatch):
+    """LAPACK calls and Python callbacks do not survive serialisation on XLA:CPU (a LAPACK
+    program loaded again crashed the process): such a program runs, compiled once, and
+    nothing is written; a plain program beside it is written."""
+    import jax
+    import jax.numpy as jnp
+    import numpy as np
+
+    from rattlejax import _cache
+
+    monkeypatch.setattr(_cache, "_folder", str(tmp_path / "programs"))
+
+    def lapack(a):
+        return jnp.sort_complex(jnp.linalg.eigvals(a))
+
+    def callback(x):
+        return jax.pure_callback(np.cos, jax.ShapeDtypeStruct(x.shape, x.dtype), x) + 1.0
+
+    a = jnp.asarray([[2.0, 1.0], [0.5, 3.0]])
+    for fn, arg in ((lapack, a), (callback, a[0])):
+        cached = _cache.DiskCached(fn, fn.__name__, fn.__name__)
+        np.testing.assert_allclose(cached(arg), jax.jit(fn)(arg), rtol=1e-15)
+        np.testing.assert_allclose(cached(arg), jax.jit(fn)(arg), rtol=1e-15)  # the kept program
+        assert not (tmp_path / "programs").exists() or not os.listdir(tmp_path / "programs")
+    plain = _cache.DiskCached(lambda x: jnp.sin(x) * 2, "plain", "plain")
+    np.testing.assert_allclose(plain(a), jnp.sin(a) * 2)
+    assert [n.startswith("plain-") for n in os.listdir(tmp_path / "programs")] == [True]
