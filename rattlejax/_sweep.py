@@ -19,6 +19,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._body import Rattleback
+from ._cache import DiskCached
 from ._constants import G
 from ._dynamics import Model, contact_force, spin_rate
 from ._excitation import Sinusoid
@@ -188,10 +189,14 @@ def _rest_eigenvalues_batch(bodies, g):
     return jax.vmap(lambda b: rest_eigenvalues(b, g))(bodies)
 
 
+# kept in the command line's compile cache too (tracing it took ~0.6 s of every run)
+_rest_eigenvalues_program = DiskCached(_rest_eigenvalues_batch, "rattlejax._sweep.body_mode_hz", "body_modes")
+
+
 def body_mode_hz(leaves: dict, g: float) -> np.ndarray:
     """Fastest small-oscillation frequency (Hz) of each body at upright rest (`rest_eigenvalues`)."""
     bodies = Rattleback(*(jnp.asarray(leaves[k]) for k in _BODY_FIELDS))
-    lam = np.asarray(_rest_eigenvalues_batch(bodies, jnp.asarray(g, jnp.float64)))
+    lam = np.asarray(_rest_eigenvalues_program(bodies, jnp.asarray(g, jnp.float64)))
     f = np.max(np.abs(lam), axis=-1) / (2 * np.pi)
     return np.where(np.isfinite(f), f, 0.0)
 

@@ -443,7 +443,9 @@ def test_a_repeated_sweep_loads_its_compiled_program(tmp_path, monkeypatch, caps
     monkeypatch.setenv("RATTLEJAX_CACHE_DIR", str(cache))
     first = run("first.nc")
     written = sorted(p.name for p in (cache / "programs").iterdir())
-    assert len(written) == 1 and written[0].endswith(".jaxexe"), written
+    # the chunk program and the small one of the body's rest modes
+    assert [n.split("-")[0] for n in written] == ["_lane", "body_modes"], written
+    assert all(n.endswith(".jaxexe") for n in written), written
 
     def no_compiling(self, leaves, treedef):
         raise AssertionError("compiled again instead of loading the cached program")

@@ -216,6 +216,38 @@ def lean_xarray() -> None:
         setattr(module, "get_dask_scheduler", get_dask_scheduler)  # noqa: B010 - not exported names
 
 
+class _after_import:
+    """Run `then()` once module `name` has been imported: at once if it is already, else
+    right after its first import (a one-shot finder on `sys.meta_path`), so that a command
+    that fails on its arguments never imports it."""
+
+    def __init__(self, name: str, then):
+        self.name, self.then = name, then
+        if name in sys.modules:
+            then()
+        else:
+            sys.meta_path.insert(0, self)
+
+    def find_spec(self, fullname, path=None, target=None):
+        if fullname != self.name:
+            return None
+        import importlib.util
+
+        sys.meta_path.remove(self)
+        spec = importlib.util.find_spec(fullname)
+        loader = spec.loader if spec is not None else None
+        if loader is None or not hasattr(loader, "exec_module"):
+            return spec
+        run, then = loader.exec_module, self.then
+
+        def exec_module(module):
+            run(module)
+            then()
+
+        loader.exec_module = exec_module  # this module's own loader object
+        return spec
+
+
 class _Interrupts:
     """SIGINT raises KeyboardInterrupt, and is sent again every 2 s until `main` has seen it:
     Python drops an interrupt that lands in a garbage-collector callback (jax has one),
@@ -272,8 +304,7 @@ def main(argv: list[str] | None = None) -> int:
     from .. import _pool
 
     start_work, _pool.start_work = _pool.start_work, _pool.CLI_START_WORK  # one batch: workers if large
-    if getattr(args, "datasets", False):
-        lean_xarray()
+    hook = _after_import("xarray", lean_xarray) if getattr(args, "datasets", False) else None
     old_show = warnings.showwarning
     warnings.showwarning = _show_warning
     interrupts = _Interrupts()
@@ -303,6 +334,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"rattlejax: error: {_one_line(_describe(e))}", file=sys.stderr)
         return 2
     finally:
+        if hook in sys.meta_path:
+            sys.meta_path.remove(hook)
         _pool.start_work = start_work
         interrupts.seen = True
         interrupts.uninstall()
