@@ -30,18 +30,18 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 
 #: (label, arguments after `rattlejax`); "{out}" is a fresh output folder.
 COMMANDS = [
-    ("sweep (default: 1024 lanes)", ["sweep", "--quiet", "--no-resume", "--out", "{out}/s1024.nc"]),
-    ("sweep --n-freq 16", ["sweep", "--n-freq", "16", "--quiet", "--no-resume", "--out", "{out}/s16.nc"]),
-    ("modes --preset paper-I", ["modes", "--preset", "paper-I"]),
-    ("--help", ["--help"]),
-    ("an argument error (sweep --n-freq 0)", ["sweep", "--n-freq", "0"]),
+    ("`rattlejax sweep` (default: 1024 lanes)", ["sweep", "--quiet", "--no-resume", "--out", "{out}/s1024.nc"]),
+    ("`rattlejax sweep --n-freq 16`", ["sweep", "--n-freq", "16", "--quiet", "--no-resume", "--out", "{out}/s16.nc"]),
+    ("`rattlejax modes --preset paper-I`", ["modes", "--preset", "paper-I"]),
+    ("`rattlejax --help`", ["--help"]),
+    ("an argument error: `rattlejax sweep --n-freq 0`", ["sweep", "--n-freq", "0"]),
 ]
 QUICK = [
     (
-        "sweep --n-freq 4 --t1 0.5",
+        "`rattlejax sweep --n-freq 4 --t1 0.5`",
         ["sweep", "--n-freq", "4", "--t1", "0.5", "--quiet", "--no-resume", "--out", "{out}/s4.nc"],
     ),
-    ("--help", ["--help"]),
+    ("`rattlejax --help`", ["--help"]),
 ]
 
 
@@ -147,7 +147,7 @@ def main(argv=None) -> int:
     for r in rows:
         cpu_f, cpu_r = statistics.median(r["first_cpu_s"]), statistics.median(r["repeated_cpu_s"])
         print(
-            f"| `rattlejax {r['command']}` | {', '.join(f'{x:.2f}' for x in r['first_wall_s'])} "
+            f"| {r['command']} | {', '.join(f'{x:.2f}' for x in r['first_wall_s'])} "
             f"| {', '.join(f'{x:.2f}' for x in r['repeated_wall_s'])} | {r['ratio_of_medians']}x "
             f"| {cpu_f:.1f} / {cpu_r:.1f} |"
         )
