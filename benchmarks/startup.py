@@ -27,6 +27,8 @@ import tempfile
 import time
 
 HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, HERE)
+from cluster_scaling import cpu_model  # noqa: E402 - a sibling script
 
 #: (label, arguments after `rattlejax`); "{out}" is a fresh output folder.
 COMMANDS = [
@@ -55,17 +57,6 @@ def parse_args(argv=None):
     if a.rounds < 1 or a.repeat < 1:
         p.error("--rounds and --repeat must be >= 1")
     return a
-
-
-def _cpu_model() -> str:
-    try:
-        with open("/proc/cpuinfo") as fh:
-            for line in fh:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
 
 
 def _children_cpu() -> float:
@@ -127,7 +118,7 @@ def main(argv=None) -> int:
     report = {
         "machine": {
             "cores": os.cpu_count(),
-            "cpu_model": _cpu_model(),
+            "cpu_model": cpu_model(),
             "platform": platform.platform(),
             "python": platform.python_version(),
             "load_average_end": load,
