@@ -248,9 +248,16 @@ def _load(path: str):
         _remove(path)
         return None
     try:
+        import jax
         from jax.experimental.serialize_executable import deserialize_and_load
 
-        compiled = deserialize_and_load(entry["executable"], entry["in_tree"], entry["out_tree"])
+        ids = entry.get("device_ids")
+        devices = [d for d in jax.local_devices() if d.id in ids] if ids else None
+        if ids and len(devices) != len(ids):
+            raise ValueError(f"compiled for devices {ids}, not all here")
+        # on the devices it was compiled for (by default all local ones: a one-device program
+        # loaded in a process with two devices expected two shards of every argument)
+        compiled = deserialize_and_load(entry["executable"], entry["in_tree"], entry["out_tree"], None, devices)
     except Exception as e:  # noqa: BLE001 - refused by this XLA: compile again
         logger.debug("rattlejax program cache: could not load %s: %s", path, e)
         _remove(path)
@@ -262,12 +269,22 @@ def _load(path: str):
     return compiled
 
 
+def _device_ids(compiled) -> list[int]:
+    """The ids of the devices a compiled program runs on, in ascending order."""
+    import jax
+
+    ids = {d.id for sh in jax.tree_util.tree_leaves(compiled.input_shardings) for d in sh.device_set}
+    return sorted(ids)
+
+
 def _store(path: str, compiled) -> None:
     try:
         from jax.experimental.serialize_executable import serialize
 
         blob, in_tree, out_tree = serialize(compiled)
-        data = pickle.dumps({"executable": blob, "in_tree": in_tree, "out_tree": out_tree})
+        data = pickle.dumps(
+            {"executable": blob, "in_tree": in_tree, "out_tree": out_tree, "device_ids": _device_ids(compiled)}
+        )
         folder = os.path.dirname(path)
         os.makedirs(folder, exist_ok=True)
         fd, tmp = tempfile.mkstemp(dir=folder, suffix=".tmp")

@@ -39,16 +39,17 @@ _STAGE = textwrap.dedent(
     x = jnp.linspace(0.0, 1.0, 64)
     out = _cache.DiskCached(f, "test-program", "f")(x, 10)
     ref = jax.jit(f, static_argnums=1)(x, 10)
+    assert len(jax.local_devices()) == int(os.environ["JAX_NUM_CPU_DEVICES"])
     print(json.dumps({"out": [float(v) for v in out], "ref": [float(v) for v in ref],
                       "entries": sorted(os.listdir(_cache._folder))}))
     """
 )
 
 
-def _stage(tmp_path, programs, mode="plain"):
+def _stage(tmp_path, programs, mode="plain", devices=1):
     script = tmp_path / "stage.py"
     script.write_text(_STAGE)
-    env = {**os.environ, "JAX_PLATFORMS": "cpu", "TF_CPP_MIN_LOG_LEVEL": "3"}
+    env = {**os.environ, "JAX_PLATFORMS": "cpu", "TF_CPP_MIN_LOG_LEVEL": "3", "JAX_NUM_CPU_DEVICES": str(devices)}
     r = subprocess.run(
         [sys.executable, str(script), str(tmp_path), programs, mode],
         capture_output=True,
@@ -115,3 +116,13 @@ def test_programs_with_custom_calls_run_but_are_not_written(tmp_path, monkeypatc
     plain = _cache.DiskCached(lambda x: jnp.sin(x) * 2, "plain", "plain")
     np.testing.assert_allclose(plain(a), jnp.sin(a) * 2)
     assert [n.startswith("plain-") for n in os.listdir(tmp_path / "programs")] == [True]
+
+
+@pytest.mark.slow
+def test_a_one_device_program_loads_in_a_process_with_several_devices(tmp_path):
+    """An entry runs on the devices it was compiled for: a one-device program loaded again
+    where JAX has two CPU devices once expected two shards of every argument, failed its
+    first run, and was compiled again on every run."""
+    _stage(tmp_path, "two", devices=2)
+    res = _stage(tmp_path, "two", "load-only", devices=2)
+    assert len(res["entries"]) == 1
