@@ -7,7 +7,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
-from ._validate import as_real, check_finite, check_trailing_shape, to_float64
+from ._validate import as_real, check_finite, check_trailing_shape, is_traced, to_float64
 
 _UNITS = {"mass": "kg", "semi_axes": "m", "principal_inertia": "kg m^2", "delta": "rad", "com_offset": "m"}
 
@@ -137,8 +137,10 @@ class Rattleback(eqx.Module):
         a = _as_float("semi_axes", semi_axes)
         m = _as_float("mass", mass)
         check_trailing_shape("semi_axes", a, (3,), "(a1, a2, a3) in m")
+        xp = jnp if is_traced(a, m) else np  # concrete bodies (the presets) without small eager programs
+        a, m = xp.asarray(a), xp.asarray(m)
         a2 = a**2
-        moments = jnp.stack(
+        moments = xp.stack(
             [a2[..., 1] + a2[..., 2], a2[..., 0] + a2[..., 2], a2[..., 0] + a2[..., 1]],
             axis=-1,
         )

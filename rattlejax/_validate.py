@@ -120,8 +120,10 @@ def to_float64(name: str, x, unit: str = ""):
     """`x` as a float64 JAX array, after `as_real`'s type check (tracers pass through)."""
     import jax.numpy as jnp
 
-    as_real(name, x, unit)
-    return jnp.asarray(x, dtype=jnp.float64)
+    a = as_real(name, x, unit)
+    if a is None or isinstance(x, jax.Array):
+        return jnp.asarray(x, dtype=jnp.float64)
+    return jax.device_put(a)  # a copy to the device, not a conversion program compiled at start-up
 
 
 def check_trailing_shape(name: str, x, trailing: tuple, what: str = "", *, batched: bool = True):
