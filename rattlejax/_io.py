@@ -7,6 +7,7 @@ import json
 import os
 import shutil
 import sys
+import time
 import warnings
 
 import jax
@@ -139,7 +140,15 @@ class ChunkStore:
     arguments raises unless `resume=False`. A chunk file that cannot be read (a crash
     while it was written elsewhere, a truncated copy) is deleted and recomputed, with a
     warning; a corrupt manifest or final file is named in the error.
+
+    Finished chunks are written at most every `checkpoint_s` seconds, all those still in
+    memory when the run stops early (`flush`: an interruption, a failed chunk, a result
+    left incomplete); a run that completes writes only its final file. A process killed
+    outright loses at most the last `checkpoint_s` seconds of work.
     """
+
+    #: seconds between writes of finished chunks (0: each chunk as soon as it is finished)
+    checkpoint_s: float = 10.0
 
     def __init__(self, path, key: str, *, resume: bool = True):
         path = os.fspath(path)
@@ -156,6 +165,8 @@ class ChunkStore:
         self.parts = path + ".parts"
         self.n_chunks = 0
         self._final = False
+        self._pending: dict[int, dict] = {}  # finished chunks not yet on disk
+        self._flushed = time.monotonic()
         if self.csv:
             return
         if not resume:
@@ -184,6 +195,7 @@ class ChunkStore:
     def open(self, n_chunks: int, chunk: int) -> None:
         """Create (or check) the parts directory and manifest for `n_chunks` chunks of `chunk` lanes."""
         self.n_chunks = n_chunks
+        self._flushed = time.monotonic()
         if self.csv or self._final:
             return
         manifest = os.path.join(self.parts, "manifest.json")
@@ -237,8 +249,22 @@ class ChunkStore:
         return done
 
     def write(self, c: int, out: dict) -> None:
+        """Keep finished chunk `c`; write the kept chunks when `checkpoint_s` has passed."""
         if self.csv:
             return
+        self._pending[c] = out
+        if time.monotonic() - self._flushed >= self.checkpoint_s:
+            self.flush()
+
+    def flush(self) -> None:
+        """Write every finished chunk that is not on disk yet."""
+        while self._pending:
+            c = min(self._pending)
+            self._write_chunk(c, self._pending[c])
+            del self._pending[c]
+        self._flushed = time.monotonic()
+
+    def _write_chunk(self, c: int, out: dict) -> None:
         ds = xr.Dataset(
             {
                 k: (("lane_in_chunk",) + tuple(f"d{i}" for i in range(1, np.ndim(v))), np.asarray(v))
@@ -252,6 +278,7 @@ class ChunkStore:
 
     def finish(self, ds: xr.Dataset, complete: bool) -> None:
         if not complete:
+            self.flush()
             return
         if self.csv:
             ds.to_dataframe().to_csv(self.path)
@@ -259,6 +286,7 @@ class ChunkStore:
         tmp = f"{self.path}.{os.getpid()}.tmp"
         ds.to_netcdf(tmp, engine="h5netcdf")
         os.replace(tmp, self.path)
+        self._pending.clear()  # they are in the final file
         shutil.rmtree(self.parts, ignore_errors=True)
 
 

@@ -6,7 +6,7 @@ last one padded by repeating its last lane, the padding discarded; a batch small
 the chunk size is one chunk of its own size), runs each chunk as one `vmap`ped, jitted
 program compiled once per static configuration (split over a one-axis device mesh with
 `jax.shard_map` when there are several devices, so each device runs its own adaptive
-loop), streams finished chunks into an optional resumable `ChunkStore`, drives a tqdm
+loop), keeps finished chunks in an optional resumable `ChunkStore`, drives a tqdm
 progress bar counting finished lanes, and can hand chunks to any
 `concurrent.futures.Executor` (a `dask.distributed.Client` included).
 
@@ -140,8 +140,8 @@ def run_lanes(
     - `cost`: expected cost per lane (sorting key), default all equal.
     - `per_chunk`: `per_chunk(idx)` -> unbatched pytree for the chunk of lane indices `idx`.
     - `chunk_size`, `sort_lanes`, `devices`: chunking and sharding (`devices` default all).
-    - `store`: a `ChunkStore` (finished chunks are written as they complete and reused
-        on a rerun), or `None`.
+    - `store`: a `ChunkStore` (finished chunks are kept, written to disk at its
+        `checkpoint_s` and whenever the run stops early, and reused on a rerun), or `None`.
     - `progress`, `desc`: tqdm bar counting finished lanes.
     - `executor`: a `concurrent.futures.Executor` (or `dask.distributed.Client`) that
         runs the chunks; `None` runs them here; `"auto"`: `choose_executor` (worker
@@ -192,6 +192,8 @@ def run_lanes(
         results[c] = out
         if store is not None:
             store.write(c, out)
+            if pcount > 1:
+                store.flush()  # the other processes merge it at their end
         done_now += idx.size
         if bar is not None:
             bar.update(idx.size)
@@ -212,11 +214,16 @@ def run_lanes(
             chunk_cost = {c: float(np.max(cost[order[c * C : (c + 1) * C]])) for c in todo}
             todo = sorted(todo, key=lambda c: -chunk_cost[c])
             _run_on_executor(executor, todo, chunk_inputs, lane_fn, cfg, shared, finish)
+    except BaseException:
+        if store is not None:
+            store.flush()  # an interrupted or failed run keeps what it finished
+        raise
     finally:
         if bar is not None:
             bar.close()
     if store is not None and any(c not in results for c in range(n_chunks)):
-        results.update(store.load_done())  # multi-process: chunks other processes finished
+        store.flush()  # multi-process: the others read this process's chunks
+        results.update(store.load_done())  # and this one theirs
 
     names = [k for k in (next(iter(results.values())) if results else {}) if k != "lane"]
     flat, computed = {}, np.zeros(n_lanes, bool)

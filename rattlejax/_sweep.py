@@ -516,33 +516,38 @@ def sweep(
         executor=executor,
     )
 
-    # ---------------- assemble ----------------
-    ds = _io.build_dataset(
-        flat,
-        computed,
-        batched,
-        B,
-        F,
-        freqs,
-        amp,
-        leaves,
-        meta,
-        friction_limit,
-        window is not None,
-        body_dim,
-        body_coords,
-        displacement_amplitude,
-    )
-    ds.attrs["sweep_key"] = key
-    ds.attrs["drag"] = _io.describe(drag)
-    y0_u = np.unique(y0_flat, axis=0)
-    ds.attrs["initial_state"] = json.dumps(y0_u[0].tolist() if len(y0_u) == 1 else "per lane (see the call)")
-    ds.attrs["solver"] = (
-        f"{method}: adaptive diffrax PID, rtol {float(rtol):g}, atol {float(atol):g}"
-        if adaptive
-        else f"{method}: {steps_per_period:g} steps per period of max(f, fastest body mode)"
-    )
-    ds.attrs["computed_with"] = _io.provenance(executor, devices)
-    if store is not None:
-        store.finish(ds, complete=bool(computed.all()))
+    try:
+        # ---------------- assemble ----------------
+        ds = _io.build_dataset(
+            flat,
+            computed,
+            batched,
+            B,
+            F,
+            freqs,
+            amp,
+            leaves,
+            meta,
+            friction_limit,
+            window is not None,
+            body_dim,
+            body_coords,
+            displacement_amplitude,
+        )
+        ds.attrs["sweep_key"] = key
+        ds.attrs["drag"] = _io.describe(drag)
+        y0_u = np.unique(y0_flat, axis=0)
+        ds.attrs["initial_state"] = json.dumps(y0_u[0].tolist() if len(y0_u) == 1 else "per lane (see the call)")
+        ds.attrs["solver"] = (
+            f"{method}: adaptive diffrax PID, rtol {float(rtol):g}, atol {float(atol):g}"
+            if adaptive
+            else f"{method}: {steps_per_period:g} steps per period of max(f, fastest body mode)"
+        )
+        ds.attrs["computed_with"] = _io.provenance(executor, devices)
+        if store is not None:
+            store.finish(ds, complete=bool(computed.all()))
+    except BaseException:
+        if store is not None:
+            store.flush()  # the finished lanes stay on disk for a rerun
+        raise
     return ds

@@ -56,8 +56,11 @@ def test_thread_pool_executor_equals_local(paper1, local):
         _same(rj.sweep(paper1, FREQS, executor=ex, **KW), local)
 
 
-def test_killed_worker_loses_nothing(paper1, client, local, tmp_path):
+def test_killed_worker_loses_nothing(paper1, client, local, tmp_path, monkeypatch):
     """SIGKILL one worker process once the first chunk is stored: its chunk is recomputed."""
+    from rattlejax import _io
+
+    monkeypatch.setattr(_io.ChunkStore, "checkpoint_s", 0.0)  # each chunk on disk as it finishes
     out = tmp_path / "k.nc"
     parts = str(out) + ".parts"
     pids = list(client.run(os.getpid).values())

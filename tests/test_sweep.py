@@ -205,6 +205,69 @@ def test_resume_after_interruption(paper1, tmp_path, monkeypatch):
         rj.sweep(paper1, freqs, output=out, **{**kw, "t1": 0.4})
 
 
+def _chunk_writes(monkeypatch):
+    """Record the index of each chunk file the store writes."""
+    from rattlejax import _io
+
+    real, writes = _io.ChunkStore._write_chunk, []
+
+    def recording(self, c, out):
+        writes.append(c)
+        real(self, c, out)
+
+    monkeypatch.setattr(_io.ChunkStore, "_write_chunk", recording)
+    return writes
+
+
+def test_a_completed_run_writes_only_its_final_file(paper1, tmp_path, monkeypatch):
+    """Chunks are kept in memory between checkpoints: a short run that completes writes no chunk file."""
+    writes = _chunk_writes(monkeypatch)
+    kw = dict(t1=0.5, method="rk4", chunk_size=2, progress=False)
+    ds = rj.sweep(paper1, np.linspace(5.0, 30.0, 7), output=tmp_path / "s.nc", **kw)
+    assert writes == [] and (tmp_path / "s.nc").exists() and not (tmp_path / "s.nc.parts").exists()
+    assert int(ds.status.count()) == 7
+
+
+def test_chunks_are_written_at_each_checkpoint(paper1, tmp_path, monkeypatch):
+    """With `checkpoint_s` 0 every finished chunk is on disk before the next one starts."""
+    from rattlejax import _io, _runner
+
+    monkeypatch.setattr(_io.ChunkStore, "checkpoint_s", 0.0)
+    writes = _chunk_writes(monkeypatch)
+    out = tmp_path / "s.nc"
+    real, seen = _runner.compute_chunk, []
+
+    def looking(*a):  # the chunk files present when each chunk starts
+        seen.append(sorted(f for f in os.listdir(str(out) + ".parts") if f.startswith("chunk_")))
+        return real(*a)
+
+    monkeypatch.setattr(_runner, "compute_chunk", looking)
+    rj.sweep(paper1, np.linspace(5.0, 30.0, 7), output=out, t1=0.5, method="rk4", chunk_size=2, progress=False)
+    assert sorted(writes) == [0, 1, 2, 3]
+    assert [len(s) for s in seen] == [0, 1, 2, 3]
+
+
+def test_a_failed_chunk_keeps_the_finished_ones(paper1, tmp_path, monkeypatch):
+    """A chunk that raises (not an interruption) still leaves the chunks finished before it on disk."""
+    from rattlejax import _runner
+
+    writes = _chunk_writes(monkeypatch)
+    real, calls = _runner.compute_chunk, []
+
+    def failing(*a):
+        if len(calls) == 3:
+            raise RuntimeError("boom")
+        calls.append(1)
+        return real(*a)
+
+    monkeypatch.setattr(_runner, "compute_chunk", failing)
+    out = tmp_path / "s.nc"
+    with pytest.raises(rj.LaneFailure):
+        rj.sweep(paper1, np.linspace(5.0, 30.0, 7), output=out, t1=0.5, method="rk4", chunk_size=2, progress=False)
+    assert len(writes) == 3 and not out.exists()
+    assert len([f for f in os.listdir(str(out) + ".parts") if f.startswith("chunk_")]) == 3
+
+
 def test_csv_output(paper1, tmp_path):
     p = tmp_path / "s.csv"
     rj.sweep(paper1, [10.0, 20.0], t1=0.2, method="rk4", chunk_size=2, progress=False, output=p)
