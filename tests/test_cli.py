@@ -67,6 +67,32 @@ def test_console_entry_point_runs():
     assert r.returncode == 0 and r.stdout.startswith("rattlejax ")
 
 
+@pytest.mark.parametrize("thread", [False, True])
+def test_console_exit_runs_the_exit_handlers_and_keeps_the_output(thread):
+    """The entry point leaves with `os._exit` after a command that loaded JAX: the exit
+    handlers still run, the output is complete, the status is kept. A non-daemon thread
+    still alive makes it exit normally, so that the thread can finish."""
+    code = (
+        "import atexit, sys, threading\n"
+        "atexit.register(lambda: print('handler ran', flush=True))\n"
+        "if sys.argv[1] == 'thread':  # finishes only once the main thread has ended\n"
+        "    threading.Thread(target=lambda: (threading.main_thread().join(), print('thread done'))).start()\n"
+        "sys.argv[1:] = sys.argv[2:]\n"
+        "from rattlejax.cli import console_main\n"
+        "console_main()\n"
+    )
+    arg = "thread" if thread else "plain"
+    r = subprocess.run(
+        [sys.executable, "-c", code, arg, "modes", "--json"], capture_output=True, text=True, timeout=300
+    )
+    assert r.returncode == 0, r.stderr
+    out, _, tail = r.stdout.rpartition("}\n")
+    assert json.loads(out + "}")["unstable"] is False
+    assert tail == ("thread done\nhandler ran\n" if thread else "handler ran\n")
+    r = subprocess.run([sys.executable, "-c", code, arg, "modes", "--spin", "nan"], capture_output=True, text=True)
+    assert r.returncode == 2 and r.stderr.startswith("rattlejax: error: --spin must be finite"), r.stderr
+
+
 def test_preset_names_listed_without_jax_are_the_presets():
     assert _common.PRESET_NAMES == tuple(rj.PRESETS)
 

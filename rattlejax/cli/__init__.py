@@ -10,6 +10,7 @@ parser whose `func(args) -> int` runs it. Building the parser imports no jax, so
 from __future__ import annotations
 
 import argparse
+import atexit
 import json
 import os
 import sys
@@ -345,13 +346,35 @@ def main(argv: list[str] | None = None) -> int:
 def console_main() -> None:
     """Entry point of the `rattlejax` executable and `python -m rattlejax`: `main`, then exit.
 
-    After Ctrl-C the process leaves at once (`os._exit`, once the output is flushed and the
-    finished chunks are on disk): an interrupted XLA computation on other threads can
-    otherwise keep the interpreter from shutting down.
+    Once `main` has returned, its output is flushed, the exit handlers (`atexit`: the worker
+    pool, logging, Dask) have run, and no other Python thread is left, the process leaves
+    at once (`os._exit`) instead of tearing the interpreter down module by module: with JAX
+    and XLA loaded that teardown took 0.4-0.6 s of every command. After Ctrl-C it leaves
+    at once even when threads remain (once the finished chunks are on disk): an
+    interrupted XLA computation on other threads can otherwise keep the interpreter from
+    shutting down.
     """
     code = main()
-    if code == 130:
-        sys.stdout.flush()
-        sys.stderr.flush()
-        os._exit(130)
+    if code == 130 or "jax" in sys.modules and _only_daemon_threads_left():
+        _flush()
+        if code != 130:
+            atexit._run_exitfuncs()  # what a normal exit runs first  # pyright: ignore[reportAttributeAccessIssue]
+            _flush()
+        os._exit(code)
     raise SystemExit(code)
+
+
+def _only_daemon_threads_left() -> bool:
+    """No Python thread but this one and daemon threads (which an exit does not wait for)."""
+    import threading
+
+    me = threading.current_thread()
+    return all(t is me or t.daemon or not t.is_alive() for t in threading.enumerate())
+
+
+def _flush() -> None:
+    for f in (sys.stdout, sys.stderr):
+        try:
+            f.flush()
+        except (OSError, ValueError):  # a closed pipe: nothing more can reach the reader
+            pass
