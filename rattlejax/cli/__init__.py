@@ -365,9 +365,12 @@ def console_main() -> None:
 
 
 def _only_daemon_threads_left() -> bool:
-    """No Python thread but this one and daemon threads (which an exit does not wait for)."""
+    """No Python thread but this one and daemon threads (which an exit does not wait for),
+    and no profiler or debugger waiting for the call to return."""
     import threading
 
+    if sys.getprofile() is not None or sys.gettrace() is not None:
+        return False  # a profiler or debugger (`python -m cProfile`) reports after the call
     me = threading.current_thread()
     return all(t is me or t.daemon or not t.is_alive() for t in threading.enumerate())
 
