@@ -192,14 +192,22 @@ def spin_sensitivity(body: Rattleback, g, lam2):
     return jax.vmap(one)(jnp.atleast_1d(lam2)).reshape(jnp.shape(lam2))
 
 
+def _det3(M):
+    """Determinant of a 3x3 matrix by cofactors (no LAPACK call, so the program of
+    `mode_frequencies` can be kept in the compile cache)."""
+    return (
+        M[0, 0] * (M[1, 1] * M[2, 2] - M[1, 2] * M[2, 1])
+        - M[0, 1] * (M[1, 0] * M[2, 2] - M[1, 2] * M[2, 0])
+        + M[0, 2] * (M[1, 0] * M[2, 1] - M[1, 1] * M[2, 0])
+    )
+
+
 def _adjugate4(B):
     """Adjugate of a 4x4 matrix from its 3x3 minors (differentiable, no inverse)."""
     idx = [[k for k in range(4) if k != i] for i in range(4)]
     cof = jnp.stack(
         [
-            jnp.stack(
-                [((-1) ** (i + j)) * jnp.linalg.det(B[jnp.array(idx[i])][:, jnp.array(idx[j])]) for j in range(4)]
-            )
+            jnp.stack([((-1) ** (i + j)) * _det3(B[jnp.array(idx[i])][:, jnp.array(idx[j])]) for j in range(4)])
             for i in range(4)
         ]
     )
@@ -396,14 +404,24 @@ def modes(
 
 @eqx.filter_jit
 def _modes_impl(model, y, t):
+    J, Jn = _mode_jacobians(model, y, t)
+    return _modes_of_jacobians(J, Jn, y)
+
+
+def _mode_jacobians(model, y, t):
+    """The Jacobian at `y` and its derivative with respect to the spin rate $n$ (no LAPACK
+    call: this part can be compiled once and kept, see `rattlejax.cli`)."""
     u = y[3:]
     n_dir = jnp.concatenate([-u / jnp.linalg.norm(u), jnp.zeros(3)])  # d omega for d n = 1
 
     def J_of(s):
         return jacobian(model, y + s * n_dir, t)
 
-    J = J_of(0.0)
-    Jn = jax.jacfwd(J_of)(jnp.float64(0.0))
+    return J_of(0.0), jax.jacfwd(J_of)(jnp.float64(0.0))
+
+
+def _modes_of_jacobians(J, Jn, y):
+    """`Modes` from the Jacobian `J` at state `y` and its spin derivative `Jn`."""
     # Eigenvalues are differentiable; eigenvectors (and the sensitivities built from them)
     # are computed on stop_gradient(J): JAX has no eigenvector derivative for non-symmetric
     # matrices, and the repeated zero eigenvalues make it ill-defined anyway.

@@ -372,7 +372,7 @@ def test_interrupt_names_the_kept_chunks(tmp_path, monkeypatch, capsys):
     assert main([*TINY_SWEEP, "--out", str(out)]) == 130
     err = capsys.readouterr().err.strip()
     assert err == f"rattlejax: interrupted; finished chunks are kept in {out}.parts, rerun the same command to resume"
-    monkeypatch.setattr(rj, "modes", lambda *a, **k: (_ for _ in ()).throw(KeyboardInterrupt))
+    monkeypatch.setattr(rj, "check_body", lambda *a, **k: (_ for _ in ()).throw(KeyboardInterrupt))
     assert main(["modes"]) == 130
     assert capsys.readouterr().err.strip() == "rattlejax: interrupted"
 
@@ -434,6 +434,38 @@ def test_modes_json_and_unstable_rest(capsys):
     d = json.loads(capsys.readouterr().out, parse_constant=lambda c: pytest.fail(f"{c} in JSON"))
     assert d["unstable"] is True and d["divergence_rate_per_s"] == pytest.approx(13.96, abs=0.01)
     assert d["uncoupled"]["freq_hz"] is None
+
+
+def test_modes_equals_the_library_and_loads_its_program_when_repeated(tmp_path, monkeypatch, capsys):
+    """`rattlejax modes` splits the analysis into a cached Jacobian program and the
+    eigenproblem: its numbers are those of `rj.modes` and `rj.mode_frequencies`, and a
+    repeated run loads the program instead of compiling it."""
+    from rattlejax import _cache
+    from rattlejax.cli import _modes
+
+    monkeypatch.setenv("RATTLEJAX_CACHE_DIR", str(tmp_path / "cache"))
+    body = rj.PRESETS["paper-I"]
+
+    def run():
+        monkeypatch.setattr(_modes, "_program", None)  # as in a new process: only the disk remembers
+        assert main(["modes", "--spin", "0.5", "--json"]) == 0
+        return json.loads(capsys.readouterr().out)
+
+    first = run()
+    assert [p.name.split("-")[0] for p in (tmp_path / "cache" / "programs").iterdir()] == ["modes"]
+    m = rj.modes(body, 0.5)
+    np.testing.assert_allclose(
+        [complex(*z) for z in first["eigenvalues"]], np.asarray(m.eigenvalues), rtol=1e-12, atol=1e-9
+    )
+    assert first["coupled"]["spin_sensitivity"] == pytest.approx(float(m.sensitivity_coupled), rel=1e-12)
+    fc, fu = rj.mode_frequencies(body)
+    assert first["rest_closed_form_hz"] == pytest.approx({"coupled": float(fc), "uncoupled": float(fu)}, rel=1e-12)
+
+    def no_compiling(self, leaves, treedef):
+        raise AssertionError("compiled again instead of loading the cached program")
+
+    monkeypatch.setattr(_cache.DiskCached, "_compile", no_compiling)
+    assert run() == first
 
 
 def test_compile_cache_dir_is_on_by_default_and_overridable(monkeypatch, tmp_path):

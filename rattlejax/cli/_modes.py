@@ -31,16 +31,35 @@ def _c(z):
     return [float(z.real), float(z.imag)]
 
 
+def _jacobians_and_frequencies(body, spin, g):
+    """What `modes` and `mode_frequencies` need before the eigenproblem: the Jacobian and
+    its spin derivative at upright steady spin, and the rest-mode frequencies."""
+    import jax.numpy as jnp
+
+    from .. import _linear
+
+    y = _linear.upright_spin_state(spin)
+    J, Jn = _linear._mode_jacobians(rj.Model(body, g=g), y, jnp.float64(0.0))
+    return J, Jn, y, rj.mode_frequencies(body, g)
+
+
+_program = None
+
+
 def _analysis(body, spin, g):
-    """`modes` and `mode_frequencies` as one jitted program: one compilation (kept in the
-    CLI's compile cache, see `rattlejax.cli.cache_dir`) instead of one per operation."""
+    """`rj.modes(body, spin, g=g)` and `rj.mode_frequencies(body, g)` in two programs: the
+    Jacobians and frequencies, kept in the CLI's compile cache (`rattlejax.cli.cache_dir`),
+    then the eigenproblem, whose LAPACK calls cannot be kept there (it is small to trace)."""
+    global _program
     import jax
     import jax.numpy as jnp
 
-    def both(body, spin, g):
-        return rj.modes(body, spin, g=g), rj.mode_frequencies(body, g)
+    from .. import _cache, _linear
 
-    return jax.jit(both)(body, jnp.asarray(float(spin)), jnp.asarray(float(g)))
+    if _program is None:
+        _program = _cache.DiskCached(_jacobians_and_frequencies, "modes-cli", "modes")
+    J, Jn, y, freqs = _program(body, jnp.asarray(float(spin)), jnp.asarray(float(g)))
+    return jax.jit(_linear._modes_of_jacobians)(J, Jn, y), freqs
 
 
 def run(args) -> int:
@@ -51,6 +70,9 @@ def run(args) -> int:
     c.check_body_args(args)
     if args.out:
         c.out_path("modes", args, (".json",))
+    from . import program_cache
+
+    program_cache()  # a repeated run loads the compiled Jacobian program (see `cache_dir`)
     body = c.body_from_args(args)
     rj.check_body(body, warn_unstable=False)  # an unstable rest is reported below, from its eigenvalues
     m, (fc, fu) = _analysis(body, args.spin, args.g)
