@@ -27,6 +27,7 @@ import numpy as np
 from jaxtyping import Array
 
 from ._lazy import LazyModule
+from ._tableaux import TABLEAUX
 
 if typing.TYPE_CHECKING:
     import diffrax
@@ -145,15 +146,16 @@ ADAPTIVE_SOLVERS = _Solvers()
 
 
 def _tableau(name: str):
-    """(c, a_lower, b) as numpy arrays for a named explicit RK method (diffrax's tableaux)."""
+    """(c, a_lower, b) as numpy arrays for a named explicit RK method (diffrax's tableaux,
+    copied in `rattlejax._tableaux`)."""
     if name == "rk4":
         c = np.array([0.5, 0.5, 1.0])
         a = (np.array([0.5]), np.array([0.0, 0.5]), np.array([0.0, 0.0, 1.0]))
         b = np.array([1 / 6, 1 / 3, 1 / 3, 1 / 6])
         return c, a, b
-    if name in ADAPTIVE_SOLVERS:
-        tab = ADAPTIVE_SOLVERS[name].tableau
-        return np.asarray(tab.c), tuple(np.asarray(x) for x in tab.a_lower), np.asarray(tab.b_sol)
+    if name in TABLEAUX:
+        c, a, b = TABLEAUX[name]
+        return np.asarray(c), tuple(np.asarray(x) for x in a), np.asarray(b)
     raise ValueError(f"unknown fixed-step method {name!r}; valid: {sorted(FIXED_METHODS)}")
 
 
@@ -205,7 +207,8 @@ class Outcome(eqx.Module):
     - `extrema`: the `Extrema` reductions, or `None`.
     - `window_mean`: the `WindowMean` value (NaN where the window holds no point), or `None`.
     - `status`: integer `LaneStatus` code (`STATUS_MEANINGS`).
-    - `result`: the diffrax result (the fixed path: successful unless non-finite).
+    - `result`: the diffrax result of an adaptive run; `None` on the fixed path, which
+        calls no diffrax solver (its outcome is `status`).
     - `num_steps`, `num_rejected_steps`: steps taken and rejected.
     """
 
@@ -215,7 +218,7 @@ class Outcome(eqx.Module):
     extrema: Array | None
     window_mean: Array | None
     status: Array
-    result: diffrax.RESULTS
+    result: diffrax.RESULTS | None
     num_steps: Array
     num_rejected_steps: Array
 
@@ -376,6 +379,11 @@ def _barrier(i, fn, *operands):
 
 def _integrate_fixed(y0, t0, t1, args, st: Fixed, field, ts, save_fn, extrema, window_mean):
     c, a_lower, b = _tableau(st.method)
+    # the stages the solution depends on (Dopri8's last stage serves only its error estimate)
+    needed = {i for i, bi in enumerate(b) if bi != 0.0}
+    for si in range(len(a_lower), 0, -1):
+        if si in needed:
+            needed |= {j for j, aij in enumerate(a_lower[si - 1]) if aij != 0.0}
     n_steps = jnp.asarray(st.n_steps)
     dt = (t1 - t0) / n_steps
     K = UNROLL[st.method]
@@ -439,6 +447,9 @@ def _integrate_fixed(y0, t0, t1, args, st: Fixed, field, ts, save_fn, extrema, w
             obs = _barrier(i, record, t, yc, k1, obs)
         ks = [k1]
         for si, ai in enumerate(a_lower, start=1):
+            if si not in needed:
+                ks.append(None)
+                continue
             yi = yc
             for aij, kj in zip(ai, ks):
                 if aij != 0.0:
@@ -488,7 +499,7 @@ def _integrate_fixed(y0, t0, t1, args, st: Fixed, field, ts, save_fn, extrema, w
         extrema=ext if extrema is not None else None,
         window_mean=jnp.where(wcnt > 0, wsum / jnp.maximum(wcnt, 1), jnp.nan) if window_mean is not None else None,
         status=jnp.where(finite, SUCCESSFUL, _code(LaneStatus.nonfinite_state)).astype(jnp.int32),
-        result=diffrax.RESULTS.successful,
+        result=None,
         num_steps=n_steps.astype(jnp.int64),
         num_rejected_steps=jnp.zeros((), jnp.int64),
     )

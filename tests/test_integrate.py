@@ -50,6 +50,33 @@ def test_fixed_steps_converge_to_adaptive(paper1):
     assert errs[1] < 1e-4 and 12 < errs[0] / errs[1] < 20, errs  # fourth order
 
 
+@pytest.mark.parametrize("name,cls", [("dopri8", "Dopri8"), ("tsit5", "Tsit5"), ("dopri5", "Dopri5")])
+def test_fixed_step_tableaux_are_diffraxs(name, cls):
+    """The fixed path's own copy of the Butcher tableaux equals diffrax's, entry by entry."""
+    from rattlejax._tableaux import TABLEAUX
+
+    tab = getattr(diffrax, cls).tableau
+    c, a, b = TABLEAUX[name]
+    assert np.array_equal(c, np.asarray(tab.c)) and np.array_equal(b, np.asarray(tab.b_sol))
+    assert len(a) == len(tab.a_lower) and all(np.array_equal(x, np.asarray(y)) for x, y in zip(a, tab.a_lower))
+
+
+def test_fixed_steps_trace_without_diffrax(paper1):
+    """A fixed-step solve needs no diffrax (its import costs about 1.5 s of a first run)."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, jax.numpy as jnp, rattlejax as rj\n"
+        "m = rj.Model(rj.PRESETS['paper-I'], rj.Sinusoid(3.0, 19.0))\n"
+        "out = rj.integrate(rj.upright_state(), t1=0.1, args=m, stepping=rj.Fixed(jnp.asarray(40), 'dopri8'))\n"
+        "print(int(out.status), out.result, 'diffrax' in sys.modules)\n"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.split() == ["0", "None", "False"], r.stdout
+
+
 def test_fixed_save_times_snap_to_grid(paper1):
     m = rj.Model(paper1, rj.Sinusoid(3.0, 19.0))
     out = rj.integrate(
