@@ -14,6 +14,19 @@ import pytest
 import rattlejax as rj
 
 
+@pytest.fixture(autouse=True)
+def _no_user_cache(monkeypatch):
+    """No test writes compiled programs into the user's cache folder (the command line's
+    `main`, called in this process, turns the cache on), and the lane runner is left as it
+    was found."""
+    from rattlejax import _cache, _runner
+
+    monkeypatch.setenv("RATTLEJAX_CACHE_DIR", "off")
+    monkeypatch.setattr(_runner, "chunk_program", _runner.chunk_program)
+    monkeypatch.setattr(_cache, "_original", None)
+    monkeypatch.setattr(_cache, "_folder", None)
+
+
 @pytest.fixture(scope="session")
 def paper1():
     return rj.PRESETS["paper-I"]

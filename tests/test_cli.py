@@ -19,18 +19,6 @@ COMMANDS = ("simulate", "demo", "modes", "identify", "sweep", "plot", "design", 
 TINY_SWEEP = ["sweep", "--t1", "0.2", "--n-freq", "2", "--fmin", "10", "--fmax", "20", "--quiet", "--drag", "cgs"]
 
 
-@pytest.fixture(autouse=True)
-def _no_user_cache(monkeypatch):
-    """No test writes compiled programs into the user's cache folder, and the lane runner
-    is left as it was found."""
-    from rattlejax import _cache, _runner
-
-    monkeypatch.setenv("RATTLEJAX_CACHE_DIR", "off")
-    monkeypatch.setattr(_runner, "chunk_program", _runner.chunk_program)
-    monkeypatch.setattr(_cache, "_original", None)
-    monkeypatch.setattr(_cache, "_folder", None)
-
-
 def _one_line_error(capsys, match=""):
     err = capsys.readouterr().err
     lines = [ln for ln in err.splitlines() if ln.strip()]
@@ -453,6 +441,7 @@ def test_modes_equals_the_library_and_loads_its_program_when_repeated(tmp_path, 
 
     first = run()
     assert [p.name.split("-")[0] for p in (tmp_path / "cache" / "programs").iterdir()] == ["modes"]
+    assert _cache.folder() is None  # `main` in this process leaves the caller's setting as it was
     m = rj.modes(body, 0.5)
     np.testing.assert_allclose(
         [complex(*z) for z in first["eigenvalues"]], np.asarray(m.eigenvalues), rtol=1e-12, atol=1e-9

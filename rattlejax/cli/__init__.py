@@ -302,6 +302,8 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return 2
     _use_compile_cache()
+    cache = sys.modules.get("rattlejax._cache")
+    programs_before = cache.folder() if cache is not None else None
     from .. import _pool
 
     start_work, _pool.start_work = _pool.start_work, _pool.CLI_START_WORK  # one batch: workers if large
@@ -338,6 +340,9 @@ def main(argv: list[str] | None = None) -> int:
         if hook in sys.meta_path:
             sys.meta_path.remove(hook)
         _pool.start_work = start_work
+        cache = sys.modules.get("rattlejax._cache")
+        if cache is not None and cache.folder() != programs_before:
+            cache.use(programs_before)  # a caller of `main` keeps its own program cache setting
         interrupts.seen = True
         interrupts.uninstall()
         warnings.showwarning = old_show
