@@ -435,7 +435,7 @@ def test_modes_equals_the_library_and_loads_its_program_when_repeated(tmp_path, 
     body = rj.PRESETS["paper-I"]
 
     def run():
-        monkeypatch.setattr(_modes, "_program", None)  # as in a new process: only the disk remembers
+        monkeypatch.setattr(_modes._program, "_compiled", {})  # as in a new process: only the disk remembers
         assert main(["modes", "--spin", "0.5", "--json"]) == 0
         return json.loads(capsys.readouterr().out)
 

@@ -302,9 +302,9 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return 2
     _use_compile_cache()
-    cache = sys.modules.get("rattlejax._cache")
-    programs_before = cache.folder() if cache is not None else None
-    from .. import _pool
+    from .. import _cache, _pool
+
+    programs_before = _cache.folder()
 
     start_work, _pool.start_work = _pool.start_work, _pool.CLI_START_WORK  # one batch: workers if large
     hook = _after_import("xarray", lean_xarray) if getattr(args, "datasets", False) else None
@@ -340,9 +340,8 @@ def main(argv: list[str] | None = None) -> int:
         if hook in sys.meta_path:
             sys.meta_path.remove(hook)
         _pool.start_work = start_work
-        cache = sys.modules.get("rattlejax._cache")
-        if cache is not None and cache.folder() != programs_before:
-            cache.use(programs_before)  # a caller of `main` keeps its own program cache setting
+        if _cache.folder() != programs_before:
+            _cache.use(programs_before)  # a caller of `main` keeps its own program cache setting
         interrupts.seen = True
         interrupts.uninstall()
         warnings.showwarning = old_show
@@ -360,7 +359,7 @@ def console_main() -> None:
     shutting down.
     """
     code = main()
-    if code == 130 or "jax" in sys.modules and _only_daemon_threads_left():
+    if code == 130 or ("jax" in sys.modules and _only_daemon_threads_left()):
         _flush()
         if code != 130:
             atexit._run_exitfuncs()  # what a normal exit runs first  # pyright: ignore[reportAttributeAccessIssue]

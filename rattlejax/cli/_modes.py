@@ -7,6 +7,7 @@ import math
 
 import rattlejax as rj
 
+from .. import _cache
 from . import _common as c
 
 
@@ -43,21 +44,18 @@ def _jacobians_and_frequencies(body, spin, g):
     return J, Jn, y, rj.mode_frequencies(body, g)
 
 
-_program = None
+_program = _cache.DiskCached(_jacobians_and_frequencies, "modes-cli", "modes")
 
 
 def _analysis(body, spin, g):
     """`rj.modes(body, spin, g=g)` and `rj.mode_frequencies(body, g)` in two programs: the
     Jacobians and frequencies, kept in the CLI's compile cache (`rattlejax.cli.cache_dir`),
     then the eigenproblem, whose LAPACK calls cannot be kept there (it is small to trace)."""
-    global _program
     import jax
     import jax.numpy as jnp
 
-    from .. import _cache, _linear
+    from .. import _linear
 
-    if _program is None:
-        _program = _cache.DiskCached(_jacobians_and_frequencies, "modes-cli", "modes")
     J, Jn, y, freqs = _program(body, jnp.asarray(float(spin)), jnp.asarray(float(g)))
     return jax.jit(_linear._modes_of_jacobians)(J, Jn, y), freqs
 
