@@ -169,6 +169,9 @@ _EXPORTS: dict[str, str] = {
     "run_lanes": "_runner",
     "LaneFailure": "_runner",
     "sweep": "_sweep",
+    "method_for_tol": "_sweep",
+    "Accuracy": "_accuracy",
+    "ACCURACY_MEANINGS": "_accuracy",
     # --- design: inverse design of a body for a target resonance ---
     "DesignConstraints": "_design",
     "DesignResult": "_design",
@@ -311,6 +314,8 @@ if _typing.TYPE_CHECKING:
     from ._integrate import FIXED_METHODS as FIXED_METHODS
 
     # --- batch ---
+    from ._accuracy import ACCURACY_MEANINGS as ACCURACY_MEANINGS
+    from ._accuracy import Accuracy as Accuracy
     from ._integrate import STATUS_MEANINGS as STATUS_MEANINGS
     from ._integrate import Adaptive as Adaptive
     from ._integrate import Extrema as Extrema
@@ -353,6 +358,7 @@ if _typing.TYPE_CHECKING:
     from ._spectrum import amplitude_spectrum as amplitude_spectrum
     from ._spectrum import find_peaks as find_peaks
     from ._spectrum import rate_spectra as rate_spectra
+    from ._sweep import method_for_tol as method_for_tol
     from ._sweep import sweep as sweep
     from ._timeseries import plot_run as plot_solution_table
     from ._timeseries import solution_table as solution_table

@@ -18,6 +18,24 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ._accuracy import (
+    ACCURACY_CODES,
+    ADAPTIVE_COARSE_TOL,
+    COARSE_RATIO,
+    ESTIMATE_ORDER,
+    MAX_ROUNDS,
+    MAX_STEPS_PER_PERIOD,
+    MET,
+    MIN_RTOL,
+    NOT_ESTIMATED,
+    NOT_MET,
+    SENSITIVE,
+    UNCHECKED,
+    auto_steps_per_period,
+    estimate,
+    is_sensitive,
+    refine_factor,
+)
 from ._body import Rattleback
 from ._cache import DiskCached
 from ._constants import G
@@ -26,6 +44,7 @@ from ._excitation import Sinusoid
 from ._integrate import ADAPTIVE_SOLVERS as ADAPTIVE_METHODS
 from ._integrate import (
     FIXED_METHODS,
+    SUCCESSFUL,
     UNROLL,
     Adaptive,
     Extrema,
@@ -48,19 +67,27 @@ DEFAULT_TOL = 1e-6
 
 
 def method_for_tol(tol: float) -> tuple[str, float | None, float | None]:
-    r"""`(method, steps_per_period, rtol)` that `sweep(method="auto", tol=tol)` uses.
+    r"""`(method, steps_per_period, rtol)` of the first guess of `sweep(method="auto", tol=tol)`.
 
-    Fixed-step Dopri8 (the fast path) with its step density from the measured error
-    model of the paper-I sweep at t = 10 s, $e \approx 5.8\times10^{-7}\,(8/s)^8$ rad/s
-    for $s$ steps per period, with a safety factor of 2 (BENCHMARKS.md); below 5e-9 rad/s
-    the adaptive Dopri8 with `rtol = tol / 2`.
+    Always fixed-step Dopri8 at `rattlejax._accuracy.auto_steps_per_period(tol)` steps per
+    period ($8\,(1.35\times10^{-5}/\mathrm{tol})^{1/8}$, between 4.6 and 128; `rtol` None);
+    each lane's error estimate then decides, and refines the lanes that miss `tol`.
+
+    **Raises:**
+
+    `ValueError` unless `tol` is a finite scalar in [1e-12, 1] rad/s.
     """
-    if not (np.ndim(tol) == 0 and np.isfinite(tol) and tol > 0):
-        raise ValueError(f"tol must be a finite target spin error > 0 rad/s, got {tol!r}")
-    if tol < 5e-9:
-        return "dopri8", None, float(tol) / 2
-    spp = 8.0 * (2 * 5.8e-7 / float(tol)) ** (1 / 8)
-    return "fixed-dopri8", float(np.clip(spp, 4.0, 40.0)), None
+    check_tol(tol)
+    return "fixed-dopri8", auto_steps_per_period(float(tol)), None
+
+
+def check_tol(tol) -> None:
+    """`tol`: a target spin error in rad/s, a real scalar in [1e-12, 1]."""
+    if isinstance(tol, (str, bytes, bool)) or np.ndim(tol) != 0:
+        raise TypeError(f"tol must be a real scalar target spin error in rad/s, got {tol!r}")
+    t = float(tol)
+    if not (np.isfinite(t) and 1e-12 <= t <= 1.0):
+        raise ValueError(f"tol must be a target spin error in [1e-12, 1] rad/s (float64 gives no better), got {tol!r}")
 
 
 _BODY_FIELDS = ("mass", "semi_axes", "principal_inertia", "delta", "com_offset")
@@ -76,6 +103,8 @@ class _Cfg(typing.NamedTuple):
     max_steps: int
     has_drag: bool
     has_window: bool
+    estimate: bool = True  # run the companion of the error estimate (`_accuracy`)
+    tangent: bool = False  # and carry a tangent through it (finite-time Lyapunov exponent)
 
 
 class _Lanes(eqx.Module):
@@ -111,27 +140,50 @@ def _spin(t, y, model):
     return spin_rate(y)
 
 
+#: Initial tangent of the Lyapunov estimate: a fixed unit direction with a component on
+#: every state (a generic direction turns towards the fastest-growing one).
+_TANGENT_RAW = (0.31, -0.52, 0.44, 0.27, -0.38, 0.47)
+_TANGENT = tuple(float(x) for x in np.asarray(_TANGENT_RAW) / np.linalg.norm(_TANGENT_RAW))
+
+
 def _lane(cfg: _Cfg, lane: _Lanes, shared: _Shared, n_loop):
-    """One sweep lane: a dict of scalars. Traced once per static configuration (see tests)."""
+    """One sweep lane: a dict of scalars. Traced once per static configuration (see tests).
+
+    With `cfg.estimate` the lane is integrated a second time, at half its steps (adaptive:
+    256x looser tolerances and twice the largest step), for the error estimate of
+    `rattlejax._accuracy`; with `cfg.tangent` that companion carries a forward-mode tangent
+    whose growth (`log_growth`, the log of its norm at t1) gives the Lyapunov exponent."""
     body = lane.body if lane.body is not None else shared.body  # a single-body sweep shares it
     model = Model(body, Sinusoid(lane.amp, lane.freq), shared.drag if cfg.has_drag else None, shared.g)
-    if cfg.adaptive:
-        stepping = Adaptive(shared.rtol, shared.atol, shared.dtmax_periods / lane.freq, ADAPTIVE_METHODS[cfg.method]())
-    else:
-        stepping = Fixed(lane.n_steps, cfg.method, n_loop)
+    dtmax = shared.dtmax_periods / lane.freq
+
+    def stepping(coarse: bool):
+        if cfg.adaptive:
+            f = ADAPTIVE_COARSE_TOL if coarse else 1.0
+            return Adaptive(
+                shared.rtol * f,
+                shared.atol * f,
+                dtmax * (COARSE_RATIO if coarse else 1),
+                ADAPTIVE_METHODS[cfg.method](),
+            )
+        if coarse:
+            return Fixed(lane.n_steps // COARSE_RATIO, cfg.method, n_loop // COARSE_RATIO)
+        return Fixed(lane.n_steps, cfg.method, n_loop)
+
     has_window = cfg.has_window
+    # one sample grid for every lane (a batched grid costs several times the solve)
+    window = WindowMean(_spin, shared.window, cfg.n_window, cfg.n_window) if has_window else None
     out = integrate(
         lane.y0,
         t1=shared.t1,
         args=model,
-        stepping=stepping,
-        # one sample grid for every lane (a batched grid costs several times the solve)
+        stepping=stepping(False),
         extrema=Extrema(_contact_stats, ("max", "max", "min", "max"), cfg.n_stats, cfg.n_stats),
-        window_mean=WindowMean(_spin, shared.window, cfg.n_window, cfg.n_window) if has_window else None,
+        window_mean=window,
         max_steps=cfg.max_steps,
     )
     stats = out.extrema
-    return dict(
+    res = dict(
         spin_t1=spin_rate(out.y1),
         spin_window=out.window_mean if has_window else jnp.nan,
         status=out.status,
@@ -142,6 +194,34 @@ def _lane(cfg: _Cfg, lane: _Lanes, shared: _Shared, n_loop):
         min_normal_force=stats[2],
         max_friction_demand=stats[3],
     )
+    if cfg.estimate:
+        adjoint = None
+        if cfg.tangent and cfg.adaptive:
+            import diffrax
+
+            adjoint = diffrax.ForwardMode()
+
+        def companion(y0):
+            o = integrate(
+                y0,
+                t1=shared.t1,
+                args=model,
+                stepping=stepping(True),
+                window_mean=window,
+                max_steps=cfg.max_steps,
+                adjoint=adjoint,
+            )
+            return o.y1, (o.window_mean if has_window else jnp.zeros(()))
+
+        if cfg.tangent:
+            (y1c, wc), (dy1, _) = jax.jvp(companion, (lane.y0,), (jnp.asarray(_TANGENT),))
+            res["log_growth"] = jnp.log(jnp.linalg.norm(dy1))
+        else:
+            y1c, wc = companion(lane.y0)
+            res["log_growth"] = jnp.asarray(jnp.nan)
+        res["spin_t1_coarse"] = spin_rate(y1c)
+        res["spin_window_coarse"] = wc if has_window else jnp.nan
+    return res
 
 
 def parse_method(method: str, steps_per_period: float | None = None) -> tuple[str, bool, float]:
@@ -216,6 +296,147 @@ def lane_step_estimate(
     return -(-n // multiple) * multiple
 
 
+class _LaneAccuracy(typing.NamedTuple):
+    """Per-lane accuracy of a sweep (flat lane order)."""
+
+    error: np.ndarray  # estimated |error| of the reported spin (rad/s)
+    code: np.ndarray  # `Accuracy` code
+    lyapunov: np.ndarray  # finite-time Lyapunov exponent (1/s), NaN where not computed
+    refinements: np.ndarray  # rounds of refinement the lane took
+
+
+def _lane_error(flat, core: str, has_window: bool) -> np.ndarray:
+    """The estimate of every lane from its companion (inf where the companion blew up)."""
+    fine = flat["spin_window" if has_window else "spin_t1"]
+    coarse = flat["spin_window_coarse" if has_window else "spin_t1_coarse"]
+    err = estimate(fine, coarse, core)
+    return np.where(np.isfinite(fine) & ~np.isfinite(err), np.inf, err)
+
+
+def _refine(
+    flat,
+    computed,
+    lanes,
+    cfg: _Cfg,
+    shared: _Shared,
+    *,
+    tol,
+    refine,
+    has_window,
+    spp,
+    step_rule,
+    chunk_size,
+    sort_lanes,
+    devices,
+    progress,
+    executor,
+) -> _LaneAccuracy:
+    """Estimate every lane's error; run the lanes that miss `tol` again, with more steps
+    (adaptive: tighter tolerances) and a tangent, until they meet it, turn out sensitive, or
+    reach the limits of `rattlejax._accuracy`. Updates `flat` in place."""
+    L = computed.size
+    first_chunk = min(max(int(chunk_size), 2), max(L, 2))
+    ok = computed & (flat["status"] == SUCCESSFUL)
+    err = _lane_error(flat, cfg.method, has_window)
+    lyap_growth = np.asarray(flat["log_growth"], np.float64).copy()
+    rounds = np.zeros(L, np.int32)
+    t1 = float(shared.t1)
+    sens = np.zeros(L, bool)
+    if tol is not None and cfg.tangent:
+        sens = ok & is_sensitive(lyap_growth, tol)
+    if tol is not None and refine:
+        spp_lane = np.full(L, spp)
+        rtol = float(shared.rtol)
+        atol = float(shared.atol)
+        cfg_r = cfg._replace(tangent=True)
+        for r in range(MAX_ROUNDS):
+            need = ok & ~(err <= tol) & ~sens
+            if cfg.adaptive:
+                if rtol <= MIN_RTOL:
+                    break
+                f = min(float(np.max(refine_factor(err[need], tol, cfg.method), initial=1.5)) ** 8, 1e3)
+                rtol, atol = max(rtol / f, MIN_RTOL), max(atol / f, MIN_RTOL * 1e-2)
+                shared_r = eqx.tree_at(lambda s: (s.rtol, s.atol), shared, (jnp.asarray(rtol), jnp.asarray(atol)))
+            else:
+                need &= spp_lane < MAX_STEPS_PER_PERIOD
+                spp_lane = np.where(
+                    need, np.minimum(spp_lane * refine_factor(err, tol, cfg.method), MAX_STEPS_PER_PERIOD), spp_lane
+                )
+                shared_r = shared
+            idx = np.nonzero(need)[0]
+            if idx.size == 0:
+                break
+            # padded (with its last lane) to a size that recurs, so that the refinement
+            # program is compiled once per sweep shape, not once per count of lanes to refine
+            size = min(max(2, 1 << int(idx.size - 1).bit_length()), max(int(chunk_size), 2))
+            size = max(size, min(first_chunk, 16))
+            pad = np.concatenate([idx, np.full(-idx.size % size, idx[-1])])
+            sub_lanes = jax.tree_util.tree_map(lambda x: np.asarray(x)[pad], lanes)
+            if not cfg.adaptive:
+                n_new = step_rule(spp_lane)[pad]
+                sub_lanes = eqx.tree_at(lambda ln: ln.n_steps, sub_lanes, n_new)
+            n_sub = np.asarray(sub_lanes.n_steps)
+            sub, _ = run_lanes(
+                _lane,
+                cfg_r,
+                sub_lanes,
+                shared_r,
+                n_lanes=pad.size,
+                cost=np.asarray(sub_lanes.n_steps if not cfg.adaptive else sub_lanes.freq, np.float64),
+                per_chunk=lambda j, n_sub=n_sub: np.asarray(n_sub[j].max()),
+                chunk_size=chunk_size,
+                sort_lanes=sort_lanes,
+                devices=devices,
+                progress=progress,
+                desc=f"refine {r + 1}",
+                executor=executor,
+            )
+            for k, v in sub.items():
+                if k in flat and k != "lane":
+                    flat[k][idx] = v[: idx.size]
+            rounds[idx] += 1
+            ok = computed & (flat["status"] == SUCCESSFUL)
+            err = _lane_error(flat, cfg.method, has_window)
+            lyap_growth[idx] = np.asarray(sub["log_growth"][: idx.size], np.float64)
+            sens[idx] = ok[idx] & is_sensitive(lyap_growth[idx], tol)
+    err = np.where(ok, err, np.nan)
+    if tol is None:
+        code = np.where(ok, UNCHECKED, NOT_ESTIMATED)
+    else:
+        code = np.select([~ok, sens, err <= tol], [NOT_ESTIMATED, SENSITIVE, MET], default=NOT_MET)
+    return _LaneAccuracy(err, code.astype(np.int32), lyap_growth / t1, rounds)
+
+
+def _add_accuracy(ds, acc: _LaneAccuracy, batched: bool, B: int, F: int, body_dim: str, tol) -> None:
+    """The accuracy variables of a sweep dataset."""
+    shape = (B, F) if batched else (F,)
+    dims = (body_dim, "freq") if batched else ("freq",)
+    ds["spin_error"] = (dims, acc.error.reshape(shape))
+    ds["spin_error"].attrs.update(
+        units="rad/s",
+        long_name="estimated |error| of spin (global, from a companion run at half the steps)",
+    )
+    ds["accuracy"] = (dims, acc.code.reshape(shape))
+    ds["accuracy"].attrs.update(
+        long_name="what the error estimate says about tol (flag_values / flag_meanings; rattlejax.Accuracy)",
+        flag_values=np.array(sorted(ACCURACY_CODES), np.int32),
+        flag_meanings=" ".join(ACCURACY_CODES[c][0] for c in sorted(ACCURACY_CODES)),
+    )
+    if tol is not None:
+        ds["tol_met"] = (dims, (acc.code == MET).reshape(shape))
+        ds["tol_met"].attrs.update(long_name=f"spin_error <= tol = {float(tol):g} rad/s")
+    ds["sensitive"] = (dims, (acc.code == SENSITIVE).reshape(shape))
+    ds["sensitive"].attrs.update(long_name="the spin at t1 is not computable to tol in float64 (see accuracy)")
+    ds["lyapunov"] = (dims, acc.lyapunov.reshape(shape))
+    ds["lyapunov"].attrs.update(
+        units="1/s",
+        long_name="finite-time Lyapunov exponent over [0, t1] (NaN: not computed; computed on refined lanes, "
+        "or on all with lyapunov=True)",
+    )
+    ds["refinements"] = (dims, acc.refinements.reshape(shape))
+    ds["refinements"].attrs.update(long_name="rounds of refinement the lane took", units="1")
+
+
 def sweep(
     body: Rattleback,
     freqs_hz,
@@ -246,6 +467,8 @@ def sweep(
     body_dim: str = "body",
     body_coords: dict | None = None,
     executor="auto",
+    refine: bool = True,
+    lyapunov: bool = False,
 ):
     r"""Steady spin rate over a grid of base frequencies (and bodies), in fixed-shape chunks.
 
@@ -361,12 +584,13 @@ def sweep(
     requested = method
     if method == "auto":
         tol = DEFAULT_TOL if tol is None else tol
-        method, spp_auto, rtol_auto = method_for_tol(tol)
+        method, spp_auto, _ = method_for_tol(tol)
         steps_per_period = spp_auto if steps_per_period is None else steps_per_period
-        rtol = rtol_auto if rtol_auto is not None else rtol
-        atol = rtol * 1e-2 if rtol_auto is not None else atol
     elif tol is not None:
-        raise ValueError(f"tol picks the method and its steps: pass method='auto' with it, not method={method!r}")
+        check_tol(tol)
+    for name, flag in (("refine", refine), ("lyapunov", lyapunov)):
+        if not isinstance(flag, (bool, np.bool_)):
+            raise TypeError(f"{name} must be True or False, got {flag!r}")
     core, adaptive, steps_per_period = parse_method(method, steps_per_period)
     for name, val in (
         ("rtol", rtol),
@@ -416,6 +640,7 @@ def sweep(
     bi, fi = np.divmod(np.arange(L), F)
     lane_freq = freqs[fi]
     n_stats = n_window = 0
+    fb = np.zeros(L)
     if adaptive:
         cost = lane_freq
         n_steps_lane = np.zeros(L, np.int64)
@@ -433,11 +658,11 @@ def sweep(
     else:
         fb = body_mode_hz(leaves, g)[bi]
         n_steps_lane = lane_step_estimate(
-            lane_freq, fb, t1=t1, steps_per_period=steps_per_period, dt_max=dt_max, multiple=UNROLL[core]
+            lane_freq, fb, t1=t1, steps_per_period=steps_per_period, dt_max=dt_max, multiple=COARSE_RATIO * UNROLL[core]
         )
         cost = n_steps_lane.astype(np.float64)
         if window is not None:
-            dt_lane = t1 / n_steps_lane
+            dt_lane = COARSE_RATIO * t1 / n_steps_lane  # the error estimate's companion steps
             if window_arr[1] - window_arr[0] < dt_lane.max():
                 raise ValueError(
                     f"window {tuple(map(float, window_arr))} s is shorter than the fixed step "
@@ -449,7 +674,9 @@ def sweep(
         raise ValueError(f"max_steps must be a positive int, got {max_steps!r}")
     # one body: unbatched, so that the loop reads its constants once instead of per lane
     shared_body = B == 1
-    cfg = _Cfg(core, adaptive, n_stats, n_window, int(max_steps), drag is not None, window is not None)
+    cfg = _Cfg(
+        core, adaptive, n_stats, n_window, int(max_steps), drag is not None, window is not None, True, bool(lyapunov)
+    )
 
     shared = _Shared(
         drag=drag,
@@ -478,6 +705,9 @@ def sweep(
         dt_max="none" if dt_max is None else float(dt_max),
         stats_rate_hz=float(stats_rate_hz),
         max_steps=int(max_steps),
+        refine=int(bool(refine)),
+        lyapunov=int(bool(lyapunov)),
+        error_estimate=f"companion at 1/{COARSE_RATIO} of the steps, effective order {ESTIMATE_ORDER[core]}",
     )
     labels = dict(
         body_dim=body_dim,
@@ -517,6 +747,31 @@ def sweep(
     )
 
     try:
+        # ---------------- accuracy: estimate, refine, sensitivity ----------------
+        acc = _refine(
+            flat,
+            computed,
+            lanes,
+            cfg,
+            shared,
+            tol=None if tol is None else float(tol),
+            refine=bool(refine) and (store is None or bool(computed.all())),
+            has_window=window is not None,
+            spp=float(steps_per_period),
+            step_rule=lambda spp: lane_step_estimate(
+                lane_freq,
+                fb,
+                t1=t1,
+                steps_per_period=spp,
+                dt_max=dt_max,
+                multiple=COARSE_RATIO * UNROLL[core],
+            ),
+            chunk_size=chunk_size,
+            sort_lanes=sort_lanes,
+            devices=devices,
+            progress=progress,
+            executor=executor,
+        )
         # ---------------- assemble ----------------
         ds = _io.build_dataset(
             flat,
@@ -534,6 +789,7 @@ def sweep(
             body_coords,
             displacement_amplitude,
         )
+        _add_accuracy(ds, acc, batched, B, F, body_dim, tol)
         ds.attrs["sweep_key"] = key
         ds.attrs["drag"] = _io.describe(drag)
         y0_u = np.unique(y0_flat, axis=0)

@@ -146,8 +146,9 @@ def test_auto_method_meets_its_tolerance(paper1):
     assert err < 1e-6, err
     loose = rj.sweep(paper1, f, tol=1e-3, progress=False)
     assert loose.attrs["steps_per_period"] < ds.attrs["steps_per_period"]
-    with pytest.raises(ValueError, match="tol"):
-        rj.sweep(paper1, f, method="rk4", tol=1e-6, progress=False)
+    # an explicit method takes tol too: its lanes are checked (and refined) against it
+    rk4 = rj.sweep(paper1, f[:2], method="rk4", tol=1e-6, progress=False)
+    assert bool(rk4.tol_met.all()) and float(rk4.spin_error.max()) <= 1e-6
 
 
 def test_failed_lane_is_flagged_not_dropped(paper1):
