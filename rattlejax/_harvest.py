@@ -24,6 +24,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
+from ._accuracy import ADAPTIVE_COARSE_TOL, COARSE_RATIO, estimate
 from ._body import Rattleback
 from ._constants import G
 from ._dissipation import AbstractDissipation, Dissipations, SpinLoad
@@ -91,6 +92,7 @@ class _Cfg(typing.NamedTuple):
     method: str  # an adaptive solver name, or "fixed-<tableau>"
     max_steps: int
     has_drag: bool
+    estimate: bool = False  # a companion run for the error estimate of `power` (`_accuracy`)
 
 
 class _Lane(eqx.Module):
@@ -123,24 +125,41 @@ def _lane(cfg: _Cfg, lane: _Lane, shared: _Shared, n_loop=None) -> dict:
     e0 = body.mass * model.g * body.semi_axes[2]  # energy scale M g a3
     z0 = jnp.concatenate([shared.y0, jnp.zeros(3)])
     t1, t_avg = shared.t1, shared.t_avg
-    if cfg.method.startswith("fixed-"):
-        stepping = Fixed(lane.n_steps, cfg.method.removeprefix("fixed-"), n_loop)
-    else:
-        stepping = Adaptive(shared.rtol, shared.atol, lane.dtmax, ADAPTIVE_SOLVERS[cfg.method]())
-    out = integrate(
-        z0,
-        t1=t1,
-        args=(model, e0),
-        stepping=stepping,
-        field=_harvest_field,
-        ts=jnp.stack([t1 - t_avg, t1]),
-        max_steps=cfg.max_steps,
-    )
-    za, zb = out.ys[0], out.ys[1]
-    window = out.ts[1] - out.ts[0]  # the fixed path starts the window at a grid point
-    ok = out.status == SUCCESSFUL
     scale = jnp.stack([e0, lane.load, e0])  # extra states: W_inj/e0, int n^2 dt, W_diss/e0
-    w_win = (zb[6:] - za[6:]) * scale / window  # mean powers over the window
+
+    def run(coarse: bool):
+        if cfg.method.startswith("fixed-"):
+            r = COARSE_RATIO if coarse else 1
+            stepping = Fixed(
+                lane.n_steps // r, cfg.method.removeprefix("fixed-"), None if n_loop is None else n_loop // r
+            )
+        else:
+            f = ADAPTIVE_COARSE_TOL if coarse else 1.0
+            stepping = Adaptive(
+                shared.rtol * f,
+                shared.atol * f,
+                lane.dtmax * (COARSE_RATIO if coarse else 1),
+                ADAPTIVE_SOLVERS[cfg.method](),
+            )
+        return integrate(
+            z0,
+            t1=t1,
+            args=(model, e0),
+            stepping=stepping,
+            field=_harvest_field,
+            ts=jnp.stack([t1 - t_avg, t1]),
+            max_steps=cfg.max_steps,
+        )
+
+    def absorbed(o):
+        """Mean powers over the window (the fixed path starts it at a grid point)."""
+        return (o.ys[1][6:] - o.ys[0][6:]) * scale / (o.ts[1] - o.ts[0])
+
+    out = run(False)
+    za, zb = out.ys[0], out.ys[1]
+    window = out.ts[1] - out.ts[0]
+    ok = out.status == SUCCESSFUL
+    w_win = absorbed(out)
     mean_n2 = (zb[7] - za[7]) / window
     p_abs = w_win[1]
     p_el = lane.load_fraction * p_abs
@@ -151,7 +170,7 @@ def _lane(cfg: _Cfg, lane: _Lane, shared: _Shared, n_loop=None) -> dict:
     def mark(x):
         return jnp.where(ok, x, jnp.nan)
 
-    return dict(
+    res = dict(
         power=mark(p_el),
         absorbed_power=mark(p_abs),
         injected_power=mark(w_win[0]),
@@ -168,6 +187,9 @@ def _lane(cfg: _Cfg, lane: _Lane, shared: _Shared, n_loop=None) -> dict:
         status=out.status,
         num_steps=out.num_steps,
     )
+    if cfg.estimate:
+        res["power_coarse"] = lane.load_fraction * absorbed(run(True))[1]
+    return res
 
 
 @eqx.filter_jit
@@ -603,9 +625,11 @@ def harvest_dataset(
         n_steps = np.zeros(n, np.int64)
     else:
         f_body = body_mode_hz({k: np.asarray(getattr(body, k))[None] for k in _BODY_FIELDS}, float(g))
-        n_steps = lane_step_estimate(ff, f_body, t1=float(t1), steps_per_period=spp, dt_max=None, multiple=UNROLL[core])
+        n_steps = lane_step_estimate(
+            ff, f_body, t1=float(t1), steps_per_period=spp, dt_max=None, multiple=COARSE_RATIO * UNROLL[core]
+        )
     lanes = _Lane(Sinusoid(aa, ff, np.zeros(n)), cc, np.full(n, float(load_fraction)), 0.1 / ff, n_steps)
-    cfg = _Cfg(core if adaptive else f"fixed-{core}", max_steps, drag is not None)
+    cfg = _Cfg(core if adaptive else f"fixed-{core}", max_steps, drag is not None, True)
     flat, computed = run_lanes(
         _lane,
         cfg,
@@ -622,7 +646,11 @@ def harvest_dataset(
     )
     dims = ("freq", "accel_amplitude", "load")
     flat.pop("ok")
+    p_coarse = flat.pop("power_coarse")
+    with np.errstate(invalid="ignore"):
+        p_err = estimate(flat["power"], p_coarse, core)
     data = {k: (dims, v.reshape(F.shape)) for k, v in flat.items()}
+    data["power_error"] = (dims, p_err.reshape(F.shape))
     data["failed"] = (dims, (flat["status"] != SUCCESSFUL).reshape(F.shape))
     ds = xr.Dataset(
         data,
@@ -644,6 +672,7 @@ def harvest_dataset(
     )
     units = {
         "power": "W",
+        "power_error": "W",
         "absorbed_power": "W",
         "injected_power": "W",
         "dissipated_power": "W",
@@ -670,6 +699,7 @@ def harvest_dataset(
 
 _LONG_NAMES = {
     "power": "mean electrical power delivered to the load over the window",
+    "power_error": "estimated |error| of power (global, from a companion run at half the steps; rattlejax._accuracy)",
     "absorbed_power": "mean power absorbed by the electromagnetic load c_e <n^2>",
     "injected_power": "mean power injected by the platform over the window",
     "dissipated_power": "mean power dissipated (load included) over the window",

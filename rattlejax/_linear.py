@@ -95,11 +95,24 @@ def _restoring_block(body: Rattleback, g):
     i1, i2, i12 = I[..., 0, 0], I[..., 1, 1], I[..., 0, 1]
     alpha = a2**2 / a3 - c  # roll: radius of curvature minus centre-of-mass height
     beta = c - a1**2 / a3  # pitch: minus the same for the b1 direction
-    p1 = i1 + M * c**2
-    p2 = i2 + M * c**2
-    det2 = p1 * p2 - i12**2
-    s = M * g / det2
-    return s * jnp.stack([jnp.stack([-i12 * beta, p2 * alpha], -1), jnp.stack([p1 * beta, -i12 * alpha], -1)], -2)
+    # per unit mass, so that neither M^2 nor 1/M^2 over- or underflows (mass 1e300 or 1e-300)
+    q1 = i1 / M + c**2
+    q2 = i2 / M + c**2
+    q12 = i12 / M
+    s = g / (q1 * q2 - q12**2)
+    return s * jnp.stack([jnp.stack([-q12 * beta, q2 * alpha], -1), jnp.stack([q1 * beta, -q12 * alpha], -1)], -2)
+
+
+def coupled_is_fast(s_fast, s_slow):
+    r"""The one rule that names the coupled mode (used by `mode_frequencies`, `modes` and
+    everything built on them): the slow mode is coupled only where its spin sensitivity
+    $|\partial\,\mathrm{Re}\,\lambda/\partial n|$ exceeds the fast mode's beyond round-off;
+    on a tie (an aligned body, $\delta = 0$ or $\pi/2$, where both vanish) or where a
+    sensitivity is not finite, the fast mode is coupled, the limit $\delta \to 0$ of the
+    paper's Rattleback-I."""
+    a, b = jnp.abs(s_fast), jnp.abs(s_slow)
+    slow = jnp.isfinite(a) & jnp.isfinite(b) & (b > a * (1 + 1e-9) + 1e-14)
+    return ~slow
 
 
 def jacobian_analytic(body: Rattleback, g: float = G) -> Float[Array, "6 6"]:
@@ -260,10 +273,13 @@ def mode_frequencies(
     l2a, l2b, _ = lambda_squared(body, g)
     fa = jnp.sqrt(-jnp.real(l2a)) / (2 * jnp.pi)
     fb = jnp.sqrt(-jnp.real(l2b)) / (2 * jnp.pi)
-    # The label is a discrete choice: no gradient flows through the sensitivities.
+    # The label is a discrete choice: no gradient flows through the sensitivities. l2b is
+    # the more negative root: b is the fast mode.
     sens = spin_sensitivity(jax.lax.stop_gradient(body), g, jax.lax.stop_gradient(jnp.stack([l2a, l2b])))
-    a_coupled = jnp.abs(sens[0]) >= jnp.abs(sens[1])
-    return jnp.where(a_coupled, fa, fb), jnp.where(a_coupled, fb, fa)
+    fast = coupled_is_fast(sens[1], sens[0])
+    f_c, f_u = jnp.where(fast, fb, fa), jnp.where(fast, fa, fb)
+    # unstable upright rest (a root lambda^2 > 0): no resonance, the coupled mode is undefined
+    return jnp.where(jnp.isnan(fa) | jnp.isnan(fb), jnp.nan, f_c), f_u
 
 
 def predicted_resonance_hz(body: Rattleback, g: float = G) -> Float[Array, ""]:
@@ -289,7 +305,9 @@ class Modes(eqx.Module):
     part to the spin rate $n$ at the linearisation state (left/right eigenvector
     perturbation, $\partial\lambda = l^T J_n r / l^T r$ with $J_n = \partial J/\partial n$).
     On a tie (for instance $\delta = 0$ or $I_{12} = 0$, where both sensitivities vanish)
-    the faster mode is called coupled, as the paper does for its Rattleback-I.
+    the faster mode is called coupled, the limit $\delta \to 0$ (`coupled_is_fast`, the
+    rule `mode_frequencies` shares). Where upright rest is unstable (a mode is not
+    oscillatory) the coupled frequency is NaN: there is no resonance.
 
     **Fields:**
 
@@ -437,9 +455,9 @@ def _modes_of_jacobians(J, Jn, y):
     order = jnp.argsort(-jnp.imag(lam))  # decreasing imaginary part
     i_fast, i_slow = order[0], order[1]
     s_fast, s_slow = jnp.real(dlam[i_fast]), jnp.real(dlam[i_slow])
-    coupled_is_fast = jnp.abs(s_fast) >= jnp.abs(s_slow)
-    i_c = jnp.where(coupled_is_fast, i_fast, i_slow)
-    i_u = jnp.where(coupled_is_fast, i_slow, i_fast)
+    fast = coupled_is_fast(s_fast, s_slow)
+    i_c = jnp.where(fast, i_fast, i_slow)
+    i_u = jnp.where(fast, i_slow, i_fast)
 
     # conjugate partners: the eigenvalue nearest conj(lam_i), other than lam_i itself.
     def partner(i):
@@ -455,13 +473,14 @@ def _modes_of_jacobians(J, Jn, y):
     return Modes(
         eigenvalues=lam[perm],
         eigenvectors=V[:, perm],
-        freq_coupled_hz=_osc_freq(lam, i_c),
+        # not oscillatory (unstable upright rest): the coupled mode is undefined, as in `mode_frequencies`
+        freq_coupled_hz=jnp.where(jnp.isnan(_osc_freq(lam, i_c) + _osc_freq(lam, i_u)), jnp.nan, _osc_freq(lam, i_c)),
         freq_uncoupled_hz=_osc_freq(lam, i_u),
         growth_coupled=jnp.real(lam[i_c]),
         growth_uncoupled=jnp.real(lam[i_u]),
         sensitivity_coupled=jnp.real(dlam[i_c]),
         sensitivity_uncoupled=jnp.real(dlam[i_u]),
-        coupled_is_fast=coupled_is_fast,
+        coupled_is_fast=fast,
         spin=-jnp.dot(y[:3], y[3:]),
         jacobian=J,
     )

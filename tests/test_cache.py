@@ -126,3 +126,41 @@ def test_a_one_device_program_loads_in_a_process_with_several_devices(tmp_path):
     _stage(tmp_path, "two", devices=2)
     res = _stage(tmp_path, "two", "load-only", devices=2)
     assert len(res["entries"]) == 1
+
+
+def test_the_key_changes_with_each_version_the_device_kind_and_count(monkeypatch):
+    """A compiled program is keyed by everything that could make it stale: an upgrade of any one
+    package that compiles or defines it, another device kind, another device count."""
+    import importlib.metadata as md
+
+    import jax
+
+    from rattlejax import _cache
+
+    real_version, real_devices = md.version, jax.devices()
+
+    class FakeDevice:
+        def __init__(self, i, kind):
+            self.id, self.device_kind, self.client = i, kind, real_devices[0].client
+
+    def key(bump=None, devices=None):
+        monkeypatch.setattr(md, "version", lambda p: real_version(p) + (".post1" if p == bump else ""))
+        monkeypatch.setattr(jax, "devices", lambda *a: real_devices if devices is None else devices)
+        _cache._environment_digest.cache_clear()
+        return _cache._environment_digest()
+
+    try:
+        base = key()
+        assert key() == base  # deterministic
+        keys = {"base": base}
+        for p in ("rattlejax", "jax", "jaxlib", "equinox", "diffrax"):
+            keys[p] = key(bump=p)
+        kind = real_devices[0].device_kind
+        keys["device kind"] = key(devices=[FakeDevice(0, kind + " (other)")])
+        keys["device count"] = key(devices=[FakeDevice(0, kind), FakeDevice(1, kind)])
+        if len(real_devices) == 1:
+            assert key(devices=[FakeDevice(real_devices[0].id, kind)]) == base  # the fake stands in faithfully
+        assert len(set(keys.values())) == len(keys), keys
+    finally:
+        monkeypatch.undo()
+        _cache._environment_digest.cache_clear()

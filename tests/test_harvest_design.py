@@ -36,10 +36,19 @@ def one_tone():
     return base, rj.design_harvester(base, rj.PRESETS["paper-I"], free=FREE, compare=False, **SETTINGS)
 
 
-def _fixed_step_power(body, base, loads):
+def _fixed_step_power(body, base, loads, load_fraction=1.0):
     """`rattlejax.harvest` on the design's fixed-step path, one lane per load (the grid's batch size)."""
     loads = np.resize(np.asarray(loads, np.float64), N_GRID)
-    res = rj.harvest(body, base, load=loads, t1=T1, t_avg=T_AVG, method="fixed-dopri8", dtmax=0.1 / 24.0)
+    res = rj.harvest(
+        body,
+        base,
+        load=loads,
+        load_fraction=load_fraction,
+        t1=T1,
+        t_avg=T_AVG,
+        method="fixed-dopri8",
+        dtmax=0.1 / 24.0,
+    )
     return np.asarray(res.power)
 
 
@@ -154,6 +163,20 @@ def test_gradient_matches_central_difference(two_tone):
     h = 1e-5 * res.load
     pp, pm = _fixed_step_power(res.body, base, [res.load + h, res.load - h])[:2]
     assert res.gradient["load"] == pytest.approx((pp - pm) / (2 * h), rel=1e-4, abs=1e-4 * res.power / res.load)
+
+
+@pytest.mark.slow
+def test_power_scales_with_the_load_fraction(one_tone):
+    """Only the share `load_fraction` of c_e n^2 reaches the electrical load; the motion does
+    not depend on it. So the design's power is `harvest`'s at that fraction, and the design
+    and its re-measurement scale together (the same design as at fraction 1, to optimiser
+    round-off)."""
+    base, full = one_tone
+    half = rj.design_harvester(base, rj.PRESETS["paper-I"], free=FREE, compare=False, load_fraction=0.5, **SETTINGS)
+    assert _fixed_step_power(half.body, base, [half.load], load_fraction=0.5)[0] == pytest.approx(half.power, rel=1e-10)
+    assert half.power == pytest.approx(0.5 * full.power, rel=2e-2)
+    assert half.remeasured_power == pytest.approx(0.5 * full.remeasured_power, rel=2e-2)
+    assert half.remeasured_power / half.power == pytest.approx(full.remeasured_power / full.power, rel=1e-2)
 
 
 @pytest.mark.slow

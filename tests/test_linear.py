@@ -173,3 +173,57 @@ def test_cli_modes_json(capsys):
     assert d["coupled"]["growth_rate_per_s"] > 0.4  # unstable spin direction: coupled mode grows
     assert abs(d["predicted_resonance_hz"] - 20.1258) < 1e-3
     assert main(["modes", "--spin", "inf"]) == 2
+
+
+@pytest.mark.parametrize("delta", [0.0, 1e-12, 1e-6, np.pi / 4, np.pi / 2])
+def test_one_mode_label_for_every_skew_angle(paper1, delta):
+    """`modes`, `mode_frequencies` and `predicted_resonance_hz` name the same coupled mode at
+    every skew angle, and an aligned body (delta = 0) takes the limit delta -> 0: the paper-I
+    shape's resonance stays at 2 x 9.68 Hz, not at twice its slow mode."""
+    import equinox as eqx
+
+    body = eqx.tree_at(lambda b: b.delta, paper1, np.float64(delta))
+    fc, fu = (float(x) for x in rj.mode_frequencies(body))
+    m = rj.modes(body, 0.0)
+    assert float(m.freq_coupled_hz) == pytest.approx(fc, rel=1e-9)
+    assert float(m.freq_uncoupled_hz) == pytest.approx(fu, rel=1e-9)
+    assert float(rj.predicted_resonance_hz(body)) == pytest.approx(2 * fc, rel=1e-12)
+    assert bool(m.coupled_is_fast) and fc > fu  # paper-I's shape: the pitch (fast) mode at every delta
+    if delta < 1e-5:
+        assert fc == pytest.approx(9.6819, abs=1e-3)
+        assert 2 * fc == pytest.approx(19.3638, abs=2e-3)
+
+
+def test_a_quarter_turn_of_the_inertia_is_the_body_with_swapped_moments(paper1):
+    import equinox as eqx
+
+    I = np.asarray(paper1.principal_inertia)
+    turned = eqx.tree_at(lambda b: b.delta, paper1, np.float64(np.pi / 2))
+    swapped = eqx.tree_at(lambda b: (b.delta, b.principal_inertia), paper1, (np.float64(0.0), I[[1, 0, 2]]))
+    np.testing.assert_allclose(rj.mode_frequencies(turned), rj.mode_frequencies(swapped), rtol=1e-9)
+    assert float(rj.modes(turned).freq_coupled_hz) == pytest.approx(float(rj.modes(swapped).freq_coupled_hz), rel=1e-9)
+
+
+@pytest.mark.parametrize(
+    "body",
+    [
+        rj.Rattleback.solid_ellipsoid(7e-4, (0.047, 0.0104, 0.02), 0.16),
+        rj.Rattleback.solid_ellipsoid(7e-4, (0.047, 0.0104, 0.00997), 0.16, -0.009),
+    ],
+)
+def test_unstable_upright_rest_has_no_resonance(body):
+    assert np.isnan(float(rj.predicted_resonance_hz(body)))
+    assert np.isnan(float(rj.mode_frequencies(body)[0]))
+    assert np.isnan(float(rj.modes(body).freq_coupled_hz))
+    with pytest.raises(ValueError):
+        rj.sensor_array_from_bodies([rj.PRESETS["paper-I"], body])
+
+
+@pytest.mark.parametrize("mass", [1e-300, 1e-30, 1e30, 1e300])
+def test_mode_frequencies_do_not_depend_on_the_mass_scale(paper1, mass):
+    """Mass scales out of the frequencies (inertia scaled with it): no over- or underflow."""
+    import equinox as eqx
+
+    k = mass / float(paper1.mass)
+    body = eqx.tree_at(lambda b: (b.mass, b.principal_inertia), paper1, (np.float64(mass), paper1.principal_inertia * k))
+    np.testing.assert_allclose(rj.mode_frequencies(body), rj.mode_frequencies(paper1), rtol=1e-12)

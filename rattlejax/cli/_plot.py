@@ -84,6 +84,28 @@ def status_counts(ds) -> str:
     return f"{ds['spin'].size if 'spin' in ds else 0} lanes"
 
 
+def accuracy_summary(ds) -> str:
+    """'accuracy: 30 met tol = 1e-06, 4 refined, 2 sensitive, 0 not met; largest estimated error 3e-07 rad/s'."""
+    import numpy as np
+
+    if "accuracy" not in ds:
+        return "accuracy: no error estimate in this file"
+    code = np.asarray(ds["accuracy"].values).ravel()
+    err = np.asarray(ds["spin_error"].values, np.float64).ravel()
+    refined = int((np.asarray(ds["refinements"].values) > 0).sum()) if "refinements" in ds else 0
+    largest = f"{np.nanmax(err):.2g}" if np.isfinite(err).any() else "none"
+    tol = ds.attrs.get("tol", "none")
+    if "tol_met" not in ds:
+        return f"accuracy: no tol given; largest estimated spin error {largest} rad/s"
+    from rattlejax._accuracy import MET, NOT_MET, SENSITIVE
+
+    return (
+        f"accuracy: {int((code == MET).sum())} of {code.size} lanes met tol = {tol} rad/s, {refined} refined, "
+        f"{int((code == SENSITIVE).sum())} sensitive (spin at t1 not computable to tol), "
+        f"{int((code == NOT_MET).sum())} not met; largest estimated spin error {largest} rad/s"
+    )
+
+
 def describe_body(ds) -> str:
     """The body of a sweep: the label the CLI recorded, a preset name when its parameters are a preset's,
     else its numbers."""

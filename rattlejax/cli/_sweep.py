@@ -7,7 +7,7 @@ import math
 import rattlejax as rj
 
 from . import _common as c
-from ._plot import status_counts
+from ._plot import accuracy_summary, status_counts
 
 PARAMS = ("delta", "a1", "a2", "a3", "com_offset", "mass")
 
@@ -70,7 +70,13 @@ def register(sub) -> None:
     g.add_argument(
         "--tol",
         type=float,
-        help="--method auto: target spin error at t1 in rad/s (default 1e-6); picks method and steps",
+        help="target spin error in rad/s (default 1e-6 with --method auto, which picks its steps from it; "
+        "any method: lanes whose error estimate exceeds it are refined, the rest flagged)",
+    )
+    g.add_argument(
+        "--lyapunov",
+        action="store_true",
+        help="compute the finite-time Lyapunov exponent on every lane (default: on the lanes that need refining)",
     )
     g.add_argument("--rtol", type=float, default=1e-8, help="adaptive methods: relative tolerance (default 1e-8)")
     g.add_argument(
@@ -179,8 +185,6 @@ def run(args) -> int:
     window = tuple(c.parse_floats(args.window, "--window", 2, "s (TA,TB)")) if args.window else None
     c.make_parent(out)
     args.resume_dir = out + ".parts"  # what an interruption keeps (see main)
-    if args.tol is not None and args.method != "auto":
-        raise ValueError(f"--tol picks the method: use it with --method auto, not --method {args.method}")
     executor, close = _executor(args)
     try:
         ds = rj.sweep(
@@ -203,6 +207,7 @@ def run(args) -> int:
             progress=not args.quiet,
             body_dim=args.param or "body",
             executor=executor,
+            lyapunov=args.lyapunov,
         )
     except (OSError, ValueError) as e:
         unreadable = "xarray's currently installed IO backends" in str(e) or (
@@ -228,6 +233,7 @@ def run(args) -> int:
     spin = np.asarray(ds.spin.values)
     n_failed, n_invalid = int(ds.failed.sum()), int(ds.invalid.sum())
     print(f"{spin.size} lanes: {status_counts(ds)}; {n_invalid} invalid")
+    print(accuracy_summary(ds))
     if not np.isfinite(spin).any():
         print(f"all {spin.size} lanes failed -> {out}")
     elif spin.ndim == 1:
