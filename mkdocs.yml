@@ -73,6 +73,7 @@ nav:
       - Linear analysis: linear_analysis.md
       - Presets: presets.md
       - Sweeps: sweeps.md
+      - Accuracy of a sweep: accuracy.md
       - Sweeps on a cluster: cluster.md
       - Inverse design: design.md
       - Applications: applications.md

@@ -50,6 +50,14 @@ BANDS = (1e-4, 1e-6, 1e-8)
 N_ERR_LANES = 16
 F_LO, F_HI = 0.5, 38.0
 AMPLITUDE = 3.0
+#: Bodies the frontier can be measured on: a preset, and one that is not (its resonance near
+#: 18.5 Hz; at 3 m/s^2 some lanes near it are sensitive, and are left out of the error).
+BODIES = {
+    "paper-I": ("preset", "paper-I"),
+    "ellipsoid-B": ("solid_ellipsoid", (0.02, (0.04, 0.015, 0.01), 0.3, -0.002)),
+}
+#: An error lane counts only where the rtol 1e-12 and 1e-13 references agree to this (rad/s).
+CONVERGED = 1e-10
 
 #: rattlejax configurations per method: (label, sweep keyword arguments).
 RJ_CONFIGS = {
@@ -95,6 +103,13 @@ def parse_args(argv=None):
         type=int,
         default=None,
         help="split the CPU into N XLA host devices (sets XLA_FLAGS before jax starts)",
+    )
+    p.add_argument(
+        "--body",
+        default="paper-I",
+        choices=sorted(BODIES),
+        help="the swept body (default paper-I; 'ellipsoid-B' is not a preset: "
+        "Rattleback.solid_ellipsoid(0.02, (0.04, 0.015, 0.01), 0.3, -0.002))",
     )
     p.add_argument("--out", default=HERE, help="folder for results.md and results.json (default benchmarks/)")
     a = p.parse_args(argv)
@@ -263,8 +278,15 @@ def task(args):
 
     freqs = np.linspace(F_LO, F_HI, args.lanes)
     err_idx = np.unique(np.round(np.linspace(0, args.lanes - 1, min(N_ERR_LANES, args.lanes))).astype(int))
+    kind, spec = BODIES[args.body]
+    body = rj.PRESETS[spec] if kind == "preset" else rj.Rattleback.solid_ellipsoid(*spec)
     return dict(
-        body=rj.PRESETS["paper-I"], freqs=freqs, err_idx=err_idx, t1=float(args.t1), y0=np.asarray(rj.upright_state())
+        body=body,
+        name=args.body,
+        freqs=freqs,
+        err_idx=err_idx,
+        t1=float(args.t1),
+        y0=np.asarray(rj.upright_state()),
     )
 
 
@@ -275,8 +297,17 @@ def reference(T, watch):
     ds, info = _best_of(
         lambda: rj.sweep(T["body"], f, t1=T["t1"], method="dopri8", rtol=1e-12, atol=1e-14, progress=False), 1, watch
     )
-    return np.asarray(ds.spin.values, np.float64), dict(
-        method="rattlejax.sweep dopri8, rtol 1e-12, atol 1e-14", lanes=int(f.size), freqs_hz=f.tolist(), **info
+    tight = rj.sweep(T["body"], f, t1=T["t1"], method="dopri8", rtol=1e-13, atol=1e-15, progress=False)
+    r12, r13 = np.asarray(ds.spin.values, np.float64), np.asarray(tight.spin.values, np.float64)
+    converged = np.abs(r12 - r13) < CONVERGED
+    T["err_idx"] = T["err_idx"][converged]  # both tools are judged on the lanes whose reference converged
+    return r12[converged], dict(
+        method="rattlejax.sweep dopri8, rtol 1e-12, atol 1e-14; kept where an rtol 1e-13 one agrees to "
+        f"{CONVERGED:g} rad/s",
+        lanes=int(converged.sum()),
+        lanes_left_out=f[~converged].tolist(),
+        freqs_hz=f[converged].tolist(),
+        **info,
     )
 
 
@@ -547,7 +578,7 @@ def render(R):
         + ".",
         f"Command: `{R['command']}`; total {R['total_s']:.0f} s.",
         "",
-        f"Task: paper-I, base {AMPLITUDE:g} m/s^2, conservative, {R['lanes']} frequencies {F_LO}-{F_HI} Hz, spin at "
+        f"Task: {R.get('body', 'paper-I')}, base {AMPLITUDE:g} m/s^2, conservative, {R['lanes']} frequencies {F_LO}-{F_HI} Hz, spin at "
         f"t1 = {R['t1']:g} s. Error: max |spin error| over {len(R['reference']['freqs_hz'])} of those lanes "
         f"against {R['reference']['method']}. Throughput: lanes/s, best of {R['repeat']} timed runs, compilation "
         "excluded (shown apart).",
@@ -647,6 +678,7 @@ def main(argv=None):
     R = dict(
         machine=machine_info(),
         lanes=args.lanes,
+        body=args.body,
         t1=args.t1,
         repeat=args.repeat,
         command="python benchmarks/run.py " + " ".join(argv if argv is not None else sys.argv[1:]),

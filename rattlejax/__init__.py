@@ -240,6 +240,9 @@ if _typing.TYPE_CHECKING:
     # The same names, imported eagerly, for type checkers and documentation tools.
     # --- model ---
     # --- I/O ---
+    # --- batch ---
+    from ._accuracy import ACCURACY_MEANINGS as ACCURACY_MEANINGS
+    from ._accuracy import Accuracy as Accuracy
     from ._animate import animate as animate
     from ._animate import film_strip as film_strip
     from ._animate import frame_times as frame_times
@@ -312,10 +315,6 @@ if _typing.TYPE_CHECKING:
     from ._identify import printed as printed
     from ._identify import table as table_observation
     from ._integrate import FIXED_METHODS as FIXED_METHODS
-
-    # --- batch ---
-    from ._accuracy import ACCURACY_MEANINGS as ACCURACY_MEANINGS
-    from ._accuracy import Accuracy as Accuracy
     from ._integrate import STATUS_MEANINGS as STATUS_MEANINGS
     from ._integrate import Adaptive as Adaptive
     from ._integrate import Extrema as Extrema

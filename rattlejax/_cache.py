@@ -13,9 +13,13 @@ problem with an entry (unreadable, stale, refused by XLA, failing on its first r
 miss, never an error. The programs are compiled with JAX's persistent cache off: on XLA:CPU
 an executable loaded from that cache serialises without its kernels.
 
-The command line turns it on (see `rattlejax.cli.cache_dir`); the library never writes to
-the user's disk by itself. `use(folder)` wraps the lane runner's `chunk_program` in this
-process; `use(None)` restores it.
+On by default, for the library and the command line alike, in `programs/` under
+`cache_dir()`: `$RATTLEJAX_CACHE_DIR` if set (`off`, `0`, `none`, `false` or `no` turn it off),
+else `$XDG_CACHE_HOME/rattlejax`, else `~/.cache/rattlejax`. Worker processes (the local pool
+and Dask workers on a shared filesystem) resolve the same folder. `use(folder)` overrides it
+in this process (`use(None)`: off; `use_default()`: back to the environment's). The lane
+runner asks `chunk_program` for its programs: nothing here replaces another module's
+attribute. Stdlib-only at import (the command line imports it before jax).
 """
 
 from __future__ import annotations
@@ -40,35 +44,61 @@ MAX_AGE_S = 30 * 24 * 3600
 MAX_BYTES = 512 * 2**20
 _SUFFIX = ".jaxexe"
 
-_folder: str | None = None
+_UNSET = object()
+_override: typing.Any = _UNSET  # set by `use`: a folder, or None for off
 _compile_lock = threading.Lock()
-_original = None
+_OFF = ("none", "off", "0", "false", "no")
+
+
+def cache_dir() -> str | None:
+    """Where rattlejax keeps compiled programs between runs (None: no cache).
+
+    `$RATTLEJAX_CACHE_DIR` if set (`off`, `0`, `none`, `false` or `no` turn the cache off;
+    `default` names the default), else `$XDG_CACHE_HOME/rattlejax`, else
+    `~/.cache/rattlejax`. It holds `programs/` (compiled lane programs, keyed by their
+    configuration: a repeated run skips tracing, lowering and compiling) and, for the
+    command line, `xla/` (JAX's persistent compilation cache). Deleting it is always safe.
+    """
+    env = os.environ.get("RATTLEJAX_CACHE_DIR", "").strip()
+    if env.lower() in _OFF:
+        return None
+    if env and env.lower() != "default":
+        return os.path.abspath(os.path.expanduser(env))
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return os.path.join(base, "rattlejax")
 
 
 def use(folder: str | None) -> None:
-    """Keep the lane runner's compiled chunk programs in `folder` (None: stop)."""
-    global _folder, _original
-    from . import _runner
+    """Keep compiled programs in `folder` in this process, whatever the environment says
+    (None: keep none)."""
+    global _override
+    _override = os.fspath(folder) if folder is not None else None
 
-    _folder = os.fspath(folder) if folder is not None else None
-    if _folder is not None and _original is None:
-        _original = _runner.chunk_program
-        _runner.chunk_program = _cached_chunk_program
-    elif _folder is None and _original is not None:
-        _runner.chunk_program = _original
-        _original = None
+
+def use_default() -> None:
+    """Back to the folder the environment names (`cache_dir()/programs`)."""
+    global _override
+    _override = _UNSET
 
 
 def folder() -> str | None:
-    """The folder `use` set in this process (None: not caching)."""
-    return _folder
+    """The folder compiled programs are kept in now (None: not caching)."""
+    if _override is not _UNSET:
+        return _override
+    d = cache_dir()
+    return os.path.join(d, "programs") if d is not None else None
+
+
+def chunk_program(build: typing.Callable, lane_fn: typing.Callable, cfg: typing.Hashable, ndev: int):
+    """The lane runner's chunk program `build(lane_fn, cfg, ndev)`, kept on disk while
+    `folder()` is set (looked up at each call, so a change of setting takes effect at once)."""
+    return _cached_chunk_program(build, lane_fn, cfg, ndev)
 
 
 @functools.lru_cache(maxsize=64)
-def _cached_chunk_program(lane_fn: typing.Callable, cfg: typing.Hashable, ndev: int):
-    assert _original is not None
+def _cached_chunk_program(build: typing.Callable, lane_fn: typing.Callable, cfg: typing.Hashable, ndev: int):
     name = f"{getattr(lane_fn, '__module__', '?')}.{getattr(lane_fn, '__qualname__', '?')}"
-    return DiskCached(_original(lane_fn, cfg, ndev), (name, repr(cfg), ndev), name.rsplit(".", 1)[-1])
+    return DiskCached(build(lane_fn, cfg, ndev), (name, repr(cfg), ndev), name.rsplit(".", 1)[-1])
 
 
 @functools.cache
@@ -158,17 +188,17 @@ class DiskCached:
     def __call__(self, *args):
         import jax
 
-        folder = _folder
+        where = folder()
         leaves, treedef = jax.tree_util.tree_flatten(args)
         sig = _signature(leaves)
-        if folder is None or sig is None:
+        if where is None or sig is None:
             return self.fn(*args)
         sig = f"{treedef}|{sig}"
         dynamic = [x for x in leaves if _is_array(x)]
         compiled = self._compiled.get(sig)
         if compiled is None:
             digest = hashlib.sha256(f"{_environment_digest()}\x00{self.key!r}\x00{sig}".encode()).hexdigest()
-            path = os.path.join(folder, f"{self.label}-{digest[:40]}{_SUFFIX}")
+            path = os.path.join(where, f"{self.label}-{digest[:40]}{_SUFFIX}")
             compiled = _load(path)
             if compiled is not None:
                 try:  # an entry that loads can still fail on its first run: then it is a miss
@@ -176,7 +206,7 @@ class DiskCached:
                     self._compiled[sig] = compiled
                     return out
                 except Exception as e:  # noqa: BLE001 - compiled afresh below; real errors recur there
-                    logger.debug("rattlejax program cache: %s failed to run, compiling again: %s", path, e)
+                    _warn(f"{path} loaded but failed to run ({type(e).__name__}); compiling it again")
                     _remove(path)
             made = self._compile(leaves, treedef)
             if made is None:  # not compilable on its own: run it as it is
@@ -244,7 +274,7 @@ def _load(path: str):
     except FileNotFoundError:
         return None
     except Exception as e:  # noqa: BLE001 - a damaged entry is a miss
-        logger.debug("rattlejax program cache: unreadable %s: %s", path, e)
+        _warn(f"{path} is damaged ({type(e).__name__}); compiling it again")
         _remove(path)
         return None
     try:
@@ -259,7 +289,7 @@ def _load(path: str):
         # loaded in a process with two devices expected two shards of every argument)
         compiled = deserialize_and_load(entry["executable"], entry["in_tree"], entry["out_tree"], None, devices)
     except Exception as e:  # noqa: BLE001 - refused by this XLA: compile again
-        logger.debug("rattlejax program cache: could not load %s: %s", path, e)
+        _warn(f"{path} could not be loaded ({type(e).__name__}: {e}); compiling it again")
         _remove(path)
         return None
     try:
@@ -294,6 +324,17 @@ def _store(path: str, compiled) -> None:
         _prune(folder)
     except Exception as e:  # noqa: BLE001 - a cache that cannot be written is no cache, not an error
         logger.debug("rattlejax program cache: not written %s: %s", path, e)
+
+
+class ProgramCacheWarning(UserWarning):
+    """A cached compiled program could not be used; it is compiled again (never a wrong result)."""
+
+
+def _warn(msg: str) -> None:
+    import warnings
+
+    logger.debug("rattlejax program cache: %s", msg)
+    warnings.warn(f"rattlejax program cache: {msg}", ProgramCacheWarning, stacklevel=3)
 
 
 def _remove(path: str) -> None:

@@ -1363,6 +1363,10 @@ class Verification:
         `grid_step_hz`; `t1`: horizon (s); `method`: what computed it; `width_hz`: width
         of the spin curve at `width_level` x its maximum (`resonance_width`, Hz; NaN
         when that region reaches the grid ends).
+    - `spin_error`: the sweep's per-lane estimate of the error of `spin` (rad/s, NaN in
+        failed lanes; docs/accuracy.md); `sensitive`: lanes whose spin at `t1` is not
+        computable to the sweep's `tol` (their spin is as much a property of the initial
+        state as of the body).
     """
 
     freqs_hz: np.ndarray
@@ -1373,6 +1377,8 @@ class Verification:
     t1: float
     method: str
     width_hz: float = float("nan")
+    spin_error: np.ndarray | None = None
+    sensitive: np.ndarray | None = None
 
 
 def verification_sweep(
@@ -1437,6 +1443,8 @@ def verification_sweep(
     s = np.where(ok, s, np.nan)
     peak = float(f[np.nanargmax(s)]) if np.any(ok) else float("nan")
     ok.setflags(write=False)
+    sensitive = np.array(ds["sensitive"].values, dtype=bool)
+    sensitive.setflags(write=False)
     return Verification(
         _readonly(f),
         _readonly(s),
@@ -1446,4 +1454,6 @@ def verification_sweep(
         float(t1),
         f"rattlejax.sweep dopri8 rtol={rtol:g}",
         resonance_width(f, s, width_level),
+        _readonly(np.where(ok, np.asarray(ds["spin_error"].values, np.float64), np.nan)),
+        sensitive,
     )

@@ -7,6 +7,7 @@ import json
 import os
 import shutil
 import sys
+import tempfile
 import time
 import warnings
 
@@ -288,6 +289,39 @@ class ChunkStore:
         os.replace(tmp, self.path)
         self._pending.clear()  # they are in the final file
         shutil.rmtree(self.parts, ignore_errors=True)
+
+
+def check_output(path) -> None:
+    """An output path a batch can write, checked before the run: a `.nc` or `.csv` name, its
+    folder created if missing, and writable.
+
+    **Raises:**
+
+    `TypeError` for a path that is not a string or path-like; `ValueError` naming the path and
+    what is wrong with it.
+    """
+    if not isinstance(path, (str, os.PathLike)):
+        raise TypeError(f"output must be a path ending in .nc or .csv, got {path!r} ({type(path).__name__})")
+    path = os.fspath(path)
+    if not path.endswith((".nc", ".csv")):
+        raise ValueError(f"output must end in .nc (resumable NetCDF) or .csv, got {path!r}")
+    if os.path.isdir(path):
+        raise ValueError(f"output {path!r} is a directory; give a file name ending in .nc or .csv")
+    parent = os.path.dirname(os.path.abspath(path))
+    if os.path.exists(parent) and not os.path.isdir(parent):
+        raise ValueError(f"output {path!r}: {parent!r} is a file, not a directory")
+    try:
+        os.makedirs(parent, exist_ok=True)
+    except OSError as e:
+        raise ValueError(f"output {path!r}: its folder {parent!r} cannot be created ({e.strerror or e})") from None
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise ValueError(f"output {path!r}: its folder {parent!r} is not writable")
+    try:  # a real write, for file systems that let access() pass and refuse the file (/proc, read-only mounts)
+        fd, probe = tempfile.mkstemp(dir=parent, prefix=".rattlejax-write-check-")
+        os.close(fd)
+        os.remove(probe)
+    except OSError as e:
+        raise ValueError(f"output {path!r}: cannot write in {parent!r} ({e.strerror or e})") from None
 
 
 def build_dataset(

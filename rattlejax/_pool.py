@@ -246,8 +246,8 @@ def _worker_env() -> dict:
         env.setdefault("TF_CPP_MIN_LOG_LEVEL", "3")
     from . import _cache
 
-    if _cache.folder() is not None:
-        env["RATTLEJAX_PROGRAM_CACHE"] = _cache.folder()
+    where = _cache.folder()
+    env["RATTLEJAX_PROGRAM_CACHE"] = "off" if where is None else where
     return env
 
 

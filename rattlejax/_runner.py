@@ -28,6 +28,7 @@ import equinox as eqx
 import jax
 import numpy as np
 
+from . import _cache
 from ._integrate import NOT_COMPUTED
 
 
@@ -40,7 +41,7 @@ class LaneFailure(RuntimeError):
 
 
 @functools.lru_cache(maxsize=64)
-def chunk_program(lane_fn: Callable, cfg: typing.Hashable, ndev: int):
+def _jit_chunk(lane_fn: Callable, cfg: typing.Hashable, ndev: int):
     """The jitted program of one chunk for a static configuration (cached per process)."""
 
     def chunk(lanes, shared, per_chunk):
@@ -52,6 +53,12 @@ def chunk_program(lane_fn: Callable, cfg: typing.Hashable, ndev: int):
         mesh = jax.make_mesh((ndev,), ("lanes",), axis_types=(jax.sharding.AxisType.Auto,))
         chunk = jax.shard_map(chunk, mesh=mesh, in_specs=(P("lanes"), P(), P()), out_specs=P("lanes"), check_vma=False)
     return eqx.filter_jit(chunk)
+
+
+def chunk_program(lane_fn: Callable, cfg: typing.Hashable, ndev: int):
+    """The program of one chunk: jitted once per process, and kept on disk between processes
+    while the program cache is on (`rattlejax._cache`)."""
+    return _cache.chunk_program(_jit_chunk, lane_fn, cfg, ndev)
 
 
 def compute_chunk(lane_fn, cfg, ndev, lanes, shared, per_chunk) -> dict:

@@ -19,7 +19,7 @@ else:
     diffrax = LazyModule("diffrax")
 from ._dynamics import Model, spin_rate, vector_field
 from ._integrate import STATUS_MEANINGS, SUCCESSFUL, Adaptive, Outcome, default_dtmax, integrate
-from ._validate import check_model, check_state, check_times, is_traced
+from ._validate import check_int, check_model, check_scalar, check_state, check_times, is_traced
 
 
 def upright_state(
@@ -90,14 +90,28 @@ def solve_trajectory(field, args, y0, t0, t1, ts, stepping, max_steps, adjoint):
     )
 
 
+def _check_single_base(base) -> None:
+    """`simulate` integrates one trajectory: a `Sinusoid` with arrays of amplitudes or
+    frequencies is a batch (`jax.vmap` over `simulate`, or `sweep`)."""
+    from ._excitation import Sinusoid
+
+    if isinstance(base, Sinusoid):
+        for name in ("accel_amplitude", "freq_hz", "phase"):
+            x = getattr(base, name, None)
+            if x is not None and np.ndim(x) > 0:
+                raise ValueError(
+                    f"simulate integrates one trajectory: the base's {name} must be a scalar, got shape "
+                    f"{tuple(np.shape(x))}; for a batch, jax.vmap over simulate, or use rattlejax.sweep"
+                )
+
+
 def prepare_times(t0, t1, ts, n_save, validate: bool = True):
     """Save times for a trajectory: `ts` checked, or `n_save` points over $[t_0, t_1]$."""
     if validate:
         check_times(t0, t1)
     if ts is None:
-        if not (isinstance(n_save, int) and n_save >= 2):
-            raise ValueError(f"n_save must be an int >= 2, got {n_save!r}")
-        ts = jnp.linspace(t0, t1, n_save)
+        check_int("n_save", n_save, minimum=2)
+        ts = jnp.linspace(t0, t1, int(n_save))
     ts = jnp.asarray(ts, dtype=jnp.float64)
     if validate and not is_traced(ts):
         tsn = np.asarray(ts)
@@ -187,8 +201,14 @@ def simulate(
     """
     if validate:
         check_model(model)
+        _check_single_base(model.base)
         check_state(y0)
         check_solver_options(rtol, atol, max_steps)
+        if dtmax is not None and not is_traced(dtmax):
+            check_scalar("dtmax", dtmax, "s")
+            d = float(dtmax)
+            if not d > 0:  # inf (no limit) is fine; 0, negative and NaN never finish
+                raise ValueError(f"dtmax must be > 0 s (inf for no limit), got {dtmax!r} (valid range: (0, inf] s)")
     ts = prepare_times(t0, t1, ts, n_save, validate)
     if dtmax is None:
         dtmax = default_dtmax(model.base)

@@ -55,12 +55,34 @@ from ._integrate import (
 from ._integrate import STATUS_MEANINGS as STATUS_MEANINGS
 from ._runner import choose_executor, run_lanes
 from ._simulate import upright_state
-from ._validate import check_body, check_finite, check_nonnegative, check_state
+from ._validate import (
+    as_real,
+    check_body,
+    check_finite,
+    check_in_range,
+    check_int,
+    check_nonnegative,
+    check_positive,
+    check_scalar,
+    check_state,
+    is_traced,
+)
 
 #: Default fixed-step density (steps per period of max(base frequency, fastest body mode)),
 #: chosen for a spin error at t = 10 s of about 1e-4 (rk4), 6e-5 (tsit5), 1e-7 (dopri8)
 #: rad/s on the paper-I sweep (BENCHMARKS.md).
 DEFAULT_STEPS_PER_PERIOD = {"rk4": 40.0, "tsit5": 16.0, "dopri5": 16.0, "dopri8": 10.0}
+
+#: Most steps a lane may take (fixed-step count or adaptive step limit), checked before a run.
+MAX_LANE_STEPS = 1e8
+
+#: Highest base frequency a sweep accepts (Hz).
+MAX_FREQ_HZ = 1e6
+
+#: Names a batched body's dimension must not take (the result's own variables and coordinates).
+_RESERVED_DIMS = frozenset(
+    {"freq", "spin", "spin_t1", "status", "failed", "num_steps", "accel_amplitude", "spin_error", "accuracy"}
+)
 
 #: Default target spin error of `sweep(method="auto")` (rad/s).
 DEFAULT_TOL = 1e-6
@@ -281,18 +303,30 @@ def body_mode_hz(leaves: dict, g: float) -> np.ndarray:
     return np.where(np.isfinite(f), f, 0.0)
 
 
-def lane_step_estimate(
-    freqs_hz, body_hz, *, t1: float, steps_per_period: float, dt_max: float | None, multiple: int = 1
-):
+def lane_step_estimate(freqs_hz, body_hz, *, t1: float, steps_per_period, dt_max: float | None, multiple: int = 1):
     """Number of fixed steps of a lane: `ceil(t1 / dt)` with
     `dt = 1 / (steps_per_period * max(f, f_body))` (and `<= dt_max` when given), where `f`
     is the base frequency and `f_body` the body's fastest rest mode, both in Hz, rounded up
-    to a multiple of `multiple`."""
+    to a multiple of `multiple`.
+
+    **Raises:**
+
+    `ValueError` naming the count when a lane would take more than `MAX_LANE_STEPS` steps
+    (before anything runs: such a count overflows, or runs for hours)."""
     f = np.maximum(np.asarray(freqs_hz, np.float64), np.asarray(body_hz, np.float64))
-    dt = 1.0 / (steps_per_period * f)
-    if dt_max is not None:
-        dt = np.minimum(dt, dt_max)
-    n = np.ceil(t1 / dt - 1e-9).astype(np.int64)
+    with np.errstate(over="ignore", divide="ignore"):
+        dt = 1.0 / (np.asarray(steps_per_period, np.float64) * f)
+        if dt_max is not None:
+            dt = np.minimum(dt, dt_max)
+        n_float = np.ceil(t1 / dt - 1e-9)
+    worst = float(np.max(n_float)) if np.size(n_float) else 0.0
+    if not worst <= MAX_LANE_STEPS:
+        raise ValueError(
+            f"a lane would take {worst:.3g} fixed steps (t1 x steps_per_period x max(f, fastest body mode), or "
+            f"t1 / dt_max), above the {MAX_LANE_STEPS:.0e} a lane can take in reasonable time: lower "
+            "steps_per_period, t1 or the highest frequency, or raise dt_max"
+        )
+    n = n_float.astype(np.int64)
     return -(-n // multiple) * multiple
 
 
@@ -349,6 +383,9 @@ def _refine(
         rtol = float(shared.rtol)
         atol = float(shared.atol)
         cfg_r = cfg._replace(tangent=True)
+        # at most MAX_STEPS_PER_PERIOD, and never past the step count a lane may take
+        n1 = np.maximum(np.asarray(lanes.n_steps, np.float64), 1.0)
+        spp_cap = np.minimum(MAX_STEPS_PER_PERIOD, 0.99 * spp * MAX_LANE_STEPS / n1)
         for r in range(MAX_ROUNDS):
             need = ok & ~(err <= tol) & ~sens
             if cfg.adaptive:
@@ -358,10 +395,8 @@ def _refine(
                 rtol, atol = max(rtol / f, MIN_RTOL), max(atol / f, MIN_RTOL * 1e-2)
                 shared_r = eqx.tree_at(lambda s: (s.rtol, s.atol), shared, (jnp.asarray(rtol), jnp.asarray(atol)))
             else:
-                need &= spp_lane < MAX_STEPS_PER_PERIOD
-                spp_lane = np.where(
-                    need, np.minimum(spp_lane * refine_factor(err, tol, cfg.method), MAX_STEPS_PER_PERIOD), spp_lane
-                )
+                need &= spp_lane < spp_cap
+                spp_lane = np.where(need, np.minimum(spp_lane * refine_factor(err, tol, cfg.method), spp_cap), spp_lane)
                 shared_r = shared
             idx = np.nonzero(need)[0]
             if idx.size == 0:
@@ -547,33 +582,41 @@ def sweep(
     from . import _io
 
     # ---------------- validation (eager, before any compile) ----------------
+    if is_traced(body, freqs_hz, accel_amplitude, displacement_amplitude, t1, y0, drag, g, tol):
+        raise TypeError(
+            "sweep is a host-side function (it sorts and chunks lanes, writes files and shows progress): call it "
+            "with concrete arrays, not under jax.jit, jax.vmap or jax.grad; for a traceable batch, jax.vmap "
+            "rattlejax.simulate or rattlejax.integrate"
+        )
     batched, B, leaves = _as_body_batch(body)
     check_body(body)
-    freqs = np.asarray(freqs_hz, dtype=np.float64)
+    freqs = as_real("freqs_hz", freqs_hz, "Hz")
+    assert freqs is not None
     if freqs.ndim != 1 or freqs.size == 0:
         raise ValueError(f"freqs_hz must be a non-empty 1-D array in Hz, got shape {freqs.shape}")
-    if not np.all(np.isfinite(freqs)) or np.any(freqs <= 0):
-        raise ValueError(f"freqs_hz must be finite and > 0 Hz, got min {float(freqs.min())!r}")
+    check_in_range("freqs_hz", freqs, 0.0, MAX_FREQ_HZ, "Hz", closed=(False, True))
     F = freqs.size
-    if not (np.isscalar(g) or np.ndim(g) == 0) or not float(g) > 0:
-        raise ValueError(f"g must be a scalar > 0 m/s^2, got {g!r}")
+    check_scalar("g", g, "m/s^2")
+    check_positive("g", g, "m/s^2")
     g = float(g)
-    t1_in = float(t1) if np.ndim(t1) == 0 else None
-    if t1_in is None or not np.isfinite(t1_in) or t1_in <= 0:
-        raise ValueError("t1 must be a finite scalar > 0 s")
-    t1 = t1_in
+    check_scalar("t1", t1, "s")
+    check_positive("t1", t1, "s")
+    t1 = float(t1)
+
+    def per_frequency(name, x, unit):
+        a = as_real(name, x, unit)
+        assert a is not None
+        if a.ndim > 1 or (a.ndim == 1 and a.size not in (1, F)):
+            raise ValueError(f"{name} must be a scalar or one value per frequency, shape ({F},), got shape {a.shape}")
+        return np.broadcast_to(a, freqs.shape).copy()
+
     if displacement_amplitude is not None:
-        A0 = np.broadcast_to(np.asarray(displacement_amplitude, np.float64), freqs.shape)
+        A0 = per_frequency("displacement_amplitude", displacement_amplitude, "m")
         check_nonnegative("displacement_amplitude", A0, "m")
         amp = A0 * (2 * np.pi * freqs) ** 2
     else:
-        amp_in = np.asarray(accel_amplitude, np.float64)
-        if amp_in.ndim > 1 or (amp_in.ndim == 1 and amp_in.size not in (1, F)):
-            raise ValueError(
-                f"accel_amplitude must be a scalar or one value per frequency, shape ({F},), got shape {amp_in.shape}"
-            )
-        amp = np.broadcast_to(amp_in, freqs.shape).copy()
-        check_finite("accel_amplitude", amp)
+        amp = per_frequency("accel_amplitude", accel_amplitude, "m/s^2")
+        check_finite("accel_amplitude", amp, "m/s^2")
     bad = ~(np.abs(amp) < g)
     if bad.any():
         i = int(np.argmax(bad))
@@ -603,16 +646,21 @@ def sweep(
         if not (np.ndim(val) == 0 and np.isfinite(val) and val > 0):
             raise ValueError(f"{name} must be a finite scalar > 0, got {val!r}")
     if window is not None:
-        w = np.asarray(window, np.float64)
+        w = as_real("window", window, "s")
+        assert w is not None
         if w.shape != (2,) or not (0 <= w[0] < w[1] <= t1):
             raise ValueError(f"window must be (t_a, t_b) in s with 0 <= t_a < t_b <= t1 = {t1}, got {window!r}")
         window_arr = w
     else:
         window_arr = np.array([t1, t1])
-    if friction_limit is not None and not (np.ndim(friction_limit) == 0 and friction_limit > 0):
-        raise ValueError(f"friction_limit must be a scalar > 0 (a friction coefficient), got {friction_limit!r}")
-    if not (isinstance(chunk_size, (int, np.integer)) and chunk_size >= 1):
-        raise ValueError(f"chunk_size must be an int >= 1, got {chunk_size!r}")
+    if friction_limit is not None:
+        check_scalar("friction_limit", friction_limit)
+        check_positive("friction_limit (a friction coefficient)", friction_limit)
+    check_int("chunk_size", chunk_size, minimum=1)
+    if devices is not None:
+        check_int("devices", devices, minimum=1)
+    if output is not None:
+        _io.check_output(output)
     if y0 is None:
         y0 = np.asarray(upright_state())
     y0 = np.asarray(y0, np.float64)
@@ -633,6 +681,11 @@ def sweep(
                 raise ValueError(f"body_coords[{k!r}] must have shape ({B},), got {np.shape(v)}")
     if not isinstance(body_dim, str) or not body_dim:
         raise ValueError(f"body_dim must be a non-empty string, got {body_dim!r}")
+    if batched and body_dim in _RESERVED_DIMS:
+        raise ValueError(
+            f"body_dim must not be the name of a variable or coordinate of the result, got {body_dim!r} "
+            f"(reserved: {', '.join(sorted(_RESERVED_DIMS))}; a body parameter such as 'delta' is fine)"
+        )
 
     # ---------------- lanes ----------------
     fmax = float(freqs.max())
@@ -645,7 +698,14 @@ def sweep(
         cost = lane_freq
         n_steps_lane = np.zeros(L, np.int64)
         if max_steps is None:
-            max_steps = int(max(16 * t1 * fmax / dtmax_periods, 20000))
+            est = max(16 * t1 * fmax / dtmax_periods, 20000)
+            if est > MAX_LANE_STEPS:
+                raise ValueError(
+                    f"the adaptive step limit of this sweep would be {est:.3g} steps a lane (16 t1 fmax / "
+                    f"dtmax_periods), above the {MAX_LANE_STEPS:.0e} a lane can take in reasonable time: "
+                    "lower t1 or the highest frequency, or raise dtmax_periods"
+                )
+            max_steps = int(est)
         n_stats = int(np.ceil(stats_rate_hz * t1 - 1e-9)) + 1
         if window is not None:
             n_window = int(np.ceil(stats_rate_hz * (window_arr[1] - window_arr[0]) - 1e-9)) + 2

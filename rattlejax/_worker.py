@@ -25,10 +25,10 @@ def main(argv: list[str]) -> int:
     from . import _pool
 
     cache = os.environ.get("RATTLEJAX_PROGRAM_CACHE")
-    if cache:
+    if cache:  # the caller's setting, where it overrode the environment's
         from . import _cache
 
-        _cache.use(cache)
+        _cache.use(None if cache == "off" else cache)
     import jax  # noqa: F401 - start the backend before the first task (in parallel with the caller)
 
     jax.devices()

@@ -1,6 +1,9 @@
 import os
 
 os.environ.setdefault("MPLBACKEND", "Agg")
+# No test writes compiled programs into the user's cache folder; the tests that check the
+# cache name their own folder (RATTLEJAX_CACHE_DIR, or rattlejax._cache.use).
+os.environ["RATTLEJAX_CACHE_DIR"] = "off"
 # Sweeps run in this process unless a test asks for worker processes (tests/test_pool.py):
 # a pool per test process would recompile every program in every worker.
 os.environ.setdefault("RATTLEJAX_WORKERS", "1")
@@ -12,19 +15,6 @@ jax.config.update("jax_enable_x64", True)
 import pytest
 
 import rattlejax as rj
-
-
-@pytest.fixture(autouse=True)
-def _no_user_cache(monkeypatch):
-    """No test writes compiled programs into the user's cache folder (the command line's
-    `main`, called in this process, turns the cache on), and the lane runner is left as it
-    was found."""
-    from rattlejax import _cache, _runner
-
-    monkeypatch.setenv("RATTLEJAX_CACHE_DIR", "off")
-    monkeypatch.setattr(_runner, "chunk_program", _runner.chunk_program)
-    monkeypatch.setattr(_cache, "_original", None)
-    monkeypatch.setattr(_cache, "_folder", None)
 
 
 @pytest.fixture(scope="session")

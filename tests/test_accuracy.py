@@ -40,9 +40,7 @@ def references():
 @pytest.fixture(scope="module")
 def sweeps(references):
     """`sweep(tol=T)` of every body at every tolerance."""
-    return {
-        (name, tol): rj.sweep(BODIES[name], references[name][0], tol=tol, **KW) for name in BODIES for tol in TOLS
-    }
+    return {(name, tol): rj.sweep(BODIES[name], references[name][0], tol=tol, **KW) for name in BODIES for tol in TOLS}
 
 
 @pytest.mark.parametrize("tol", TOLS)

@@ -11,6 +11,7 @@ import subprocess
 import sys
 import textwrap
 
+import numpy as np
 import pytest
 
 _STAGE = textwrap.dedent(
@@ -35,13 +36,13 @@ _STAGE = textwrap.dedent(
     def f(x, n):
         return jax.lax.fori_loop(0, n, lambda i, y: jnp.sin(y) * 1.1 + jnp.cos(y[::-1]), x)
 
-    _cache._folder = os.path.join(root, programs)
+    _cache.use(os.path.join(root, programs))
     x = jnp.linspace(0.0, 1.0, 64)
     out = _cache.DiskCached(f, "test-program", "f")(x, 10)
     ref = jax.jit(f, static_argnums=1)(x, 10)
     assert len(jax.local_devices()) == int(os.environ["JAX_NUM_CPU_DEVICES"])
     print(json.dumps({"out": [float(v) for v in out], "ref": [float(v) for v in ref],
-                      "entries": sorted(os.listdir(_cache._folder))}))
+                      "entries": sorted(os.listdir(_cache.folder()))}))
     """
 )
 
@@ -99,7 +100,8 @@ def test_programs_with_custom_calls_run_but_are_not_written(tmp_path, monkeypatc
 
     from rattlejax import _cache
 
-    monkeypatch.setattr(_cache, "_folder", str(tmp_path / "programs"))
+    monkeypatch.setenv("RATTLEJAX_CACHE_DIR", str(tmp_path))
+    assert _cache.folder() == str(tmp_path / "programs")
 
     def lapack(a):
         return jnp.sort_complex(jnp.linalg.eigvals(a))
@@ -164,3 +166,63 @@ def test_the_key_changes_with_each_version_the_device_kind_and_count(monkeypatch
     finally:
         monkeypatch.undo()
         _cache._environment_digest.cache_clear()
+
+
+_SCRIPT = textwrap.dedent(
+    """
+    import json, os, sys
+    import numpy as np
+    import rattlejax as rj
+    from rattlejax import _cache
+
+    if sys.argv[1] == "load-only":
+        def no_compiling(self, leaves, treedef):
+            raise AssertionError("compiled instead of loading")
+        _cache.DiskCached._compile = no_compiling
+    ds = rj.sweep(rj.PRESETS["paper-I"], np.linspace(0.5, 38, int(sys.argv[2])), t1=1.0, progress=False,
+                  chunk_size=int(sys.argv[3]))
+    print(json.dumps({"spin": ds.spin.values.tolist(), "folder": _cache.folder()}))
+    """
+)
+
+
+def _script(tmp_path, mode, lanes, chunk, workers):
+    script = tmp_path / "script.py"
+    script.write_text(_SCRIPT)
+    env = {
+        **os.environ,
+        "RATTLEJAX_CACHE_DIR": str(tmp_path / "cache"),
+        "RATTLEJAX_WORKERS": str(workers),
+        "TF_CPP_MIN_LOG_LEVEL": "3",
+    }
+    r = subprocess.run(
+        [sys.executable, str(script), mode, str(lanes), str(chunk)],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=600,
+    )
+    assert r.returncode == 0, r.stderr[-3000:]
+    return json.loads(r.stdout.strip().splitlines()[-1])
+
+
+@pytest.mark.slow
+def test_a_library_script_loads_its_programs_when_run_again(tmp_path):
+    """A plain script (no command line) keeps its compiled programs by default: the second
+    run of the same script, in a fresh process, loads them (compiling made to fail) and its
+    numbers are bit-identical; with two worker processes the workers load them too (no new
+    entry is written)."""
+    first = _script(tmp_path, "plain", 8, 256, 1)
+    assert first["folder"] == str(tmp_path / "cache" / "programs")
+    entries = sorted(os.listdir(tmp_path / "cache" / "programs"))
+    assert any(e.startswith("_lane-") for e in entries), entries
+    second = _script(tmp_path, "load-only", 8, 256, 1)
+    assert second["spin"] == first["spin"]
+    # two chunks on two local worker processes: each compiles into the same folder once ...
+    pool_first = _script(tmp_path, "plain", 8, 4, 2)
+    pool_entries = sorted(os.listdir(tmp_path / "cache" / "programs"))
+    # ... and a rerun finds them all
+    pool_second = _script(tmp_path, "plain", 8, 4, 2)
+    assert sorted(os.listdir(tmp_path / "cache" / "programs")) == pool_entries
+    assert pool_second["spin"] == pool_first["spin"]
+    np.testing.assert_allclose(pool_first["spin"], first["spin"], rtol=0, atol=0)

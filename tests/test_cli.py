@@ -441,7 +441,7 @@ def test_modes_equals_the_library_and_loads_its_program_when_repeated(tmp_path, 
 
     first = run()
     assert [p.name.split("-")[0] for p in (tmp_path / "cache" / "programs").iterdir()] == ["modes"]
-    assert _cache.folder() is None  # `main` in this process leaves the caller's setting as it was
+    assert _cache.folder() == str(tmp_path / "cache" / "programs")  # the environment's, as for the library
     m = rj.modes(body, 0.5)
     np.testing.assert_allclose(
         [complex(*z) for z in first["eigenvalues"]], np.asarray(m.eigenvalues), rtol=1e-12, atol=1e-9
@@ -507,12 +507,13 @@ def test_a_repeated_sweep_loads_its_compiled_program(tmp_path, monkeypatch, caps
             np.testing.assert_array_equal(ds[k].values, plain[k].values, err_msg=k)
     assert capsys.readouterr().err == ""  # no messages from the cache
 
-    # A damaged entry is a miss: compiled again and rewritten, not an error.
+    # A damaged entry is a miss: compiled again and rewritten with a warning, not an error.
     (cache / "programs" / written[0]).write_bytes(b"not a program")
     third = run("third.nc")
     np.testing.assert_array_equal(third.spin.values, plain.spin.values)
     assert (cache / "programs" / written[0]).stat().st_size > 1000
-    assert capsys.readouterr().err == ""
+    err = capsys.readouterr().err
+    assert "warning: rattlejax program cache:" in err and "damaged" in err and "compiling it again" in err
 
 
 def test_an_interrupt_python_drops_is_sent_again(monkeypatch):
@@ -563,3 +564,24 @@ print(float(xr.load_dataset({str(tmp_path / "b.nc")!r}).v.sum()))
     assert r.returncode == 0, r.stderr[-2000:]
     lines = r.stdout.strip().splitlines()
     assert lines == ["[False, False, False]", "((2, 2),) Array 8.0", "4.0"], lines
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["modes", "--com-offset", "-2e-3", "--json"],
+        ["modes", "--spin", "-5e-1", "--json"],
+        ["modes", "--spin", "-.5", "--json"],
+        ["modes", "--spin", "-5E-1", "--json"],
+    ],
+)
+def test_negative_numbers_in_any_notation_are_values(argv, capsys):
+    """argparse alone reads `-2e-3` as an unknown option ("expected one argument")."""
+    assert main(argv) == 0, capsys.readouterr().err
+    json.loads(capsys.readouterr().out)
+
+
+def test_sweep_prints_how_many_lanes_met_tol(tmp_path, capsys):
+    assert main([*TINY_SWEEP, "--fmax", "30", "--n-freq", "3", "--out", str(tmp_path / "s.nc")]) == 0
+    out = capsys.readouterr().out
+    assert "accuracy: 3 of 3 lanes met tol = 1e-06 rad/s, 0 refined, 0 sensitive" in out, out

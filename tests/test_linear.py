@@ -225,5 +225,7 @@ def test_mode_frequencies_do_not_depend_on_the_mass_scale(paper1, mass):
     import equinox as eqx
 
     k = mass / float(paper1.mass)
-    body = eqx.tree_at(lambda b: (b.mass, b.principal_inertia), paper1, (np.float64(mass), paper1.principal_inertia * k))
+    body = eqx.tree_at(
+        lambda b: (b.mass, b.principal_inertia), paper1, (np.float64(mass), paper1.principal_inertia * k)
+    )
     np.testing.assert_allclose(rj.mode_frequencies(body), rj.mode_frequencies(paper1), rtol=1e-12)

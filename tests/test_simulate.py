@@ -133,3 +133,35 @@ def test_new_parameter_values_do_not_recompile(paper1):
     go(13.0, 0.045, 0.07, 1e-9)
     go(27.5, 0.050, 0.06, 1e-7)
     assert eqx.debug.get_num_traces(_solve) == n
+
+
+def test_simulate_runs_under_jit_and_grad_with_default_arguments(paper1):
+    """`simulate` is traceable as documented: its default largest step follows a traced
+    frequency, and the gradient matches a central difference."""
+    import jax
+
+    def spin_rate_at_end(a, f=19.0):
+        sol = rj.simulate(rj.Model(paper1, rj.Sinusoid(a, f)), rj.upright_state(), t1=0.5)
+        return sol.ys[-1, 2]
+
+    eager = float(spin_rate_at_end(3.0))
+    assert float(jax.jit(spin_rate_at_end)(3.0)) == pytest.approx(eager, rel=1e-12)
+    assert float(jax.jit(lambda f: spin_rate_at_end(3.0, f))(19.0)) == pytest.approx(eager, rel=1e-12)
+    h = 1e-5
+    fd = (float(spin_rate_at_end(3.0 + h)) - float(spin_rate_at_end(3.0 - h))) / (2 * h)
+    assert float(jax.grad(spin_rate_at_end)(3.0)) == pytest.approx(fd, rel=1e-6)
+
+
+@pytest.mark.parametrize("dtmax", [0.0, -0.01, float("nan")])
+def test_simulate_refuses_a_step_limit_that_never_finishes(paper1, dtmax):
+    with pytest.raises(ValueError, match="dtmax"):
+        rj.simulate(rj.Model(paper1, rj.Sinusoid(3.0, 19.0)), rj.upright_state(), t1=0.5, dtmax=dtmax)
+
+
+def test_simulate_takes_numpy_ints_and_refuses_a_batched_base(paper1):
+    import numpy as np
+
+    sol = rj.simulate(rj.Model(paper1, rj.Sinusoid(3.0, 19.0)), rj.upright_state(), t1=0.5, n_save=np.int64(11))
+    assert sol.ys.shape == (11, 6)
+    with pytest.raises(ValueError, match="one trajectory"):
+        rj.simulate(rj.Model(paper1, rj.Sinusoid(3.0, np.array([19.0, 20.0]))), rj.upright_state(), t1=0.5)

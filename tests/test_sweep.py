@@ -21,14 +21,16 @@ from rattlejax import _sweep
 def _cheap_rk4_compiles():
     """Compile rk4 without its 8-step unroll here (same code path as fixed-tsit5's 2-step
     unroll, which the diffrax cross-check covers); keeps the suite's compile time down."""
-    from rattlejax import _integrate, _runner
+    from rattlejax import _cache, _integrate, _runner
 
     old = _integrate.UNROLL["rk4"]
     _integrate.UNROLL["rk4"] = 1
-    _runner.chunk_program.cache_clear()
+    _runner._jit_chunk.cache_clear()
+    _cache._cached_chunk_program.cache_clear()
     yield
     _integrate.UNROLL["rk4"] = old
-    _runner.chunk_program.cache_clear()
+    _runner._jit_chunk.cache_clear()
+    _cache._cached_chunk_program.cache_clear()
 
 
 def _bodies(*bodies):
@@ -322,12 +324,66 @@ def test_paper1_resonance_peak(paper1):
         (dict(friction_limit=-1.0), "friction_limit"),
         (dict(rtol=0.0), "rtol"),
         (dict(y0=np.zeros(6)), "unit"),
+        # the step count is bounded before anything runs (it overflowed int64, or hung)
+        (dict(t1=1.0, method="fixed-dopri8", steps_per_period=1e300), "fixed steps"),
+        (dict(t1=1.0, method="fixed-dopri8", steps_per_period=1e15), "fixed steps"),
+        (dict(t1=1.0, method="fixed-dopri8", dt_max=1e-300), "fixed steps"),
+        (dict(freqs_hz=[17.0, 1e300]), "freqs_hz"),
+        (dict(freqs_hz=[17.0, 1e300], method="dopri8"), "freqs_hz"),
+        (dict(freqs_hz=[1e5], method="dopri8", t1=100.0), "adaptive step limit"),
+        # the bad value, not the minimum
+        (dict(freqs_hz=[np.inf, 1.0, 2.0]), r"freqs_hz must be finite, got inf"),
+        (dict(g=np.inf), "g must be finite"),
+        (dict(displacement_amplitude=[1e-4, 1e-4, 1e-4]), r"displacement_amplitude must be a scalar or one value"),
+        (dict(devices=0), "devices"),
+        (dict(output="x.txt"), "output must end in .nc"),
+        (dict(output="/proc/rattlejax/x.nc"), "output"),
+        (dict(tol=1e-14), "tol"),
     ],
 )
 def test_bad_input_raises_before_compiling(paper1, kw, match):
     kw = {"freqs_hz": [10.0, 20.0], **kw}
     with pytest.raises(ValueError, match=match):
         rj.sweep(paper1, progress=False, **kw)
+
+
+@pytest.mark.parametrize(
+    "kw,match",
+    [
+        (dict(freqs_hz="abc"), "freqs_hz"),
+        (dict(t1=None), "t1"),
+        (dict(t1="1"), "t1"),
+        (dict(g=None), "g"),
+        (dict(window="ab"), "window"),
+        (dict(tol="1e-6"), "tol"),
+        (dict(friction_limit="a"), "friction_limit"),
+        (dict(devices="a"), "devices"),
+        (dict(output=3), "output"),
+    ],
+)
+def test_wrong_types_are_named_not_converted(paper1, kw, match):
+    """Strings and None are refused with a TypeError naming the parameter (docs/errors.md),
+    never converted or passed on to numpy or jax."""
+    kw = {"freqs_hz": [10.0, 20.0], **kw}
+    with pytest.raises(TypeError, match=match):
+        rj.sweep(paper1, progress=False, **kw)
+
+
+def test_sweep_under_jit_says_it_is_host_side(paper1):
+    with pytest.raises(TypeError, match="host-side"):
+        jax.jit(lambda f: rj.sweep(paper1, f, progress=False).spin.values)(jnp.array([18.0, 19.0]))
+
+
+def test_a_missing_output_folder_is_made_before_the_run(paper1, tmp_path):
+    out = tmp_path / "missing" / "deeper" / "x.csv"
+    ds = rj.sweep(paper1, [18.0, 19.0], t1=0.5, output=out, progress=False)
+    assert out.exists() and len(ds.freq) == 2
+
+
+def test_a_batched_body_cannot_take_the_frequency_dimension(paper1):
+    bodies = _bodies(paper1, paper1)
+    with pytest.raises(ValueError, match="body_dim"):
+        rj.sweep(bodies, [18.0], body_dim="freq", progress=False)
 
 
 def test_window_average(paper1):

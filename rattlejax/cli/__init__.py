@@ -105,22 +105,12 @@ def _show_warning(message, category, filename, lineno, file=None, line=None):
 
 
 def cache_dir() -> str | None:
-    """Where the command line keeps compiled programs between runs (None: no cache).
+    """Where compiled programs are kept between runs (None: no cache), for the library and
+    the command line alike: `rattlejax._cache.cache_dir`. The command line also keeps JAX's
+    persistent compilation cache there (`xla/`), for every other jitted function."""
+    from .._cache import cache_dir as where
 
-    `$RATTLEJAX_CACHE_DIR` if set (`off`, `0`, `none` or `false` turn the cache off;
-    `default` names the default), else `$XDG_CACHE_HOME/rattlejax`, else
-    `~/.cache/rattlejax`. It holds `programs/` (the sweep's compiled chunk programs, keyed
-    by their configuration: a repeated sweep skips tracing, lowering and compiling) and
-    `xla/` (JAX's persistent compilation cache, for every other jitted function). Deleting
-    the folder is always safe.
-    """
-    env = os.environ.get("RATTLEJAX_CACHE_DIR", "").strip()
-    if env.lower() in ("none", "off", "0", "false", "no"):
-        return None
-    if env and env.lower() != "default":
-        return os.path.abspath(os.path.expanduser(env))
-    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    return os.path.join(base, "rattlejax")
+    return where()
 
 
 def _use_compile_cache() -> str | None:
@@ -139,12 +129,15 @@ def _use_compile_cache() -> str | None:
 
 
 def program_cache(enable: bool = True) -> None:
-    """Keep the lane runner's compiled chunk programs under `cache_dir()/programs` in this
-    process (called by a subcommand once its arguments are checked; imports jax)."""
+    """Compiled programs under `cache_dir()/programs` (the default of the library too, so
+    this only says so where a subcommand relies on it); `enable=False` turns them off in
+    this process."""
     from .. import _cache
 
-    d = cache_dir() if enable else None
-    _cache.use(os.path.join(d, "programs") if d is not None else None)
+    if enable:
+        _cache.use_default()
+    else:
+        _cache.use(None)
 
 
 def lean_xarray() -> None:
@@ -302,9 +295,7 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return 2
     _use_compile_cache()
-    from .. import _cache, _pool
-
-    programs_before = _cache.folder()
+    from .. import _pool
 
     start_work, _pool.start_work = _pool.start_work, _pool.CLI_START_WORK  # one batch: workers if large
     hook = _after_import("xarray", lean_xarray) if getattr(args, "datasets", False) else None
@@ -340,8 +331,6 @@ def main(argv: list[str] | None = None) -> int:
         if hook in sys.meta_path:
             sys.meta_path.remove(hook)
         _pool.start_work = start_work
-        if _cache.folder() != programs_before:
-            _cache.use(programs_before)  # a caller of `main` keeps its own program cache setting
         interrupts.seen = True
         interrupts.uninstall()
         warnings.showwarning = old_show

@@ -12,6 +12,7 @@ import hashlib
 import json
 import math
 import os
+import re
 import sys
 
 import rattlejax as rj
@@ -28,7 +29,14 @@ OUT_DIR = "out"
 
 
 class Parser(argparse.ArgumentParser):
-    """An ArgumentParser whose errors are one line, `rattlejax: error: ...`."""
+    """An ArgumentParser whose errors are one line, `rattlejax: error: ...`, and that reads a
+    negative number in any notation (`-2e-3`, `-5E-1`, `-.5`, `-63.2,7.24`) as a value, not as
+    an option (argparse's own rule knows only `-2` and `-0.5`; no rattlejax option starts with a
+    digit or a dot)."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?(,.*)?$")
 
     def error(self, message):  # noqa: D102 - argparse's hook
         where = f" (see `{self.prog} --help`)"

@@ -68,9 +68,6 @@ def run(args) -> int:
     c.check_body_args(args)
     if args.out:
         c.out_path("modes", args, (".json",))
-    from . import program_cache
-
-    program_cache()  # a repeated run loads the compiled Jacobian program (see `cache_dir`)
     body = c.body_from_args(args)
     rj.check_body(body, warn_unstable=False)  # an unstable rest is reported below, from its eigenvalues
     m, (fc, fu) = _analysis(body, args.spin, args.g)

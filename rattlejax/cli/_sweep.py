@@ -173,10 +173,6 @@ def run(args) -> int:
     _check(args)
     import numpy as np
 
-    from . import program_cache
-
-    program_cache()  # a repeated sweep loads its compiled chunk program (see `cache_dir`)
-
     out = c.out_path("sweep", args, (".nc", ".csv"))
     body = c.body_from_args(args)
     freqs = np.linspace(args.fmin, args.fmax, args.n_freq)
