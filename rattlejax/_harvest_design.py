@@ -51,6 +51,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
+from ._accuracy import ADAPTIVE_COARSE_TOL, COARSE_RATIO, estimate
 from ._body import Rattleback
 from ._constants import G
 from ._design import (
@@ -149,6 +150,8 @@ class PowerCheck:
     - `offset`: where in the record the run starts (s).
     - `t1`: length of the run (s).
     - `method`: how it was computed.
+    - `power_error`: the estimated |error| of `power` (W), from a companion run with
+        256-times looser tolerances and twice the largest step (docs/accuracy.md).
     """
 
     power: float
@@ -156,6 +159,7 @@ class PowerCheck:
     offset: float
     t1: float
     method: str
+    power_error: float = float("nan")
 
 
 @dataclasses.dataclass(frozen=True, repr=False)
@@ -486,26 +490,32 @@ def _search_load(s: _Settings, body, bounds, n_grid: int, n_refine: int) -> tupl
 
 def _remeasure(s: _Settings, body, load, rm: dict) -> PowerCheck:
     base = _segment(s.base, rm["offset"])
-    res = harvest(
-        body,
-        base,
-        load=load,
-        t1=rm["t1"],
-        t_avg=rm["t_avg"],
-        load_fraction=s.load_fraction,
-        drag=s.drag,
-        method="dopri8",
-        rtol=rm["rtol"],
-        atol=rm["rtol"] * 1e-2,
-        g=s.g,
-        dtmax=_dtmax(s),
-    )
+
+    def run(loosen: float):
+        return harvest(
+            body,
+            base,
+            load=load,
+            t1=rm["t1"],
+            t_avg=rm["t_avg"],
+            load_fraction=s.load_fraction,
+            drag=s.drag,
+            method="dopri8",
+            rtol=rm["rtol"] * loosen,
+            atol=rm["rtol"] * 1e-2 * loosen,
+            g=s.g,
+            dtmax=_dtmax(s) * (COARSE_RATIO if loosen > 1 else 1),
+        )
+
+    power = float(run(1.0).power)
+    companion = float(run(ADAPTIVE_COARSE_TOL).power)
     return PowerCheck(
-        float(res.power),
+        power,
         (rm["t1"] - rm["t_avg"], rm["t1"]),
         rm["offset"],
         rm["t1"],
         f"rattlejax.harvest dopri8 rtol={rm['rtol']:g}",
+        float(estimate(power, companion, "dopri8")),
     )
 
 

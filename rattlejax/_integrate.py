@@ -514,7 +514,9 @@ def default_dtmax(base) -> float:
         freq = getattr(base, "freq_hz", None)
     if freq is None:
         return float("inf")
-    if any(isinstance(x, jax.core.Tracer) for x in jax.tree_util.tree_leaves(freq)):  # under jit/vmap/grad
+    from jax.core import Tracer
+
+    if any(isinstance(x, Tracer) for x in jax.tree_util.tree_leaves(freq)):  # under jit/vmap/grad
         fa = jnp.max(jnp.abs(jnp.asarray(freq, jnp.float64)))
         ok = (fa > 0) & jnp.isfinite(fa)
         return jnp.where(ok, 0.1 / jnp.where(ok, fa, 1.0), jnp.inf)  # pyright: ignore[reportReturnType]

@@ -221,6 +221,7 @@ def test_a_library_script_loads_its_programs_when_run_again(tmp_path):
     # two chunks on two local worker processes: each compiles into the same folder once ...
     pool_first = _script(tmp_path, "plain", 8, 4, 2)
     pool_entries = sorted(os.listdir(tmp_path / "cache" / "programs"))
+    assert len(pool_entries) > len(entries), (entries, pool_entries)  # the workers wrote their 4-lane program
     # ... and a rerun finds them all
     pool_second = _script(tmp_path, "plain", 8, 4, 2)
     assert sorted(os.listdir(tmp_path / "cache" / "programs")) == pool_entries
