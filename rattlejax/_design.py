@@ -486,6 +486,13 @@ def _normalise_names(names, what):
         return ()
     if isinstance(names, str):
         names = [s for s in names.replace(" ", "").split(",") if s]
+    if isinstance(names, dict) and what == "fixed":
+        names = list(names)
+    if not isinstance(names, (list, tuple)) or not all(isinstance(n, str) for n in names):
+        raise TypeError(
+            f"{what} must be parameter names (a list of strings, or one comma-separated string) from "
+            f"{', '.join(PARAMS)}, got {names!r}"
+        )
     out = []
     for n in names:
         n = _ALIASES.get(n, n)
@@ -500,6 +507,8 @@ def _normalise_names(names, what):
 
 
 def _prepare(target_hz, init, free, fixed, constraints):
+    if isinstance(target_hz, (str, bytes, bool, np.bool_)) or target_hz is None:
+        raise TypeError(f"target_hz must be a positive number in Hz, got {target_hz!r} ({type(target_hz).__name__})")
     if not (isinstance(target_hz, (int, float, np.floating, np.integer)) or np.ndim(target_hz) == 0):
         raise ValueError(f"target_hz must be a positive number in Hz, got {target_hz!r}")
     target = float(target_hz)

@@ -502,6 +502,12 @@ def optimal_load(
     `ValueError` for a bad bracket, grid size, or any input `harvested_power` refuses,
     and `RuntimeError` when every lane of the first round failed.
     """
+    for name, x, unit in (("freq_hz", freq_hz, "Hz"), ("accel_amplitude", accel_amplitude, "m/s^2")):
+        if isinstance(x, (str, bytes)) or np.ndim(x) != 0:
+            raise ValueError(
+                f"optimal_load optimises one operating point: {name} must be a single number in {unit}, got "
+                f"{x!r}; for several, call it once per point, or map the power with harvest_dataset"
+            )
     lo, hi = (float(x) for x in bounds)
     if not (0 < lo < hi and np.isfinite(hi)):
         raise ValueError(f"bounds must satisfy 0 < lo < hi (N m s), got {bounds!r}")

@@ -308,6 +308,11 @@ def array_response(
 
     `ValueError` for bad frequencies, amplitude or times.
     """
+    if not isinstance(array, SensorArray):
+        raise TypeError(
+            f"array must be a rattlejax.SensorArray (from design_sensor_array or sensor_array_from_bodies), "
+            f"got {type(array).__name__}"
+        )
     f = np.atleast_1d(np.asarray(freq_hz, dtype=np.float64))
     if f.ndim != 1 or not np.all(np.isfinite(f) & (f > 0)):
         raise ValueError(f"freq_hz must be > 0 Hz, got {freq_hz!r}")
@@ -363,6 +368,11 @@ def read_array(
     An `xarray.Dataset` with `spin` (rad/s) on `(body, t_read)`, `status` and `failed`
     on `body`.
     """
+    if not isinstance(array, SensorArray):
+        raise TypeError(
+            f"array must be a rattlejax.SensorArray (from design_sensor_array or sensor_array_from_bodies), "
+            f"got {type(array).__name__}"
+        )
     ts = _check_times(t_read)
     check_excitation(base, g=None)
     peak = float(np.max(np.asarray(base.peak_accel())))

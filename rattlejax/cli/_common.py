@@ -293,12 +293,19 @@ def out_path(command: str, args, exts: tuple[str, ...]) -> str:
 
 
 def check_writable(path: str) -> None:
-    """Refuse, before any work, a path whose nearest existing ancestor is a file, or that is a folder."""
+    """Refuse, before any work, a path whose nearest existing ancestor is a file, or that is a
+    folder, or where the folder that would hold it cannot be written (read-only, /proc)."""
     require(not os.path.isdir(path), f"cannot write {path!r}: it is a folder; give a file name")
     parent = os.path.dirname(os.path.abspath(path))
     while not os.path.exists(parent):
         parent = os.path.dirname(parent)
     require(os.path.isdir(parent), f"cannot write {path!r}: {parent!r} is a file, not a folder")
+    require(
+        os.access(parent, os.W_OK | os.X_OK),
+        f"cannot write {path!r}: the folder {parent!r} is not writable (permission denied)",
+    )
+    if os.path.realpath(parent).startswith(("/proc", "/sys")):
+        raise ValueError(f"cannot write {path!r}: {parent!r} is a kernel interface, not a folder for files")
 
 
 def make_parent(path: str) -> None:

@@ -220,8 +220,9 @@ def run(args) -> int:
     finally:
         close()
     label = c.body_label(args) + (f", {args.param} from {args.pmin:g} to {args.pmax:g}" if args.param else "")
+    recorded = ds.attrs.get("body_label") == label  # a rerun of a finished sweep: nothing to write
     ds.attrs["body_label"] = label
-    if out.lower().endswith(".nc"):  # record which body the user named (the file holds its numbers already)
+    if out.lower().endswith(".nc") and not recorded:  # record which body the user named (its numbers are there)
         import h5py
 
         with h5py.File(out, "r+") as f:
