@@ -145,3 +145,21 @@ def test_paper_i_default_sweep_needs_no_refinement(paper1):
 def test_bad_accuracy_options_raise(paper1, kw, match):
     with pytest.raises((TypeError, ValueError), match=match):
         rj.sweep(paper1, [18.0], progress=False, **kw)
+
+
+@pytest.mark.parametrize("tol", TOLS)
+def test_sensitive_is_the_documented_rule(sweeps, tol):
+    """Where the Lyapunov exponent is known, a lane is sensitive exactly when a perturbation
+    of 5e-11 grows past tol by t1 (docs/accuracy.md), and its exponent is the tangent's
+    growth over the 10 s lane."""
+    seen = 0
+    for name in BODIES:
+        ds = sweeps[(name, tol)]
+        lam = ds.lyapunov.values
+        known = np.isfinite(lam)
+        rule = lam[known] * 10.0 + np.log(_accuracy.SENSITIVE_DELTA) >= np.log(tol)
+        np.testing.assert_array_equal(ds.sensitive.values[known], rule, err_msg=name)
+        assert not ds.sensitive.values[~known].any()
+        seen += int(rule.sum()) + int((~rule).sum())
+    assert _accuracy.SENSITIVE_DELTA == 5e-11
+    assert seen >= 6
