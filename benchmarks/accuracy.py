@@ -23,12 +23,16 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
+import sys
 import time
 
 import numpy as np
 
 HERE = os.path.dirname(os.path.abspath(__file__))
+if HERE not in sys.path:
+    sys.path.insert(0, HERE)
+
+from cluster_scaling import cpu_model  # noqa: E402 - a sibling script
 
 BODIES = {
     "solid_ellipsoid(0.05, (0.06, 0.012, 0.008), 0.15, 0.002)": ("solid", (0.05, (0.06, 0.012, 0.008), 0.15, 0.002)),
@@ -50,17 +54,6 @@ def make_body(kind, args):
     if kind == "plain":
         return rj.Rattleback(*args)
     return rj.PRESETS[args]
-
-
-def cpu_model() -> str:
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
 
 
 def verify(quick: bool):
