@@ -150,11 +150,19 @@ def save_body(body: Rattleback, path: str | os.PathLike) -> pathlib.Path:
     **Returns:**
 
     The path written, as a `pathlib.Path`.
+
+    **Raises:**
+
+    `ValueError` naming the path when it cannot be written (a missing or read-only folder that
+    cannot be created, `/proc`), besides `body_to_dict`'s errors.
     """
     d = body_to_dict(body)
     path = pathlib.Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(d, indent=1) + "\n")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(d, indent=1) + "\n")
+    except OSError as e:
+        raise ValueError(f"cannot write the body file {str(path)!r}: {e.strerror or e}") from None
     return path
 
 

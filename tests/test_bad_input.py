@@ -20,6 +20,7 @@ P1 = rj.PRESETS["paper-I"]
         (lambda: rj.design_for_resonance("30"), TypeError, "target_hz"),
         (lambda: rj.sweep(P1, [18.0], t1="1", progress=False), TypeError, "t1"),
         (lambda: rj.sweep(P1, "abc", progress=False), TypeError, "freqs_hz"),
+        (lambda: rj.save_body(P1, "/proc/rattlejax/body.json"), ValueError, "cannot write the body file"),
     ],
 )
 def test_refused_with_the_parameter_named(call, exc, match):

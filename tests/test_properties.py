@@ -189,8 +189,13 @@ def test_random_bodies(args):
         assert fc > 0 and fu > 0
         _same_multiset([fc, fu], np.abs(lam[[1, 3]].imag) / (2 * np.pi), 1e-9 * max(fc, fu))
         assert float(rj.predicted_resonance_hz(body)) == pytest.approx(2 * fc, rel=1e-12)
-    elif rho < height * (1 - 1e-6):  # unstable upright: a growing root
+        # one definition of the coupled mode: the autodiff eigen-analysis names the same one
+        m = rj.modes(body, 0.0)
+        assert float(m.freq_coupled_hz) == pytest.approx(fc, rel=1e-6)
+    elif rho < height * (1 - 1e-6):  # unstable upright: a growing root, and no resonance
         assert np.max(lam.real) > 0
+        assert np.isnan(float(rj.predicted_resonance_hz(body)))
+        assert np.isnan(float(rj.modes(body, 0.0).freq_coupled_hz))
 
 
 @few(40)
