@@ -39,6 +39,7 @@ def run(args) -> int:
     c.require(args.fmax >= args.fmin, f"need --fmin <= --fmax (Hz), got {args.fmin}, {args.fmax}")
     c.positive(args.t1, "--t1", "s")
     c.require(not os.path.isfile(args.out), f"--out must be a folder for demo, {args.out!r} is a file")
+    c.check_writable(os.path.join(args.out, "resonance.png"))
     import matplotlib
 
     matplotlib.use("Agg")

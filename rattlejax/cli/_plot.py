@@ -228,6 +228,7 @@ def plot_dataset(ds, out, var="spin"):
 def run(args) -> int:
     out = args.out or os.path.splitext(args.path)[0] + ".png"
     c.require(out.lower().endswith(".png"), f"--out must end in .png, got {out!r}")
+    c.check_writable(out)
     ds = load(args.path)
     c.make_parent(out)
     plot_dataset(ds, out, args.var)
