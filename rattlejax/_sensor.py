@@ -24,6 +24,7 @@ import numpy as np
 import xarray as xr
 from jaxtyping import Array, ArrayLike, Float
 
+from ._accuracy import ADAPTIVE_COARSE_TOL, COARSE_RATIO, estimate
 from ._body import Rattleback
 from ._constants import PAPER_TILT, G
 from ._dissipation import AbstractDissipation
@@ -193,19 +194,28 @@ def _spin(t, y, model):
 
 
 def _lane(cfg: _Cfg, lane: _Lane, shared: _Shared, _=None) -> dict:
-    """One body of the bank on one base: its spin at the read-out times."""
+    """One body of the bank on one base: its spin at the read-out times, and the spin of the
+    error estimate's companion run (256x looser tolerances, twice the largest step;
+    `rattlejax._accuracy`)."""
     model = Model(lane.body, lane.base, shared.drag if cfg.has_drag else None, shared.g)
-    out = integrate(
-        shared.y0,
-        t1=shared.ts[-1],
-        args=model,
-        stepping=Adaptive(shared.rtol, shared.atol, lane.dtmax),
-        ts=shared.ts,
-        save_fn=_spin,
-        max_steps=cfg.max_steps,
-    )
+
+    def run(loosen, dt_factor):
+        return integrate(
+            shared.y0,
+            t1=shared.ts[-1],
+            args=model,
+            stepping=Adaptive(shared.rtol * loosen, shared.atol * loosen, lane.dtmax * dt_factor),
+            ts=shared.ts,
+            save_fn=_spin,
+            max_steps=cfg.max_steps,
+        )
+
+    out = run(1.0, 1.0)
+    companion = run(ADAPTIVE_COARSE_TOL, COARSE_RATIO)
     ok = out.status == SUCCESSFUL
-    return dict(spin=jnp.where(ok, out.ys, jnp.nan), status=out.status)
+    return dict(
+        spin=jnp.where(ok, out.ys, jnp.nan), spin_companion=jnp.where(ok, companion.ys, jnp.nan), status=out.status
+    )
 
 
 def _run(array, bodies, bases, dtmax, dims, coords, *, drag, tilt, ts, rtol, atol, max_steps):
@@ -229,12 +239,21 @@ def _run(array, bodies, bases, dtmax, dims, coords, *, drag, tilt, ts, rtol, ato
     )
     shape = tuple(len(coords[d]) for d in dims)
     status = flat["status"].reshape(shape)
+    spin_error = estimate(flat["spin"], flat["spin_companion"], "dopri8").reshape(shape + (ts.size,))
     ds = xr.Dataset(
         {
             "spin": (
                 dims + ("t_read",),
                 flat["spin"].reshape(shape + (ts.size,)),
                 {"units": "rad/s", "long_name": "spin rate n = -w.u at the read-out time"},
+            ),
+            "spin_error": (
+                dims + ("t_read",),
+                spin_error,
+                {
+                    "units": "rad/s",
+                    "long_name": "estimated |error| of spin (global, from a companion run; rattlejax._accuracy)",
+                },
             ),
             "status": (dims, status, _io.status_attrs()),
             "failed": (dims, status != SUCCESSFUL, {"long_name": "lane failed; its spin is NaN"}),

@@ -232,3 +232,17 @@ def test_bank_keeps_its_gravity(paper1):
     assert abs(float(ds["spin"].values[0, 0]) - float(sol.spin[-1])) < 1e-7
     sol_g = rj.simulate(rj.Model(paper1, rj.Sinusoid(1.0, 14.0)), rj.upright_state(), 0.4, n_save=2)
     assert abs(float(sol_g.spin[-1]) - float(sol.spin[-1])) > 1e-4  # the test can tell the two apart
+
+
+def test_readings_carry_an_honest_error_estimate(paper1):
+    """Every reading has `spin_error`, from the companion run: at the default tolerances it
+    bounds the distance to a tight reading."""
+    arr = rj.sensor_array_from_bodies([paper1])
+    base = rj.Sinusoid(2.0, 19.0)
+    r = rj.read_sensor_array(arr, base, t_read=[1.0, 2.0], rtol=1e-6, atol=1e-8)
+    tight = rj.read_sensor_array(arr, base, t_read=[1.0, 2.0], rtol=1e-12, atol=1e-14)
+    err = np.abs(r.spin.values - tight.spin.values)
+    est = r.spin_error.values
+    assert r.spin_error.attrs["units"] == "rad/s" and np.all(np.isfinite(est))
+    assert np.all(err <= est + 1e-12), (err, est)
+    assert np.all(est < 1e-2)
