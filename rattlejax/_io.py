@@ -402,6 +402,12 @@ def build_dataset(
     ds.attrs.update({k: (json.dumps(v) if isinstance(v, (list, dict)) else v) for k, v in meta.items()})
 
     ds.attrs.update(software_attrs())
+    ds.attrs["Conventions"] = "CF-1.8"
+    ds.attrs["title"] = "rattlejax resonance sweep: spin rate of a rattleback against base frequency"
+    ds.attrs["references"] = (
+        "Nanda, Singla & Karami, Energy harvesting using a Rattleback: Theoretical analysis and simulations "
+        "of spin resonance, J. Sound Vib. 369 (2016) 195-208"
+    )
     ds.attrs["model"] = "Nanda, Singla & Karami (2016) rolling rattleback, platform a(t) = A cos(2 pi f t)"
     ds.attrs["excitation"] = "Sinusoid: platform acceleration A cos(2 pi f t), A = accel_amplitude, f = freq"
     return ds
