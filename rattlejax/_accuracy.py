@@ -26,6 +26,8 @@ from __future__ import annotations
 import equinox as eqx
 import numpy as np
 
+from ._integrate import _code, enumeration_codes
+
 #: Effective order used by the error estimate (the nominal orders are 4, 5, 5, 8). For
 #: Dopri8, 5 bounds the actual error at t = 10-20 s within 0.5 x tol on four bodies x four
 #: (amplitude, horizon) regimes x eight frequencies near resonance, where the nominal 8
@@ -75,18 +77,32 @@ class Accuracy(eqx.Enumeration):
     not_estimated = "no estimate: the lane failed or was not computed (see status)"
 
 
-def _code(item) -> int:
-    return int(item._value)
-
-
 #: Integer code -> (name, message) of every `Accuracy`, as stored in a dataset's `accuracy`.
-ACCURACY_CODES = {_code(item): (name, Accuracy[item]) for name, item in Accuracy._name_to_item.items()}
+ACCURACY_CODES = enumeration_codes(Accuracy)
 ACCURACY_MEANINGS = {code: msg for code, (_, msg) in ACCURACY_CODES.items()}
 MET = _code(Accuracy.met)
 NOT_MET = _code(Accuracy.not_met)
 SENSITIVE = _code(Accuracy.sensitive)
 UNCHECKED = _code(Accuracy.unchecked)
 NOT_ESTIMATED = _code(Accuracy.not_estimated)
+
+
+def companion_stepping(stepping):
+    """The stepping of a lane's error-estimate companion: `Fixed` with `1 / COARSE_RATIO` of
+    the steps (and of the loop length), or `Adaptive` with `ADAPTIVE_COARSE_TOL` times the
+    tolerances and `COARSE_RATIO` times the largest step (traced inside the lane program)."""
+    from ._integrate import Adaptive, Fixed
+
+    if isinstance(stepping, Fixed):
+        n_loop = None if stepping.n_loop is None else stepping.n_loop // COARSE_RATIO
+        return Fixed(stepping.n_steps // COARSE_RATIO, stepping.method, n_loop)
+    return Adaptive(
+        stepping.rtol * ADAPTIVE_COARSE_TOL,
+        stepping.atol * ADAPTIVE_COARSE_TOL,
+        stepping.dtmax * COARSE_RATIO,
+        stepping.solver,
+        stepping.norm,
+    )
 
 
 def auto_steps_per_period(tol: float) -> float:
@@ -124,4 +140,4 @@ def is_sensitive(log_growth, tol: float):
     """Whether a perturbation of `SENSITIVE_DELTA` grows past `tol` over the lane (NaN growth: no)."""
     g = np.asarray(log_growth, np.float64)
     with np.errstate(invalid="ignore"):
-        return np.isfinite(g) & (g + np.log(SENSITIVE_DELTA) >= np.log(tol)) | (g == np.inf)
+        return (np.isfinite(g) & (g + np.log(SENSITIVE_DELTA) >= np.log(tol))) | (g == np.inf)

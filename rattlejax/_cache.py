@@ -17,7 +17,7 @@ On by default, for the library and the command line alike, in `programs/` under
 `cache_dir()`: `$RATTLEJAX_CACHE_DIR` if set (`off`, `0`, `none`, `false` or `no` turn it off),
 else `$XDG_CACHE_HOME/rattlejax`, else `~/.cache/rattlejax`. Worker processes (the local pool
 and Dask workers on a shared filesystem) resolve the same folder. `use(folder)` overrides it
-in this process (`use(None)`: off; `use_default()`: back to the environment's). The lane
+in this process (`use(None)`: off). The lane
 runner asks `chunk_program` for its programs: nothing here replaces another module's
 attribute. Stdlib-only at import (the command line imports it before jax).
 """
@@ -75,12 +75,6 @@ def use(folder: str | None) -> None:
     _override = os.fspath(folder) if folder is not None else None
 
 
-def use_default() -> None:
-    """Back to the folder the environment names (`cache_dir()/programs`)."""
-    global _override
-    _override = _UNSET
-
-
 def folder() -> str | None:
     """The folder compiled programs are kept in now (None: not caching)."""
     if _override is not _UNSET:
@@ -89,14 +83,10 @@ def folder() -> str | None:
     return os.path.join(d, "programs") if d is not None else None
 
 
+@functools.lru_cache(maxsize=64)
 def chunk_program(build: typing.Callable, lane_fn: typing.Callable, cfg: typing.Hashable, ndev: int):
     """The lane runner's chunk program `build(lane_fn, cfg, ndev)`, kept on disk while
     `folder()` is set (looked up at each call, so a change of setting takes effect at once)."""
-    return _cached_chunk_program(build, lane_fn, cfg, ndev)
-
-
-@functools.lru_cache(maxsize=64)
-def _cached_chunk_program(build: typing.Callable, lane_fn: typing.Callable, cfg: typing.Hashable, ndev: int):
     name = f"{getattr(lane_fn, '__module__', '?')}.{getattr(lane_fn, '__qualname__', '?')}"
     return DiskCached(build(lane_fn, cfg, ndev), (name, repr(cfg), ndev), name.rsplit(".", 1)[-1])
 

@@ -24,7 +24,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
-from ._accuracy import ADAPTIVE_COARSE_TOL, COARSE_RATIO, estimate
+from ._accuracy import COARSE_RATIO, companion_stepping, estimate
 from ._body import Rattleback
 from ._constants import G
 from ._dissipation import AbstractDissipation, Dissipations, SpinLoad
@@ -127,20 +127,12 @@ def _lane(cfg: _Cfg, lane: _Lane, shared: _Shared, n_loop=None) -> dict:
     t1, t_avg = shared.t1, shared.t_avg
     scale = jnp.stack([e0, lane.load, e0])  # extra states: W_inj/e0, int n^2 dt, W_diss/e0
 
-    def run(coarse: bool):
-        if cfg.method.startswith("fixed-"):
-            r = COARSE_RATIO if coarse else 1
-            stepping = Fixed(
-                lane.n_steps // r, cfg.method.removeprefix("fixed-"), None if n_loop is None else n_loop // r
-            )
-        else:
-            f = ADAPTIVE_COARSE_TOL if coarse else 1.0
-            stepping = Adaptive(
-                shared.rtol * f,
-                shared.atol * f,
-                lane.dtmax * (COARSE_RATIO if coarse else 1),
-                ADAPTIVE_SOLVERS[cfg.method](),
-            )
+    if cfg.method.startswith("fixed-"):
+        stepping = Fixed(lane.n_steps, cfg.method.removeprefix("fixed-"), n_loop)
+    else:
+        stepping = Adaptive(shared.rtol, shared.atol, lane.dtmax, ADAPTIVE_SOLVERS[cfg.method]())
+
+    def run(stepping):
         return integrate(
             z0,
             t1=t1,
@@ -155,7 +147,7 @@ def _lane(cfg: _Cfg, lane: _Lane, shared: _Shared, n_loop=None) -> dict:
         """Mean powers over the window (the fixed path starts it at a grid point)."""
         return (o.ys[1][6:] - o.ys[0][6:]) * scale / (o.ts[1] - o.ts[0])
 
-    out = run(False)
+    out = run(stepping)
     za, zb = out.ys[0], out.ys[1]
     window = out.ts[1] - out.ts[0]
     ok = out.status == SUCCESSFUL
@@ -188,7 +180,7 @@ def _lane(cfg: _Cfg, lane: _Lane, shared: _Shared, n_loop=None) -> dict:
         num_steps=out.num_steps,
     )
     if cfg.estimate:
-        res["power_coarse"] = lane.load_fraction * absorbed(run(True))[1]
+        res["power_coarse"] = lane.load_fraction * absorbed(run(companion_stepping(stepping)))[1]
     return res
 
 

@@ -52,8 +52,14 @@ def _code(item) -> int:
     return int(item._value)
 
 
+def enumeration_codes(enum) -> dict[int, tuple[str, str]]:
+    """Integer code -> (name, message) of every item of an `equinox.Enumeration` (the
+    `flag_values` / `flag_meanings` of the dataset variable that stores it)."""
+    return {_code(item): (name, enum[item]) for name, item in enum._name_to_item.items()}
+
+
 #: Integer code -> (name, message) of every `LaneStatus`, as stored in a dataset's `status`.
-STATUS_CODES = {_code(item): (name, LaneStatus[item]) for name, item in LaneStatus._name_to_item.items()}
+STATUS_CODES = enumeration_codes(LaneStatus)
 
 #: Integer code -> message (the `status` variable's meaning).
 STATUS_MEANINGS = {code: msg for code, (_, msg) in STATUS_CODES.items()}

@@ -24,7 +24,7 @@ import numpy as np
 import xarray as xr
 from jaxtyping import Array, ArrayLike, Float
 
-from ._accuracy import ADAPTIVE_COARSE_TOL, COARSE_RATIO, estimate
+from ._accuracy import companion_stepping, estimate
 from ._body import Rattleback
 from ._constants import PAPER_TILT, G
 from ._dissipation import AbstractDissipation
@@ -199,19 +199,20 @@ def _lane(cfg: _Cfg, lane: _Lane, shared: _Shared, _=None) -> dict:
     `rattlejax._accuracy`)."""
     model = Model(lane.body, lane.base, shared.drag if cfg.has_drag else None, shared.g)
 
-    def run(loosen, dt_factor):
+    def run(stepping):
         return integrate(
             shared.y0,
             t1=shared.ts[-1],
             args=model,
-            stepping=Adaptive(shared.rtol * loosen, shared.atol * loosen, lane.dtmax * dt_factor),
+            stepping=stepping,
             ts=shared.ts,
             save_fn=_spin,
             max_steps=cfg.max_steps,
         )
 
-    out = run(1.0, 1.0)
-    companion = run(ADAPTIVE_COARSE_TOL, COARSE_RATIO)
+    stepping = Adaptive(shared.rtol, shared.atol, lane.dtmax)
+    out = run(stepping)
+    companion = run(companion_stepping(stepping))
     ok = out.status == SUCCESSFUL
     return dict(
         spin=jnp.where(ok, out.ys, jnp.nan), spin_companion=jnp.where(ok, companion.ys, jnp.nan), status=out.status
@@ -281,6 +282,14 @@ def _run(array, bodies, bases, dtmax, dims, coords, *, drag, tilt, ts, rtol, ato
     return ds
 
 
+def _check_array(array) -> None:
+    if not isinstance(array, SensorArray):
+        raise TypeError(
+            f"array must be a rattlejax.SensorArray (from design_sensor_array or sensor_array_from_bodies), "
+            f"got {type(array).__name__}"
+        )
+
+
 def _check_times(t_read):
     t = np.atleast_1d(np.asarray(t_read, dtype=np.float64))
     if t.ndim != 1 or not np.all(np.isfinite(t) & (t > 0)) or np.any(np.diff(t) < 0):
@@ -327,11 +336,7 @@ def array_response(
 
     `ValueError` for bad frequencies, amplitude or times.
     """
-    if not isinstance(array, SensorArray):
-        raise TypeError(
-            f"array must be a rattlejax.SensorArray (from design_sensor_array or sensor_array_from_bodies), "
-            f"got {type(array).__name__}"
-        )
+    _check_array(array)
     f = np.atleast_1d(np.asarray(freq_hz, dtype=np.float64))
     if f.ndim != 1 or not np.all(np.isfinite(f) & (f > 0)):
         raise ValueError(f"freq_hz must be > 0 Hz, got {freq_hz!r}")
@@ -387,11 +392,7 @@ def read_array(
     An `xarray.Dataset` with `spin` (rad/s) on `(body, t_read)`, `status` and `failed`
     on `body`.
     """
-    if not isinstance(array, SensorArray):
-        raise TypeError(
-            f"array must be a rattlejax.SensorArray (from design_sensor_array or sensor_array_from_bodies), "
-            f"got {type(array).__name__}"
-        )
+    _check_array(array)
     ts = _check_times(t_read)
     check_excitation(base, g=None)
     peak = float(np.max(np.asarray(base.peak_accel())))

@@ -20,7 +20,6 @@ import numpy as np
 
 from ._accuracy import (
     ACCURACY_CODES,
-    ADAPTIVE_COARSE_TOL,
     COARSE_RATIO,
     ESTIMATE_ORDER,
     MAX_ROUNDS,
@@ -32,6 +31,7 @@ from ._accuracy import (
     SENSITIVE,
     UNCHECKED,
     auto_steps_per_period,
+    companion_stepping,
     estimate,
     is_sensitive,
     refine_factor,
@@ -58,6 +58,7 @@ from ._simulate import upright_state
 from ._validate import (
     as_real,
     check_body,
+    check_bool,
     check_finite,
     check_in_range,
     check_int,
@@ -104,12 +105,9 @@ def method_for_tol(tol: float) -> tuple[str, float | None, float | None]:
 
 
 def check_tol(tol) -> None:
-    """`tol`: a target spin error in rad/s, a real scalar in [1e-12, 1]."""
-    if isinstance(tol, (str, bytes, bool)) or np.ndim(tol) != 0:
-        raise TypeError(f"tol must be a real scalar target spin error in rad/s, got {tol!r}")
-    t = float(tol)
-    if not (np.isfinite(t) and 1e-12 <= t <= 1.0):
-        raise ValueError(f"tol must be a target spin error in [1e-12, 1] rad/s (float64 gives no better), got {tol!r}")
+    """`tol`: a target spin error in rad/s, a real scalar in [1e-12, 1] (float64 gives no better)."""
+    check_scalar("tol", tol, "rad/s")
+    check_in_range("tol", tol, 1e-12, 1.0, "rad/s")
 
 
 _BODY_FIELDS = ("mass", "semi_axes", "principal_inertia", "delta", "com_offset")
@@ -125,8 +123,7 @@ class _Cfg(typing.NamedTuple):
     max_steps: int
     has_drag: bool
     has_window: bool
-    estimate: bool = True  # run the companion of the error estimate (`_accuracy`)
-    tangent: bool = False  # and carry a tangent through it (finite-time Lyapunov exponent)
+    tangent: bool = False  # carry a tangent through the estimate's companion (Lyapunov exponent)
 
 
 class _Lanes(eqx.Module):
@@ -171,26 +168,16 @@ _TANGENT = tuple(float(x) for x in np.asarray(_TANGENT_RAW) / np.linalg.norm(_TA
 def _lane(cfg: _Cfg, lane: _Lanes, shared: _Shared, n_loop):
     """One sweep lane: a dict of scalars. Traced once per static configuration (see tests).
 
-    With `cfg.estimate` the lane is integrated a second time, at half its steps (adaptive:
-    256x looser tolerances and twice the largest step), for the error estimate of
-    `rattlejax._accuracy`; with `cfg.tangent` that companion carries a forward-mode tangent
-    whose growth (`log_growth`, the log of its norm at t1) gives the Lyapunov exponent."""
+    The lane is integrated a second time, at half its steps (adaptive: 256x looser
+    tolerances and twice the largest step), for the error estimate of `rattlejax._accuracy`;
+    with `cfg.tangent` that companion carries a forward-mode tangent whose growth
+    (`log_growth`, the log of its norm at t1) gives the Lyapunov exponent."""
     body = lane.body if lane.body is not None else shared.body  # a single-body sweep shares it
     model = Model(body, Sinusoid(lane.amp, lane.freq), shared.drag if cfg.has_drag else None, shared.g)
-    dtmax = shared.dtmax_periods / lane.freq
-
-    def stepping(coarse: bool):
-        if cfg.adaptive:
-            f = ADAPTIVE_COARSE_TOL if coarse else 1.0
-            return Adaptive(
-                shared.rtol * f,
-                shared.atol * f,
-                dtmax * (COARSE_RATIO if coarse else 1),
-                ADAPTIVE_METHODS[cfg.method](),
-            )
-        if coarse:
-            return Fixed(lane.n_steps // COARSE_RATIO, cfg.method, n_loop // COARSE_RATIO)
-        return Fixed(lane.n_steps, cfg.method, n_loop)
+    if cfg.adaptive:
+        stepping = Adaptive(shared.rtol, shared.atol, shared.dtmax_periods / lane.freq, ADAPTIVE_METHODS[cfg.method]())
+    else:
+        stepping = Fixed(lane.n_steps, cfg.method, n_loop)
 
     has_window = cfg.has_window
     # one sample grid for every lane (a batched grid costs several times the solve)
@@ -199,7 +186,7 @@ def _lane(cfg: _Cfg, lane: _Lanes, shared: _Shared, n_loop):
         lane.y0,
         t1=shared.t1,
         args=model,
-        stepping=stepping(False),
+        stepping=stepping,
         extrema=Extrema(_contact_stats, ("max", "max", "min", "max"), cfg.n_stats, cfg.n_stats),
         window_mean=window,
         max_steps=cfg.max_steps,
@@ -216,33 +203,32 @@ def _lane(cfg: _Cfg, lane: _Lanes, shared: _Shared, n_loop):
         min_normal_force=stats[2],
         max_friction_demand=stats[3],
     )
-    if cfg.estimate:
-        adjoint = None
-        if cfg.tangent and cfg.adaptive:
-            import diffrax
+    adjoint = None
+    if cfg.tangent and cfg.adaptive:
+        import diffrax
 
-            adjoint = diffrax.ForwardMode()
+        adjoint = diffrax.ForwardMode()
 
-        def companion(y0):
-            o = integrate(
-                y0,
-                t1=shared.t1,
-                args=model,
-                stepping=stepping(True),
-                window_mean=window,
-                max_steps=cfg.max_steps,
-                adjoint=adjoint,
-            )
-            return o.y1, (o.window_mean if has_window else jnp.zeros(()))
+    def companion(y0):
+        o = integrate(
+            y0,
+            t1=shared.t1,
+            args=model,
+            stepping=companion_stepping(stepping),
+            window_mean=window,
+            max_steps=cfg.max_steps,
+            adjoint=adjoint,
+        )
+        return o.y1, (o.window_mean if has_window else jnp.zeros(()))
 
-        if cfg.tangent:
-            (y1c, wc), (dy1, _) = jax.jvp(companion, (lane.y0,), (jnp.asarray(_TANGENT),))
-            res["log_growth"] = jnp.log(jnp.linalg.norm(dy1))
-        else:
-            y1c, wc = companion(lane.y0)
-            res["log_growth"] = jnp.asarray(jnp.nan)
-        res["spin_t1_coarse"] = spin_rate(y1c)
-        res["spin_window_coarse"] = wc if has_window else jnp.nan
+    if cfg.tangent:
+        (y1c, wc), (dy1, _) = jax.jvp(companion, (lane.y0,), (jnp.asarray(_TANGENT),))
+        res["log_growth"] = jnp.log(jnp.linalg.norm(dy1))
+    else:
+        y1c, wc = companion(lane.y0)
+        res["log_growth"] = jnp.asarray(jnp.nan)
+    res["spin_t1_coarse"] = spin_rate(y1c)
+    res["spin_window_coarse"] = wc if has_window else jnp.nan
     return res
 
 
@@ -417,7 +403,7 @@ def _refine(
                 sub_lanes,
                 shared_r,
                 n_lanes=pad.size,
-                cost=np.asarray(sub_lanes.n_steps if not cfg.adaptive else sub_lanes.freq, np.float64),
+                cost=np.asarray(n_sub if not cfg.adaptive else sub_lanes.freq, np.float64),
                 per_chunk=lambda j, n_sub=n_sub: np.asarray(n_sub[j].max()),
                 chunk_size=chunk_size,
                 sort_lanes=sort_lanes,
@@ -631,9 +617,8 @@ def sweep(
         steps_per_period = spp_auto if steps_per_period is None else steps_per_period
     elif tol is not None:
         check_tol(tol)
-    for name, flag in (("refine", refine), ("lyapunov", lyapunov)):
-        if not isinstance(flag, (bool, np.bool_)):
-            raise TypeError(f"{name} must be True or False, got {flag!r}")
+    check_bool("refine", refine)
+    check_bool("lyapunov", lyapunov)
     core, adaptive, steps_per_period = parse_method(method, steps_per_period)
     for name, val in (
         ("rtol", rtol),
@@ -694,6 +679,13 @@ def sweep(
     lane_freq = freqs[fi]
     n_stats = n_window = 0
     fb = np.zeros(L)
+
+    def steps_for(spp):
+        """Fixed steps of every lane at `spp` steps per period (even: the companion takes half)."""
+        return lane_step_estimate(
+            lane_freq, fb, t1=t1, steps_per_period=spp, dt_max=dt_max, multiple=COARSE_RATIO * UNROLL[core]
+        )
+
     if adaptive:
         cost = lane_freq
         n_steps_lane = np.zeros(L, np.int64)
@@ -717,9 +709,7 @@ def sweep(
             )
     else:
         fb = body_mode_hz(leaves, g)[bi]
-        n_steps_lane = lane_step_estimate(
-            lane_freq, fb, t1=t1, steps_per_period=steps_per_period, dt_max=dt_max, multiple=COARSE_RATIO * UNROLL[core]
-        )
+        n_steps_lane = steps_for(steps_per_period)
         cost = n_steps_lane.astype(np.float64)
         if window is not None:
             dt_lane = COARSE_RATIO * t1 / n_steps_lane  # the error estimate's companion steps
@@ -734,9 +724,7 @@ def sweep(
         raise ValueError(f"max_steps must be a positive int, got {max_steps!r}")
     # one body: unbatched, so that the loop reads its constants once instead of per lane
     shared_body = B == 1
-    cfg = _Cfg(
-        core, adaptive, n_stats, n_window, int(max_steps), drag is not None, window is not None, True, bool(lyapunov)
-    )
+    cfg = _Cfg(core, adaptive, n_stats, n_window, int(max_steps), drag is not None, window is not None, bool(lyapunov))
 
     shared = _Shared(
         drag=drag,
@@ -818,14 +806,7 @@ def sweep(
             refine=bool(refine) and (store is None or bool(computed.all())),
             has_window=window is not None,
             spp=float(steps_per_period),
-            step_rule=lambda spp: lane_step_estimate(
-                lane_freq,
-                fb,
-                t1=t1,
-                steps_per_period=spp,
-                dt_max=dt_max,
-                multiple=COARSE_RATIO * UNROLL[core],
-            ),
+            step_rule=steps_for,
             chunk_size=chunk_size,
             sort_lanes=sort_lanes,
             devices=devices,

@@ -480,7 +480,7 @@ def test_a_repeated_sweep_loads_its_compiled_program(tmp_path, monkeypatch, caps
     from rattlejax import _cache
 
     def run(name):
-        _cache._cached_chunk_program.cache_clear()  # as in a new process: only the disk remembers
+        _cache.chunk_program.cache_clear()  # as in a new process: only the disk remembers
         assert main([*TINY_SWEEP, "--fmax", "30", "--n-freq", "3", "--out", str(tmp_path / name)]) == 0
         return xr.load_dataset(tmp_path / name)
 

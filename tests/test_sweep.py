@@ -26,11 +26,11 @@ def _cheap_rk4_compiles():
     old = _integrate.UNROLL["rk4"]
     _integrate.UNROLL["rk4"] = 1
     _runner._jit_chunk.cache_clear()
-    _cache._cached_chunk_program.cache_clear()
+    _cache.chunk_program.cache_clear()
     yield
     _integrate.UNROLL["rk4"] = old
     _runner._jit_chunk.cache_clear()
-    _cache._cached_chunk_program.cache_clear()
+    _cache.chunk_program.cache_clear()
 
 
 def _bodies(*bodies):

@@ -33,7 +33,7 @@ from . import (
 )
 from ._common import Parser
 
-__all__ = ["build_parser", "cache_dir", "console_main", "main", "program_cache"]
+__all__ = ["build_parser", "cache_dir", "console_main", "main"]
 
 # In the order `--help` lists them.
 _COMMANDS = (_simulate, _demo, _modes, _identify, _sweep, _plot, _design, _harvest, _sensor, _animate)
@@ -126,18 +126,6 @@ def _use_compile_cache() -> str | None:
         # it loads from the cache on some CPUs; errors that matter still raise.
         os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "3")
     return d
-
-
-def program_cache(enable: bool = True) -> None:
-    """Compiled programs under `cache_dir()/programs` (the default of the library too, so
-    this only says so where a subcommand relies on it); `enable=False` turns them off in
-    this process."""
-    from .. import _cache
-
-    if enable:
-        _cache.use_default()
-    else:
-        _cache.use(None)
 
 
 def lean_xarray() -> None:

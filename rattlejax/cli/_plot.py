@@ -97,12 +97,17 @@ def accuracy_summary(ds) -> str:
     tol = ds.attrs.get("tol", "none")
     if "tol_met" not in ds:
         return f"accuracy: no tol given; largest estimated spin error {largest} rad/s"
-    from rattlejax._accuracy import MET, NOT_MET, SENSITIVE
+    # the codes by name, from the file's own CF flags
+    flags = ds["accuracy"].attrs
+    by_name = dict(zip(str(flags["flag_meanings"]).split(), np.asarray(flags["flag_values"]).tolist()))
+
+    def count(name):
+        return int((code == by_name[name]).sum())
 
     return (
-        f"accuracy: {int((code == MET).sum())} of {code.size} lanes met tol = {tol} rad/s, {refined} refined, "
-        f"{int((code == SENSITIVE).sum())} sensitive (spin at t1 not computable to tol), "
-        f"{int((code == NOT_MET).sum())} not met; largest estimated spin error {largest} rad/s"
+        f"accuracy: {count('met')} of {code.size} lanes met tol = {tol} rad/s, {refined} refined, "
+        f"{count('sensitive')} sensitive (spin at t1 not computable to tol), "
+        f"{count('not_met')} not met; largest estimated spin error {largest} rad/s"
     )
 
 
