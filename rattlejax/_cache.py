@@ -30,6 +30,7 @@ import hashlib
 import logging
 import os
 import pickle
+import re
 import sys
 import tempfile
 import threading
@@ -277,7 +278,8 @@ def _load(path: str):
             raise ValueError(f"compiled for devices {ids}, not all here")
         # on the devices it was compiled for (by default all local ones: a one-device program
         # loaded in a process with two devices expected two shards of every argument)
-        compiled = deserialize_and_load(entry["executable"], entry["in_tree"], entry["out_tree"], None, devices)
+        with _without_tuning_feature_log():
+            compiled = deserialize_and_load(entry["executable"], entry["in_tree"], entry["out_tree"], None, devices)
     except Exception as e:  # noqa: BLE001 - refused by this XLA: compile again
         _warn(f"{path} could not be loaded ({type(e).__name__}: {e}); compiling it again")
         _remove(path)
@@ -287,6 +289,41 @@ def _load(path: str):
     except OSError:
         pass
     return compiled
+
+
+#: What XLA:CPU logs (at ERROR level, on file descriptor 2) for every program it loads on a
+#: CPU whose compile-time features include a tuning flag the host feature list never names.
+#: The flags are tuning hints, not instructions, and an entry is keyed on the CPU's model and
+#: flags (`_cpu_identity`), so the line is noise; a real missing feature is logged unchanged.
+_TUNING_FEATURE_LOG = re.compile(r"cpu_aot_loader.*Target machine feature \+prefer-no-(gather|scatter) is not")
+
+
+@contextlib.contextmanager
+def _without_tuning_feature_log():
+    """Drop `_TUNING_FEATURE_LOG` lines from what the process writes to stderr (file
+    descriptor 2, where XLA logs) in this block; everything else written there is passed on."""
+    try:
+        sys.stderr.flush()
+        saved = os.dup(2)
+    except (OSError, ValueError, AttributeError):  # no usable descriptor 2: nothing to filter
+        yield
+        return
+    with tempfile.TemporaryFile() as tmp:
+        os.dup2(tmp.fileno(), 2)
+        try:
+            yield
+        finally:
+            try:
+                sys.stderr.flush()
+            except (OSError, ValueError):
+                pass
+            os.dup2(saved, 2)
+            os.close(saved)
+            tmp.seek(0)
+            lines = tmp.read().splitlines(keepends=True)
+            kept = b"".join(ln for ln in lines if not _TUNING_FEATURE_LOG.search(ln.decode("utf-8", "replace")))
+            if kept:
+                os.write(2, kept)
 
 
 def _device_ids(compiled) -> list[int]:

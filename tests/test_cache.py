@@ -14,6 +14,8 @@ import textwrap
 import numpy as np
 import pytest
 
+from rattlejax import _cache
+
 _STAGE = textwrap.dedent(
     """
     import contextlib, json, os, sys
@@ -190,10 +192,9 @@ def _script(tmp_path, mode, lanes, chunk, workers):
     script = tmp_path / "script.py"
     script.write_text(_SCRIPT)
     env = {
-        **os.environ,
+        **{k: v for k, v in os.environ.items() if k != "TF_CPP_MIN_LOG_LEVEL"},  # XLA's own logs on
         "RATTLEJAX_CACHE_DIR": str(tmp_path / "cache"),
         "RATTLEJAX_WORKERS": str(workers),
-        "TF_CPP_MIN_LOG_LEVEL": "3",
     }
     r = subprocess.run(
         [sys.executable, str(script), mode, str(lanes), str(chunk)],
@@ -203,7 +204,25 @@ def _script(tmp_path, mode, lanes, chunk, workers):
         timeout=600,
     )
     assert r.returncode == 0, r.stderr[-3000:]
+    # loading a program prints nothing: no XLA:CPU tuning-feature line (main process or workers)
+    assert not _cache._TUNING_FEATURE_LOG.search(r.stderr), r.stderr[-3000:]
     return json.loads(r.stdout.strip().splitlines()[-1])
+
+
+def test_loading_drops_only_the_tuning_feature_lines(capfd):
+    """What XLA:CPU writes on descriptor 2 while a program loads passes through the filter,
+    except its line about a tuning flag (+prefer-no-gather / +prefer-no-scatter); a real
+    missing instruction-set feature still shows."""
+    tuning = (
+        "E1220 00:35:37.592490 23290 cpu_aot_loader.cc:195] Loading XLA:CPU AOT result. Target machine "
+        "feature +prefer-no-gather is not  supported on the host machine. Machine type used ...\n"
+    )
+    real = tuning.replace("+prefer-no-gather", "+avx512f")
+    other = "W0000 some other warning\n"
+    with _cache._without_tuning_feature_log():
+        os.write(2, (tuning + other + tuning.replace("gather", "scatter") + real).encode())
+    err = capfd.readouterr().err
+    assert err == other + real
 
 
 @pytest.mark.slow
