@@ -1,7 +1,7 @@
-"""Start-up of the command line: a first run from an empty cache against the same command again.
+"""Start-up of the command line and of a batch script: a first run from an empty cache against the same again.
 
-Each round makes an empty cache folder (`RATTLEJAX_CACHE_DIR`), runs every command once
-(the first run: it traces, lowers and compiles, and fills the cache), then the same command
+Each round runs every command once from its own empty cache folder (`RATTLEJAX_CACHE_DIR`;
+the first run: it traces, lowers and compiles, and fills the cache), then the same command
 `--repeat` times more (the repeated runs: they load what the first wrote). Sweeps run with
 `--no-resume`, so that a repeat computes again instead of reading the finished file. Wall
 time and CPU time (user + system, the process and its children) of whole processes.
@@ -30,8 +30,22 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, HERE)
 from cluster_scaling import cpu_model  # noqa: E402 - a sibling script
 
-#: (label, arguments after `rattlejax`); "{out}" is a fresh output folder.
+#: The batch script of a Python user: a plain sweep, no command line (it uses the same
+#: program cache by default).
+SCRIPT = (
+    "import numpy as np\n"
+    "import rattlejax as rj\n"
+    "rj.sweep(rj.PRESETS['paper-I'], np.linspace(0.5, 38, {lanes}), {extra}progress=False)\n"
+)
+
+#: (label, arguments after `rattlejax`, or `[PYTHON, source]` for a script run with
+#: `python -c`); "{out}" is a fresh output folder.
+PYTHON = "<python -c>"
 COMMANDS = [
+    (
+        "a script: `rj.sweep(rj.PRESETS['paper-I'], np.linspace(0.5, 38, 1024), progress=False)`",
+        [PYTHON, SCRIPT.format(lanes=1024, extra="")],
+    ),
     ("`rattlejax sweep` (default: 1024 lanes)", ["sweep", "--quiet", "--no-resume", "--out", "{out}/s1024.nc"]),
     ("`rattlejax sweep --n-freq 16`", ["sweep", "--n-freq", "16", "--quiet", "--no-resume", "--out", "{out}/s16.nc"]),
     ("`rattlejax modes --preset paper-I`", ["modes", "--preset", "paper-I"]),
@@ -39,6 +53,7 @@ COMMANDS = [
     ("an argument error: `rattlejax sweep --n-freq 0`", ["sweep", "--n-freq", "0"]),
 ]
 QUICK = [
+    ("a script: `rj.sweep(..., 4 lanes, t1=0.5)`", [PYTHON, SCRIPT.format(lanes=4, extra="t1=0.5, ")]),
     (
         "`rattlejax sweep --n-freq 4 --t1 0.5`",
         ["sweep", "--n-freq", "4", "--t1", "0.5", "--quiet", "--no-resume", "--out", "{out}/s4.nc"],
@@ -65,8 +80,11 @@ def _children_cpu() -> float:
 
 
 def run_once(args: list[str], env: dict, out: str) -> dict:
-    """One whole `rattlejax ARGS` process: wall and CPU seconds, exit status."""
-    cmd = [sys.executable, "-m", "rattlejax", *(a.format(out=out) for a in args)]
+    """One whole `rattlejax ARGS` (or `python -c SOURCE`) process: wall and CPU seconds, exit status."""
+    if args[0] == PYTHON:
+        cmd = [sys.executable, "-c", args[1]]
+    else:
+        cmd = [sys.executable, "-m", "rattlejax", *(a.format(out=out) for a in args)]
     cpu0, t0 = _children_cpu(), time.perf_counter()
     r = subprocess.run(cmd, env=env, capture_output=True, text=True)
     wall, cpu = time.perf_counter() - t0, _children_cpu() - cpu0
@@ -82,12 +100,12 @@ def main(argv=None) -> int:
     work = tempfile.mkdtemp(prefix="rattlejax-startup-")
     try:
         for rnd in range(rounds):
-            cache = os.path.join(work, f"cache{rnd}")
             out = os.path.join(work, f"out{rnd}")
             os.makedirs(out)
-            env = {**os.environ, "RATTLEJAX_CACHE_DIR": cache}
-            env.pop("JAX_COMPILATION_CACHE_DIR", None)
-            for label, args in commands:
+            for i, (label, args) in enumerate(commands):
+                # each command from its own empty cache (the script and the CLI share one folder)
+                env = {**os.environ, "RATTLEJAX_CACHE_DIR": os.path.join(work, f"cache{rnd}-{i}")}
+                env.pop("JAX_COMPILATION_CACHE_DIR", None)
                 first = run_once(args, env, out)
                 results[label]["first"].append(first)
                 reps = [run_once(args, env, out) for _ in range(repeat)]

@@ -101,6 +101,48 @@ class Rattleback(eqx.Module):
                 if v.shape != batch + tail:
                     setattr(self, k, jnp.broadcast_to(v, batch + tail))
 
+    def _values(self):
+        """Each field as a numpy value, or None where a field is traced or not an array."""
+        out = {}
+        for k in _UNITS:
+            v = getattr(self, k)
+            if is_traced(v):
+                return None
+            try:
+                out[k] = np.asarray(v, np.float64)
+            except (TypeError, ValueError):
+                return None
+        return out
+
+    def __repr__(self) -> str:
+        """`Rattleback(mass=..., ...)` with the values (evaluable for a single body); under a
+        transformation (traced fields) the shapes, as equinox prints them."""
+        vals = self._values()
+        if vals is None:
+            return eqx.Module.__repr__(self)
+
+        def fmt(v):
+            if v.ndim == 0:
+                return repr(float(v))
+            if v.ndim == 1:
+                return "(" + ", ".join(repr(float(x)) for x in v) + ")"
+            return np.array2string(v, separator=", ", precision=6)
+
+        return "Rattleback(" + ", ".join(f"{k}={fmt(v)}" for k, v in vals.items()) + ")"
+
+    def __str__(self) -> str:
+        """One line per field, with its unit (6 significant digits)."""
+        vals = self._values()
+        if vals is None:
+            return eqx.Module.__repr__(self)
+        batch = _batch_shape(vals)
+        head = f"Rattleback (a batch of {int(np.prod(batch))}, shape {batch})" if batch else "Rattleback"
+        rows = [
+            f"  {k:<17} = {np.array2string(v, separator=', ', precision=6) if v.ndim else f'{float(v):.6g}'} {_UNITS[k]}"
+            for k, v in vals.items()
+        ]
+        return "\n".join([head] + rows)
+
     @classmethod
     def solid_ellipsoid(
         cls,

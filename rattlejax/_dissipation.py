@@ -8,6 +8,8 @@ import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
+from ._validate import values_repr
+
 
 def _f64(x):
     return jnp.asarray(x, dtype=jnp.float64)
@@ -21,6 +23,8 @@ class AbstractDissipation(eqx.Module):
     axes, and returns `(force, torque)` in N and N m. The power they draw from the body
     is `force @ v + torque @ w` (W, negative for dissipation).
     """
+
+    __repr__ = values_repr
 
     @abc.abstractmethod
     def __call__(

@@ -14,6 +14,7 @@ from ._body import Rattleback
 from ._constants import G
 from ._dissipation import AbstractDissipation
 from ._excitation import AbstractExcitation, direct_stage
+from ._validate import values_repr
 
 
 class Model(eqx.Module):
@@ -27,6 +28,8 @@ class Model(eqx.Module):
         `Dissipations((...))`), or `None` for the conservative model.
     - `g`: gravitational acceleration in m/s^2 (default `rattlejax.G` = 9.81).
     """
+
+    __repr__ = values_repr
 
     body: Rattleback
     base: AbstractExcitation | None = None

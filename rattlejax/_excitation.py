@@ -8,7 +8,7 @@ import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
-from ._validate import to_float64
+from ._validate import to_float64, values_repr
 
 
 def direct_stage(fn, *args):
@@ -25,6 +25,8 @@ class AbstractExcitation(eqx.Module):
     `peak_accel()` bounds $|a(t)|$ and is used to refuse excitations that would throw the
     body off the platform.
     """
+
+    __repr__ = values_repr
 
     @abc.abstractmethod
     def accel(self, t: Float[ArrayLike, ""]) -> Float[Array, ""]:

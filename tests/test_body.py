@@ -88,3 +88,27 @@ def test_body_fields_must_fit_together():
         rj.Rattleback([7e-4, 8e-4], (0.047, 0.0104, 0.00997), (1e-7, 1e-7, 1e-7), [0.1, 0.2, 0.3])
     with pytest.raises(ValueError, match=r"semi_axes must have shape \(3,\)"):
         rj.Rattleback.solid_ellipsoid(7e-4, (0.047, 0.0104), 0.16)
+
+
+def test_a_body_prints_its_values_with_units():
+    """`repr(body)` gives the numbers (and evaluates back to the same body), `print(body)`
+    one line per field with its unit; a model prints its values too; under `jit` the
+    shapes (no concrete value there)."""
+    body = rj.PRESETS["paper-I"]
+    text = repr(body)
+    assert "0.0007" in text and "0.1638" in text and "f64[" not in text
+    again = eval(text, {"Rattleback": rj.Rattleback})  # noqa: S307 - our own repr
+    for k in ("mass", "semi_axes", "principal_inertia", "delta", "com_offset"):
+        np.testing.assert_array_equal(getattr(again, k), getattr(body, k))
+    shown = str(body).splitlines()
+    assert shown[0] == "Rattleback"
+    assert shown[1].split() == ["mass", "=", "0.0007", "kg"]
+    assert shown[3].endswith("kg m^2") and shown[4].endswith("rad")
+    model = rj.Model(body, rj.Sinusoid(3.0, 18.0))
+    assert "freq_hz=Array(18." in repr(model) and "f64[" not in repr(model)
+    seen = []
+    jax.jit(lambda b: seen.append((repr(b), str(b))) or b.mass)(body)
+    assert "mass=f64[]" in seen[0][0] and "mass=f64[]" in seen[0][1]
+    batch = rj.Rattleback([0.1, 0.2], (0.08, 0.02, 0.012), (1e-5, 1e-4, 1e-4), 0.05, 0.003)
+    assert str(batch).startswith("Rattleback (a batch of 2, shape (2,))")
+    assert "mass=(0.1, 0.2)" in repr(batch)
