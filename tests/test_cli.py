@@ -2,6 +2,7 @@
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -585,3 +586,53 @@ def test_sweep_prints_how_many_lanes_met_tol(tmp_path, capsys):
     assert main([*TINY_SWEEP, "--fmax", "30", "--n-freq", "3", "--out", str(tmp_path / "s.nc")]) == 0
     out = capsys.readouterr().out
     assert "accuracy: 3 of 3 lanes met tol = 1e-06 rad/s, 0 refined, 0 sensitive" in out, out
+
+
+def test_every_help_text_names_its_default():
+    """Each option with a default says it in its help (so a changed default cannot leave a
+    stale help text behind): the default's value, as `str` or `%g`, appears there."""
+    import argparse
+
+    from rattlejax.cli import build_parser
+
+    parser = build_parser()
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    missing = []
+    for name, sp in sub.choices.items():
+        for a in sp._actions:
+            d = a.default
+            if d in (None, False, argparse.SUPPRESS) or isinstance(a, argparse._HelpAction) or a.help is None:
+                continue
+            text = a.help % {"default": d} if "%(default)" in a.help else a.help
+            try:
+                value = float(d)
+            except (TypeError, ValueError):
+                value = None
+            numbers = {float(x) for x in re.findall(r"(?<![\w.])[-+]?\d+(?:\.\d*)?(?:e[-+]?\d+)?", text)}
+            if str(d) not in text and (value is None or value not in numbers):
+                missing.append(f"{name} {'/'.join(a.option_strings)} (default {d!r}): {a.help!r}")
+    assert not missing, "\n".join(missing)
+
+
+def test_warnings_and_notes_go_to_stderr():
+    """Every `print` of the command line whose text is a warning or a note writes to stderr,
+    so that the results on stdout stay clean (read from the sources: some of these need a
+    long run to trigger)."""
+    import ast
+    import pathlib
+
+    import rattlejax.cli
+
+    offenders = []
+    for path in sorted(pathlib.Path(rattlejax.cli.__file__).parent.glob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if not (isinstance(node, ast.Call) and getattr(node.func, "id", None) == "print" and node.args):
+                continue
+            first = node.args[0]
+            parts = first.values if isinstance(first, ast.JoinedStr) else [first]
+            head = next((p.value for p in parts if isinstance(p, ast.Constant) and isinstance(p.value, str)), "")
+            if re.match(r"(rattlejax: )?(warning|note)\b", head):
+                to = {k.arg: ast.unparse(k.value) for k in node.keywords}
+                if to.get("file") != "sys.stderr":
+                    offenders.append(f"{path.name}:{node.lineno}")
+    assert not offenders, offenders

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+import sys
 
 import rattlejax as rj
 
@@ -31,7 +32,7 @@ def register(sub) -> None:
         "--stage",
         choices=("linear", "nonlinear"),
         default="linear",
-        help="linear: predicted resonance only; nonlinear: also place the simulated peak",
+        help="linear: predicted resonance only; nonlinear: also place the simulated peak (default %(default)s)",
     )
     p.add_argument(
         "--objective",
@@ -151,7 +152,10 @@ def run(args) -> int:
     c.require(args.starts >= 1, f"--starts must be >= 1, got {args.starts}")
     out_file = c.out_path("design", args, (".json",))
     if args.objective != "peak" and args.stage != "nonlinear":
-        print(f"--objective {args.objective} acts on the simulated peak: running --stage nonlinear")
+        print(
+            f"rattlejax: note: --objective {args.objective} acts on the simulated peak: running --stage nonlinear",
+            file=sys.stderr,
+        )
         args.stage = "nonlinear"
     init = c.body_from_args(args)
     cons = rj.DesignConstraints(

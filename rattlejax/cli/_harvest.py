@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import sys
+
 import rattlejax as rj
 
 from . import _common as c
@@ -123,8 +125,9 @@ def run_vibration(args) -> int:
     )
     if not args.periodic and args.t1 > dur:
         print(
-            f"warning: --t1 {args.t1:g} s is longer than the record ({dur:g} s): the platform rests after it "
-            "(--periodic repeats it)"
+            f"rattlejax: warning: --t1 {args.t1:g} s is longer than the record ({dur:g} s): the platform rests after it "
+            "(--periodic repeats it)",
+            file=sys.stderr,
         )
     res = rj.harvest(body, base, load=loads, t1=args.t1, t_avg=args.t_avg, load_fraction=args.load_fraction, drag=drag)
     print(f"window [{args.t1 - args.t_avg:g}, {args.t1:g}] s (rattlejax.harvest, dopri8)")
@@ -228,7 +231,7 @@ def run(args) -> int:
                     )
     bad = int(ds.failed.sum())
     if bad:
-        print(f"warning: {bad} of {ds.failed.size} lanes failed, marked NaN")
+        print(f"rattlejax: warning: {bad} of {ds.failed.size} lanes failed, marked NaN", file=sys.stderr)
     ds.attrs["body"] = c.body_label(args)
     if args.out:
         c.make_parent(args.out)

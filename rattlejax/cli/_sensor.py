@@ -181,7 +181,7 @@ def run(args) -> int:
             f"{spins[k, 0]:13.4g} {n0[k]:9.4g} {bool(ok[k])}{mark}"
         )
     if not np.all(ok):
-        print(f"warning: {int((~np.asarray(ok)).sum())} failed lane(s), spin NaN")
+        print(f"rattlejax: warning: {int((~np.asarray(ok)).sum())} failed lane(s), spin NaN", file=sys.stderr)
     if est.detected:
         print(f"estimated base frequency: {est.freq_hz:.3f} Hz")
     else:
