@@ -11,9 +11,13 @@ the `JAX_ENABLE_X64` environment variable when jax is not imported yet, through
 before the import to leave JAX's setting alone; float32 is not supported (adaptive steps
 fail and gradients turn NaN at the tolerances used here), and a warning says so.
 
-**All cores.** Imported before jax, rattlejax asks JAX for one CPU device per core
-(`JAX_NUM_CPU_DEVICES`), over which the lane runner shards every batch; set
-`RATTLEJAX_CPU_DEVICES=1` to keep JAX's single CPU device (or N for N devices).
+**All cores.** rattlejax asks JAX for one CPU device per core, over which the lane runner
+shards every batch: through `JAX_NUM_CPU_DEVICES` when jax is not imported yet, through
+`jax.config.update("jax_num_cpu_devices", n)` when it is, so `import jax, rattlejax` and
+`import rattlejax, jax` give the same devices. Only a process in which JAX has already run a
+computation keeps the devices it has. Set `RATTLEJAX_CPU_DEVICES=1` to keep JAX's single
+CPU device (or N for N devices); an explicit `JAX_NUM_CPU_DEVICES` or `jax_num_cpu_devices`
+wins.
 
 The public names below are loaded on first use, so `import rattlejax` (and the command
 line's `--help`) does not import jax until a name that needs it is touched.
@@ -63,13 +67,19 @@ _enable_x64()
 
 def _all_cpu_cores() -> None:
     """One JAX CPU device per core, so that batches use every core (the lane runner shards
-    chunks over devices). Only before jax is imported, and never over the user's choice:
-    `RATTLEJAX_CPU_DEVICES=N` sets the count (1: leave JAX's default of one device), and an
-    explicit `JAX_NUM_CPU_DEVICES` or `--xla_force_host_platform_device_count` wins."""
-    if "jax" in _sys.modules or "JAX_NUM_CPU_DEVICES" in _os.environ:
+    chunks over devices), whether jax was imported first or not: through
+    `JAX_NUM_CPU_DEVICES` before jax is imported, through `jax.config` after it, as long as
+    JAX has not run a computation yet (its device count is fixed from then on, and stays).
+    Never over the user's choice: `RATTLEJAX_CPU_DEVICES=N` sets the count (1: leave JAX's
+    default of one device), and an explicit `JAX_NUM_CPU_DEVICES`, `jax_num_cpu_devices` or
+    `--xla_force_host_platform_device_count` wins."""
+    if "JAX_NUM_CPU_DEVICES" in _os.environ:
         return
     if "xla_force_host_platform_device_count" in _os.environ.get("XLA_FLAGS", ""):
         return
+    jax = _sys.modules.get("jax")
+    if jax is not None and getattr(jax.config, "jax_num_cpu_devices", -1) != -1:
+        return  # set by the user
     want = _os.environ.get("RATTLEJAX_CPU_DEVICES", "").strip()
     try:
         n = (
@@ -79,8 +89,15 @@ def _all_cpu_cores() -> None:
         )
     except ValueError:
         raise ValueError(f"RATTLEJAX_CPU_DEVICES must be a positive integer, got {want!r}") from None
-    if n and n > 1:
+    if not n or n <= 1:
+        return
+    if jax is None:
         _os.environ["JAX_NUM_CPU_DEVICES"] = str(n)
+        return
+    try:
+        jax.config.update("jax_num_cpu_devices", n)
+    except (RuntimeError, AttributeError):  # JAX has run a computation: its devices are fixed
+        pass
 
 
 _all_cpu_cores()

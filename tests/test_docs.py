@@ -74,3 +74,33 @@ def test_docs_teach_public_names_only():
             if re.search(r"rattlejax\._\w|from \._", line):
                 offenders.append(f"{path.relative_to(ROOT)}:{n}: {line.strip()}")
     assert not offenders, "\n".join(offenders)
+
+
+@pytest.mark.slow
+def test_the_readme_quotes_what_its_harvest_command_prints():
+    """The README's harvester numbers (power, load, window) are what the command it names
+    prints today: run `rattlejax harvest --freq 19 --accel 3` and compare."""
+    import subprocess
+    import sys
+
+    text = " ".join((ROOT / "README.md").read_text().split())
+    m = re.search(
+        r"`rattlejax harvest --freq 19 --accel 3` finds the best load\. .*? delivers about ([\d.]+) uW at "
+        r"`c_e ~ ([\d.e+-]+) N m s` \(averaged over (\d+)-(\d+) s",
+        text,
+    )
+    assert m, "the README's harvester sentence changed: update this test with it"
+    quoted_uw, quoted_ce, ta, tb = float(m[1]), float(m[2]), m[3], m[4]
+    r = subprocess.run(
+        [sys.executable, "-m", "rattlejax", "harvest", "--freq", "19", "--accel", "3"],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert r.returncode == 0, r.stderr[-2000:]
+    w = re.search(r"window \[([\d.]+), ([\d.]+)\] s", r.stdout)
+    p = re.search(r"optimal load c_e = ([\d.e+-]+) N m s -> mean power ([\d.]+) uW", r.stdout)
+    assert w and p, r.stdout
+    assert (w[1], w[2]) == (ta, tb)
+    assert float(p[1]) == pytest.approx(quoted_ce, rel=0.02)
+    assert float(p[2]) == pytest.approx(quoted_uw, rel=0.05)

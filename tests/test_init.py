@@ -75,3 +75,26 @@ def test_opt_out_leaves_jax_alone_and_warns():
     r = _run("import rattlejax; " + _DTYPE, RATTLEJAX_DISABLE_X64="1")
     assert r.stdout.split() == ["float32", "float32"]
     assert "float32 is not supported" in r.stderr
+
+
+@pytest.mark.parametrize(
+    "code, devices",
+    [
+        ("import rattlejax, jax", 2),
+        ("import jax, rattlejax", 2),  # the same devices whichever comes first
+        ("import jax; jax.config.update('jax_num_cpu_devices', 3); import rattlejax", 3),  # the user's wins
+        ("import jax; jax.numpy.zeros(1).block_until_ready(); import rattlejax", 1),  # JAX ran: kept
+    ],
+)
+def test_cpu_devices_do_not_depend_on_the_import_order(code, devices):
+    e = {k: v for k, v in os.environ.items() if k not in ("JAX_NUM_CPU_DEVICES", "XLA_FLAGS")}
+    e["RATTLEJAX_CPU_DEVICES"] = "2"
+    r = subprocess.run(
+        [sys.executable, "-c", code + "; import jax; print(len(jax.devices()))"],
+        capture_output=True,
+        text=True,
+        env=e,
+        timeout=300,
+    )
+    assert r.returncode == 0, r.stderr
+    assert int(r.stdout.split()[-1]) == devices
