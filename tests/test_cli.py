@@ -601,7 +601,7 @@ def test_every_help_text_names_its_default():
     for name, sp in sub.choices.items():
         for a in sp._actions:
             d = a.default
-            if d in (None, False, argparse.SUPPRESS) or isinstance(a, argparse._HelpAction) or a.help is None:
+            if d is None or d is False or d == argparse.SUPPRESS or isinstance(a, argparse._HelpAction) or not a.help:
                 continue
             text = a.help % {"default": d} if "%(default)" in a.help else a.help
             try:
@@ -636,3 +636,12 @@ def test_warnings_and_notes_go_to_stderr():
                 if to.get("file") != "sys.stderr":
                     offenders.append(f"{path.name}:{node.lineno}")
     assert not offenders, offenders
+
+
+def test_an_unresolved_width_is_explained():
+    """The design's verification line says why a width is missing instead of printing nan."""
+    from rattlejax.cli._design import _width_text
+
+    assert _width_text(1.25, 0.8) == "width at 0.8 x peak 1.25 Hz"
+    text = _width_text(float("nan"), 0.8)
+    assert "nan" not in text and "not resolved" in text and "--width-level" in text

@@ -78,7 +78,9 @@ def register(sub) -> None:
         default=10.0,
         help="averaging window [t1 - t_avg, t1] of the mean power in s (default 10)",
     )
-    g.add_argument("--offset", type=float, default=0.0, help="start of the optimised segment of the record in s")
+    g.add_argument(
+        "--offset", type=float, default=0.0, help="start of the optimised segment of the record in s (default 0)"
+    )
     g.add_argument("--load", type=float, help="fixed load coefficient c_e in N m s (default: co-optimised)")
     g.add_argument(
         "--load-bounds", default="1e-9,1e-4", help="co-optimised load range lo,hi in N m s (default 1e-9,1e-4)"
@@ -133,6 +135,16 @@ def vibration_from_args(args):
         )
     except UnicodeDecodeError:
         raise ValueError(f"--vibration {args.vibration!r} is not a text CSV file") from None
+
+
+def _width_text(width_hz: float, level: float) -> str:
+    """The verification's resonance width in words (NaN: say why it is not resolved)."""
+    if math.isfinite(width_hz):
+        return f"width at {level:g} x peak {width_hz:.4g} Hz"
+    return (
+        f"width at {level:g} x peak not resolved on this grid (the spin stays above {level:g} x peak up to an "
+        "end of the verification grid, or a lane beside the peak failed: raise --width-level)"
+    )
 
 
 def run(args) -> int:
@@ -208,7 +220,7 @@ def run(args) -> int:
             print(
                 f"[{name}] simulated spin peak (verification sweep, {v.method}, t1 = {v.t1:.3g} s, "
                 f"step {v.grid_step_hz:.3g} Hz): {v.peak_hz:.6g} Hz, spin {top} rad/s, "
-                f"width at {args.width_level:g} x peak {v.width_hz:.4g} Hz"
+                + _width_text(v.width_hz, args.width_level)
                 + (
                     " (at the edge of the grid: the peak may lie outside it)"
                     if v.peak_hz in (v.freqs_hz[0], v.freqs_hz[-1])
