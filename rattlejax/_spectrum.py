@@ -163,6 +163,10 @@ def find_peaks(
         raise ValueError(f"min_rel_height must be in [0, 1), got {min_rel_height!r}")
     df = f[1] - f[0]
     sep = 3.0 * float(spectrum.bin_hz) if min_separation_hz is None else float(min_separation_hz)
+    # By hand rather than `scipy.signal.find_peaks`: a bin counts as a maximum against its real
+    # neighbours, also where a neighbour lies below `fmin_hz` (masking those bins would make the
+    # flank of a stronger peak below the cut a peak), and only peaks at or above `fmin_hz`
+    # compete for `min_separation_hz`.
     interior = np.arange(1, amp.size - 1)
     is_max = (amp[interior] > amp[interior - 1]) & (amp[interior] >= amp[interior + 1]) & (f[interior] >= fmin_hz)
     cand = interior[is_max]
@@ -172,7 +176,8 @@ def find_peaks(
     cand = cand[np.argsort(-amp[cand])]
     chosen: list[int] = []
     for c in cand:
-        if all(abs(f[c] - f[k]) >= sep for k in chosen):
+        # (exactly `sep` apart is not closer: a relative 1e-9 absorbs the rounding of f)
+        if all(abs(f[c] - f[k]) >= sep * (1.0 - 1e-9) for k in chosen):
             chosen.append(int(c))
         if len(chosen) == n_peaks:
             break

@@ -109,3 +109,15 @@ def test_free_rock_peaks_at_predicted_frequencies(free_rock, paper1):
     assert abs(got[0] - f_u) < bin_hz and abs(got[1] - f_c) < bin_hz
     # the uncoupled mode is not a harmonic artefact: it is far from f_c/k for small k
     assert all(abs(f_u - f_c / k) > 3 * bin_hz for k in range(2, 6))
+
+
+def test_peaks_exactly_the_separation_apart_are_both_kept():
+    """Two maxima exactly `min_separation_hz` apart are not closer than it: both are kept,
+    whatever the rounding of the bin frequencies (they were dropped at 3 bins of 0.1 Hz)."""
+    amp = np.zeros(64)
+    amp[[12, 15]] = [2.0, 1.0]
+    f = np.arange(64) * 0.1
+    s = rj.Spectrum(f, amp, 0.1)
+    assert abs(f[15] - f[12]) < 3 * 0.1  # the rounding that dropped the second peak
+    np.testing.assert_array_equal(rj.find_peaks(s, 2).bins, [12, 15])
+    np.testing.assert_array_equal(rj.find_peaks(s, 2, min_separation_hz=0.31).bins, [12])
