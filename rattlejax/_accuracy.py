@@ -51,6 +51,14 @@ MAX_ROUNDS = 4
 #: Dopri8) that grows past `tol` by the lane's end makes the lane sensitive.
 SENSITIVE_DELTA = 5e-11
 
+#: A sensitive lane with `window=` is run again from this many initial states in all (itself
+#: and `ENSEMBLE_SIZE - 1` perturbed copies) ...
+ENSEMBLE_SIZE = 8
+#: ... whose tilt components (u1, u2) are moved by this times a standard normal (rad), the
+#: direction then renormalised. Far below any tilt a body is placed with, and large enough
+#: that the copies part before a window that starts a few seconds in.
+ENSEMBLE_DELTA = 1e-6
+
 #: Paper-I, 3 m/s^2, t = 10 s: the largest error estimate over 0.5-38 Hz (1024 lanes) at 8
 #: steps per period of fixed-step Dopri8 (rad/s, measured at 9.2: 4.4e-6); it falls as (8/s)^8.
 _AUTO_EST_AT_8 = 1.35e-5
@@ -71,7 +79,8 @@ class Accuracy(eqx.Enumeration):
     )
     sensitive = (
         "the spin at t1 depends sensitively on the initial state (see lyapunov): no float64 integration "
-        "gives it to tol; use window= for a time average with its uncertainty"
+        "gives it to tol; with window= the spin is the mean over an ensemble of perturbed initial states "
+        "and spin_error its standard error (spin_spread: one run's spread)"
     )
     unchecked = "no tol given: the estimate is reported, not checked"
     not_estimated = "no estimate: the lane failed or was not computed (see status)"
@@ -134,6 +143,30 @@ def refine_factor(err, tol: float, method: str):
     with np.errstate(divide="ignore", invalid="ignore"):
         k = (2.0 * np.asarray(err) / tol) ** (1.0 / p)
     return np.clip(np.where(np.isfinite(k), k, 4.0), 1.5, 4.0)
+
+
+def perturbed_states(y0, lane_ids):
+    """`ENSEMBLE_SIZE - 1` perturbed copies of each initial state in `y0` (shape (n, 6)):
+    shape (n, ENSEMBLE_SIZE - 1, 6), the same for the same lane ids (seeded by them)."""
+    y0 = np.asarray(y0, np.float64)
+    out = np.repeat(y0[:, None, :], ENSEMBLE_SIZE - 1, axis=1)
+    for i, lane in enumerate(np.asarray(lane_ids)):
+        rng = np.random.default_rng([20161, int(lane)])
+        u = out[i, :, 3:].copy()
+        u[:, :2] += ENSEMBLE_DELTA * rng.standard_normal((ENSEMBLE_SIZE - 1, 2))
+        out[i, :, 3:] = u / np.linalg.norm(u, axis=1, keepdims=True)
+    return out
+
+
+def ensemble_summary(members):
+    """`(mean, standard error, spread)` over the last axis of `members` (the window means of
+    one lane's ensemble): the spread is the sample standard deviation, the error spread /
+    sqrt(n); NaN where a member failed."""
+    m = np.asarray(members, np.float64)
+    n = m.shape[-1]
+    with np.errstate(invalid="ignore"):
+        spread = np.std(m, axis=-1, ddof=1)
+        return np.mean(m, axis=-1), spread / np.sqrt(n), spread
 
 
 def is_sensitive(log_growth, tol: float):

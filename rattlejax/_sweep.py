@@ -21,6 +21,8 @@ import numpy as np
 from ._accuracy import (
     ACCURACY_CODES,
     COARSE_RATIO,
+    ENSEMBLE_DELTA,
+    ENSEMBLE_SIZE,
     ESTIMATE_ORDER,
     MAX_ROUNDS,
     MAX_STEPS_PER_PERIOD,
@@ -32,8 +34,10 @@ from ._accuracy import (
     UNCHECKED,
     auto_steps_per_period,
     companion_stepping,
+    ensemble_summary,
     estimate,
     is_sensitive,
+    perturbed_states,
     refine_factor,
 )
 from ._body import Rattleback
@@ -323,6 +327,7 @@ class _LaneAccuracy(typing.NamedTuple):
     code: np.ndarray  # `Accuracy` code
     lyapunov: np.ndarray  # finite-time Lyapunov exponent (1/s), NaN where not computed
     refinements: np.ndarray  # rounds of refinement the lane took
+    spread: np.ndarray  # std of the window mean over the ensemble (sensitive windowed lanes), else NaN
 
 
 def _lane_error(flat, core: str, has_window: bool) -> np.ndarray:
@@ -364,6 +369,8 @@ def _refine(
     sens = np.zeros(L, bool)
     if tol is not None and cfg.tangent:
         sens = ok & is_sensitive(lyap_growth, tol)
+    n_final = np.asarray(lanes.n_steps).copy()  # each lane's step count after refinement
+    shared_r = shared
     if tol is not None and refine:
         spp_lane = np.full(L, spp)
         rtol = float(shared.rtol)
@@ -397,6 +404,7 @@ def _refine(
                 n_new = step_rule(spp_lane)[pad]
                 sub_lanes = eqx.tree_at(lambda ln: ln.n_steps, sub_lanes, n_new)
             n_sub = np.asarray(sub_lanes.n_steps)
+            n_final[idx] = n_sub[: idx.size]
             sub, _ = run_lanes(
                 _lane,
                 cfg_r,
@@ -420,15 +428,61 @@ def _refine(
             err = _lane_error(flat, cfg.method, has_window)
             lyap_growth[idx] = np.asarray(sub["log_growth"][: idx.size], np.float64)
             sens[idx] = ok[idx] & is_sensitive(lyap_growth[idx], tol)
+    spread = np.full(L, np.nan)
+    if has_window and tol is not None:
+        # a window mean of a sensitive lane: the mean over an ensemble of perturbed initial
+        # states, with its standard error (block averages of one run underestimate the
+        # spread of such lanes 3-30x: docs/accuracy.md)
+        idx = np.nonzero(ok & sens)[0]
+        if idx.size:
+            mean, sem, spread[idx] = _ensemble(
+                flat, lanes, idx, n_final, cfg, shared_r, chunk_size, sort_lanes, devices, progress, executor
+            )
+            flat["spin_window"][idx] = mean
+            err[idx] = sem
     err = np.where(ok, err, np.nan)
     if tol is None:
         code = np.where(ok, UNCHECKED, NOT_ESTIMATED)
     else:
         code = np.select([~ok, sens, err <= tol], [NOT_ESTIMATED, SENSITIVE, MET], default=NOT_MET)
-    return _LaneAccuracy(err, code.astype(np.int32), lyap_growth / t1, rounds)
+    return _LaneAccuracy(err, code.astype(np.int32), lyap_growth / t1, rounds, spread)
 
 
-def _add_accuracy(ds, acc: _LaneAccuracy, batched: bool, B: int, F: int, body_dim: str, tol) -> None:
+def _ensemble(flat, lanes, idx, n_steps, cfg: _Cfg, shared, chunk_size, sort_lanes, devices, progress, executor):
+    """`(mean, standard error, spread)` of the window mean of lanes `idx` over an ensemble of
+    `ENSEMBLE_SIZE` initial states (each lane's own and perturbed copies, `perturbed_states`),
+    at each lane's final step count (adaptive: the last tolerances)."""
+    K = ENSEMBLE_SIZE - 1
+    y_pert = perturbed_states(np.asarray(lanes.y0)[idx], idx).reshape(-1, 6)
+    rep = np.repeat(idx, K)
+    size = min(max(2, 1 << int(rep.size - 1).bit_length()), max(int(chunk_size), 2))
+    pad = np.concatenate([np.arange(rep.size), np.full(-rep.size % size, rep.size - 1)])
+    sub_lanes = jax.tree_util.tree_map(lambda x: np.asarray(x)[rep[pad]], lanes)
+    sub_lanes = eqx.tree_at(lambda ln: (ln.y0, ln.n_steps), sub_lanes, (y_pert[pad], np.asarray(n_steps)[rep[pad]]))
+    n_sub = np.asarray(sub_lanes.n_steps)
+    sub, _ = run_lanes(
+        _lane,
+        cfg._replace(tangent=False),
+        sub_lanes,
+        shared,
+        n_lanes=pad.size,
+        cost=np.asarray(n_sub if not cfg.adaptive else sub_lanes.freq, np.float64),
+        per_chunk=lambda j: np.asarray(n_sub[j].max()),
+        chunk_size=chunk_size,
+        sort_lanes=sort_lanes,
+        devices=devices,
+        progress=progress,
+        desc="ensemble",
+        executor=executor,
+    )
+    w = np.where(sub["status"][: rep.size] == SUCCESSFUL, sub["spin_window"][: rep.size], np.nan)
+    members = np.concatenate([np.asarray(flat["spin_window"])[idx, None], w.reshape(idx.size, K)], axis=1)
+    return ensemble_summary(members)
+
+
+def _add_accuracy(
+    ds, acc: _LaneAccuracy, batched: bool, B: int, F: int, body_dim: str, tol, has_window: bool = False
+) -> None:
     """The accuracy variables of a sweep dataset."""
     shape = (B, F) if batched else (F,)
     dims = (body_dim, "freq") if batched else ("freq",)
@@ -454,6 +508,14 @@ def _add_accuracy(ds, acc: _LaneAccuracy, batched: bool, B: int, F: int, body_di
         long_name="finite-time Lyapunov exponent over [0, t1] (NaN: not computed; computed on refined lanes, "
         "or on all with lyapunov=True)",
     )
+    if has_window:
+        ds["spin_spread"] = (dims, acc.spread.reshape(shape))
+        ds["spin_spread"].attrs.update(
+            units="rad/s",
+            long_name=f"sensitive lanes: standard deviation of the window mean over {ENSEMBLE_SIZE} perturbed "
+            f"initial states (tilt moved by {ENSEMBLE_DELTA:g} rad; spin is their mean, spin_error its "
+            "standard error); NaN elsewhere",
+        )
     ds["refinements"] = (dims, acc.refinements.reshape(shape))
     ds["refinements"].attrs.update(long_name="rounds of refinement the lane took", units="1")
 
@@ -830,7 +892,7 @@ def sweep(
             body_coords,
             displacement_amplitude,
         )
-        _add_accuracy(ds, acc, batched, B, F, body_dim, tol)
+        _add_accuracy(ds, acc, batched, B, F, body_dim, tol, window is not None)
         ds.attrs["sweep_key"] = key
         ds.attrs["drag"] = _io.describe(drag)
         y0_u = np.unique(y0_flat, axis=0)

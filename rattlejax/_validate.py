@@ -36,12 +36,12 @@ def is_traced(*trees) -> bool:
     return any(isinstance(leaf, Tracer) for leaf in jax.tree_util.tree_leaves(trees))
 
 
-def values_repr(module) -> str:
+def values_repr(self) -> str:
     """The `__repr__` of a physics object: its fields with their values (equinox's
     pretty-printer with `short_arrays=False`); under `jit`/`vmap`/`grad` the shapes."""
     import equinox as eqx
 
-    return eqx.tree_pformat(module, short_arrays=is_traced(module))
+    return eqx.tree_pformat(self, short_arrays=is_traced(self))
 
 
 def _unit(unit: str) -> str:

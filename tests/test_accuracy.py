@@ -163,3 +163,41 @@ def test_sensitive_is_the_documented_rule(sweeps, tol):
         seen += int(rule.sum()) + int((~rule).sum())
     assert _accuracy.SENSITIVE_DELTA == 5e-11
     assert seen >= 6
+
+
+def test_perturbed_states_are_unit_tilts_a_set_distance_away():
+    y0 = np.asarray(rj.upright_state())[None]
+    a = _accuracy.perturbed_states(y0, [3])
+    assert a.shape == (1, _accuracy.ENSEMBLE_SIZE - 1, 6)
+    np.testing.assert_allclose(np.linalg.norm(a[0, :, 3:], axis=1), 1.0, rtol=0, atol=1e-15)
+    d = np.abs(a[0, :, 3:5] - y0[0, 3:5])
+    assert 1e-9 < d.max() < 10 * _accuracy.ENSEMBLE_DELTA and np.all(a[0, :, :3] == y0[0, :3])
+    np.testing.assert_array_equal(a, _accuracy.perturbed_states(y0, [3]))  # seeded by the lane
+    assert not np.array_equal(a, _accuracy.perturbed_states(y0, [4]))
+    mean, sem, spread = _accuracy.ensemble_summary(np.array([[1.0, 2.0, 3.0, 6.0]]))
+    assert mean[0] == 3.0 and spread[0] == pytest.approx(np.std([1, 2, 3, 6], ddof=1)) and sem[0] == spread[0] / 2
+
+
+@pytest.mark.slow
+def test_a_sensitive_window_mean_is_an_ensemble_mean_with_its_error():
+    """With `window=`, a sensitive lane reports the mean of the window mean over its own run
+    and `ENSEMBLE_SIZE - 1` perturbed initial states, `spin_spread` their standard deviation
+    and `spin_error` its standard error; each member recomputed alone gives the same numbers.
+    Lanes that are not sensitive keep their own run and have no spread."""
+    body = rj.Rattleback.solid_ellipsoid(0.05, (0.06, 0.012, 0.008), 0.15, 0.002)  # not a preset
+    f = float(rj.predicted_resonance_hz(body)) * np.array([0.9, 1.03])
+    kw = dict(accel_amplitude=3.0, t1=20.0, window=(5.0, 20.0), method="fixed-dopri8", steps_per_period=12)
+    ds = rj.sweep(body, f, tol=1e-3, lyapunov=True, refine=False, progress=False, **kw)
+    sens = ds.sensitive.values
+    assert sens.tolist() == [True, False], ds.lyapunov.values
+    spread, err = ds.spin_spread.values, ds.spin_error.values
+    assert np.isfinite(spread[0]) and np.isnan(spread[1])
+    assert err[0] == pytest.approx(spread[0] / np.sqrt(_accuracy.ENSEMBLE_SIZE), rel=1e-12)
+    y0 = np.asarray(rj.upright_state())
+    members = [y0, *_accuracy.perturbed_states(y0[None], [0])[0]]
+    w = [float(rj.sweep(body, f[:1], y0=y, progress=False, **kw).spin[0]) for y in members]
+    assert float(ds.spin[0]) == pytest.approx(np.mean(w), rel=1e-12, abs=1e-12)
+    assert spread[0] == pytest.approx(np.std(w, ddof=1), rel=1e-12)
+    assert spread[0] > 10 * err[1]  # a spread far beyond the integration error of a quiet lane
+    plain = rj.sweep(body, f[1:], progress=False, **kw)
+    assert float(ds.spin[1]) == float(plain.spin[0])

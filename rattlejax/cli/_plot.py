@@ -104,9 +104,14 @@ def accuracy_summary(ds) -> str:
     def count(name):
         return int((code == by_name[name]).sum())
 
+    sensitive = (
+        "sensitive (window mean over 8 perturbed initial states, spin_error its standard error)"
+        if "spin_spread" in ds
+        else "sensitive (spin at t1 not computable to tol)"
+    )
     return (
         f"accuracy: {count('met')} of {code.size} lanes met tol = {tol} rad/s, {refined} refined, "
-        f"{count('sensitive')} sensitive (spin at t1 not computable to tol), "
+        f"{count('sensitive')} {sensitive}, "
         f"{count('not_met')} not met; largest estimated spin error {largest} rad/s"
     )
 
