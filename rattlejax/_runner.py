@@ -20,6 +20,7 @@ module-level function (so that executors can send it by reference).
 from __future__ import annotations
 
 import functools
+import sys
 import time
 import typing
 from collections.abc import Callable
@@ -185,15 +186,20 @@ def run_lanes(
         return idx, _take(lanes, pad), (per_chunk(pad) if per_chunk is not None else None)
 
     bar = None
+    prior = n_lanes - sum(min(C, n_lanes - c * C) for c in todo)  # finished before this call (a resumed run)
     if progress and todo:
-        from tqdm.auto import tqdm
-
-        bar = tqdm(total=n_lanes, initial=n_lanes - sum(min(C, n_lanes - c * C) for c in todo), unit="lane", desc=desc)
-    t_start = time.perf_counter()
+        # until the first chunk is back the time goes into compiling (or loading) the program:
+        # say so, and start the bar after it, so that its rate and ETA are the lanes' own
+        print(
+            f"{desc}: {n_lanes - prior} lanes in {len(todo)} chunk(s); compiling or loading the program "
+            "(cached for later runs) ...",
+            file=sys.stderr,
+            flush=True,
+        )
     done_now = 0
 
     def finish(c, idx, out):
-        nonlocal done_now
+        nonlocal done_now, bar
         out = {k: v[: idx.size] for k, v in out.items()}
         out["lane"] = idx
         results[c] = out
@@ -202,9 +208,13 @@ def run_lanes(
             if pcount > 1:
                 store.flush()  # the other processes merge it at their end
         done_now += idx.size
-        if bar is not None:
-            bar.update(idx.size)
-            bar.set_postfix(lanes_per_s=f"{done_now / (time.perf_counter() - t_start):.1f}")
+        if progress:
+            if bar is None:
+                from tqdm.auto import tqdm
+
+                bar = tqdm(total=n_lanes, initial=prior + done_now, unit="lane", desc=desc)
+            else:
+                bar.update(idx.size)
 
     try:
         if executor is None:

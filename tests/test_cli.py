@@ -645,3 +645,26 @@ def test_an_unresolved_width_is_explained():
     assert _width_text(1.25, 0.8) == "width at 0.8 x peak 1.25 Hz"
     text = _width_text(float("nan"), 0.8)
     assert "nan" not in text and "not resolved" in text and "--width-level" in text
+
+
+def test_long_commands_show_their_phase_on_stderr_unless_quiet(capsys):
+    import argparse
+
+    from rattlejax.cli import _common as c
+    from rattlejax.cli import build_parser
+
+    with c.phase(argparse.Namespace(quiet=False), "harvest: something long"):
+        print("result")
+    out = capsys.readouterr()
+    assert out.out == "result\n"
+    lines = out.err.splitlines()
+    assert lines[0] == "rattlejax: harvest: something long ..."
+    assert re.fullmatch(r"rattlejax: harvest: something long: done in \d+\.\d s", lines[1])
+    with c.phase(argparse.Namespace(quiet=True), "quiet"):
+        pass
+    assert capsys.readouterr().err == ""
+    # every command that can take more than a few seconds takes --quiet
+    parser = build_parser()
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    for name in ("sweep", "harvest", "design", "identify", "sensor", "demo"):
+        assert any("--quiet" in a.option_strings for a in sub.choices[name]._actions), name

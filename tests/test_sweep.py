@@ -450,3 +450,12 @@ def test_cli_sweep_and_plot(tmp_path, capsys):
     assert main(["plot", str(out2), "--out", str(tmp_path / "h.png")]) == 0
     assert main(["sweep", "--fmin", "-1", "--out", str(out), *common]) == 2
     assert "fmin" in capsys.readouterr().err
+
+
+def test_the_progress_bar_starts_after_the_program_is_ready(paper1, capsys):
+    """With progress on, the sweep says on stderr that it compiles or loads its program, then
+    shows a bar that ends at every lane (its rate counts the lanes, not the compile)."""
+    rj.sweep(paper1, np.linspace(5.0, 30.0, 6), t1=0.5, method="rk4", chunk_size=2, progress=True)
+    err = capsys.readouterr().err
+    assert err.startswith("sweep: 6 lanes in 3 chunk(s); compiling or loading the program")
+    assert "6/6" in err and "lane/s" in err

@@ -8,12 +8,14 @@ names only), which loads jax on first use.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import hashlib
 import json
 import math
 import os
 import re
 import sys
+import time
 
 import rattlejax as rj
 
@@ -314,6 +316,24 @@ def make_parent(path: str) -> None:
         if os.path.exists(parent) and not os.path.isdir(parent):
             raise ValueError(f"cannot write {path!r}: {parent!r} is a file, not a folder")
         os.makedirs(parent, exist_ok=True)
+
+
+def add_quiet_option(p) -> None:
+    """`--quiet`: no phase messages or progress bars (on stderr; results are unchanged)."""
+    p.add_argument("--quiet", action="store_true", help="no phase messages or progress bars on stderr")
+
+
+@contextlib.contextmanager
+def phase(args, text: str):
+    """A sign of life on stderr around a step that may take a while: `rattlejax: TEXT ...`
+    before it, `done in S s` after it (nothing with --quiet)."""
+    quiet = getattr(args, "quiet", False)
+    if not quiet:
+        print(f"rattlejax: {text} ...", file=sys.stderr, flush=True)
+    t0 = time.perf_counter()
+    yield
+    if not quiet:
+        print(f"rattlejax: {text}: done in {time.perf_counter() - t0:.1f} s", file=sys.stderr, flush=True)
 
 
 def say(args, text: str) -> None:

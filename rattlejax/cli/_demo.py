@@ -27,6 +27,7 @@ def register(sub) -> None:
     p.add_argument("--fmin", type=float, default=5.0, help="lowest platform frequency in Hz (default 5)")
     p.add_argument("--fmax", type=float, default=35.0, help="highest platform frequency in Hz (default 35)")
     c.add_n_freq_option(p, 31)
+    c.add_quiet_option(p)
     p.add_argument(
         "--t1", type=float, default=10.0, help="horizon of both runs in s (default 10, the paper's read-out time)"
     )
@@ -51,7 +52,8 @@ def run(args) -> int:
     body = rj.PRESETS["paper-I"]
     model = rj.Model(body)
     t = time.perf_counter()
-    sol = rj.simulate(model, rj.upright_state(omega=(0.0, 0.0, -5.0)), args.t1, n_save=2001)
+    with c.phase(args, f"demo 1/2: a spin reversal on a fixed platform, {args.t1:g} s (compiling on a first run)"):
+        sol = rj.simulate(model, rj.upright_state(omega=(0.0, 0.0, -5.0)), args.t1, n_save=2001)
     cols = rj.solution_table(sol, model)
     rj.write_solution_table(cols, os.path.join(out, "reversal"), {"command": "rattlejax demo", "body": "paper-I"})
     rj.plot_solution_table(
@@ -66,7 +68,8 @@ def run(args) -> int:
 
     freqs = np.linspace(args.fmin, args.fmax, args.n_freq)
     t = time.perf_counter()
-    ds = rj.sweep(body, freqs, accel_amplitude=c.DEFAULT_ACCEL, t1=args.t1, progress=False)
+    with c.phase(args, f"demo 2/2: a sweep of {freqs.size} platform frequencies, {args.t1:g} s each"):
+        ds = rj.sweep(body, freqs, accel_amplitude=c.DEFAULT_ACCEL, t1=args.t1, progress=not args.quiet)
     spin = np.asarray(ds["spin"].values)
     f_pred = float(rj.predicted_resonance_hz(body))
     fig, ax = plt.subplots(figsize=(7, 4))

@@ -63,6 +63,7 @@ def register(sub) -> None:
     c.add_accel_option(p)
     p.add_argument("--verify-t1", type=float, help="horizon of the verification sweep in s (default 120 periods)")
     p.add_argument("--no-verify", action="store_true", help="skip the verification sweep")
+    c.add_quiet_option(p)
     g = p.add_argument_group("harvester (--objective power)")
     add_vibration_options(g)
     c.add_freq_option(g)
@@ -177,15 +178,19 @@ def run(args) -> int:
         stability_margin=args.margin,
         density=args.density,
     )
-    res = rj.design_for_resonance(
-        args.target_hz,
-        init,
-        free=args.free,
-        constraints=cons,
-        n_starts=args.starts,
-        stage=args.stage,
-        nonlinear_options=_nonlinear_options(args),
-    )
+    with c.phase(
+        args,
+        f"design for {args.target_hz:g} Hz: {args.starts} starts, stage {args.stage} (compiling on a first run)",
+    ):
+        res = rj.design_for_resonance(
+            args.target_hz,
+            init,
+            free=args.free,
+            constraints=cons,
+            n_starts=args.starts,
+            stage=args.stage,
+            nonlinear_options=_nonlinear_options(args),
+        )
     designs = [(name, d.body, d.predicted_hz) for name, d in res.stages.items()]
     out = {
         "format": "rattlejax.design",
@@ -212,9 +217,10 @@ def run(args) -> int:
         print(f"[{name}] predicted resonance 2 f_coupled = {float(rj.predicted_resonance_hz(body)):.6g} Hz")
         entry = {"body": rj.body_to_dict(body), "predicted_hz": float(pred)}
         if not args.no_verify:
-            v = rj.verification_sweep(
-                body, grid, accel_amplitude=args.accel, t1=args.verify_t1, width_level=args.width_level
-            )
+            with c.phase(args, f"[{name}] verification sweep over {grid.size} frequencies"):
+                v = rj.verification_sweep(
+                    body, grid, accel_amplitude=args.accel, t1=args.verify_t1, width_level=args.width_level
+                )
             spin = np.asarray(v.spin, dtype=float)
             top = f"{np.max(spin[np.isfinite(spin)]):.4g}" if np.isfinite(spin).any() else "nan (every lane failed)"
             print(
@@ -295,23 +301,28 @@ def run_power(args) -> int:
         stability_margin=args.margin,
         density=args.density,
     )
-    res = rj.design_harvester(
-        base,
-        init,
-        free=args.free or ("a2", "a3", "delta"),
-        constraints=cons,
-        load=args.load,
-        load_bounds=(lo, hi),
-        t1=args.t1,
-        t_avg=args.t_avg,
-        offset=args.offset,
-        n_starts=args.starts,
-        steps=args.steps,
-        tolerances=tolerances,
-        n_samples=args.samples,
-        segments=segments,
-        remeasure=None if args.remeasure_t1 is None else {"t1": args.remeasure_t1},
-    )
+    with c.phase(
+        args,
+        f"harvester design: {args.starts} starts x {args.steps} gradient steps, then an independent "
+        "re-measurement (compiling on a first run)",
+    ):
+        res = rj.design_harvester(
+            base,
+            init,
+            free=args.free or ("a2", "a3", "delta"),
+            constraints=cons,
+            load=args.load,
+            load_bounds=(lo, hi),
+            t1=args.t1,
+            t_avg=args.t_avg,
+            offset=args.offset,
+            n_starts=args.starts,
+            steps=args.steps,
+            tolerances=tolerances,
+            n_samples=args.samples,
+            segments=segments,
+            remeasure=None if args.remeasure_t1 is None else {"t1": args.remeasure_t1},
+        )
     print(
         f"vibration: {source}; strongest lines "
         + ", ".join(f"{f:.4g} Hz ({a:.3g} m/s^2)" for f, a in zip(res.lines_hz, res.lines_accel))

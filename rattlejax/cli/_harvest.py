@@ -42,6 +42,7 @@ def register(subparsers) -> None:
     g.add_argument("--t1", type=float, default=60.0, help="run length in s (default 60)")
     g.add_argument("--t-avg", type=float, default=40.0, help="averaging window [t1 - t_avg, t1] in s (default 40)")
     c.add_out_option(p, "write the result grid to this file: .nc (NetCDF) or .csv", None)
+    c.add_quiet_option(p)
     p.add_argument(
         "--plot", metavar="PNG", help="also write a heat map (two swept axes) or power-vs-load plot to this PNG"
     )
@@ -129,7 +130,10 @@ def run_vibration(args) -> int:
             "(--periodic repeats it)",
             file=sys.stderr,
         )
-    res = rj.harvest(body, base, load=loads, t1=args.t1, t_avg=args.t_avg, load_fraction=args.load_fraction, drag=drag)
+    with c.phase(args, f"harvest: {loads.size} load(s) over {args.t1:g} s of the record"):
+        res = rj.harvest(
+            body, base, load=loads, t1=args.t1, t_avg=args.t_avg, load_fraction=args.load_fraction, drag=drag
+        )
     print(f"window [{args.t1 - args.t_avg:g}, {args.t1:g}] s (rattlejax.harvest, dopri8)")
     print(f"{'c_e (N m s)':>12} {'P (uW)':>10} {'n_rms (rad/s)':>14} {'eff':>6} ok")
     for k in range(loads.size):
@@ -193,18 +197,23 @@ def run(args) -> int:
         f"{np.round(np.asarray(body.semi_axes) * 1e3, 3).tolist()} mm"
     )
     if loads is None:
-        opt = rj.optimal_load(
-            body,
-            float(freqs[0]),
-            accel_amplitude=float(amps[0]),
-            t1=args.t1,
-            t_avg=args.t_avg,
-            bounds=(lo, hi),
-            load_fraction=args.load_fraction,
-            drag=drag,
-            n_grid=args.n_grid,
-            n_refine=args.n_refine,
-        )
+        with c.phase(
+            args,
+            f"optimal load at {freqs[0]:g} Hz, {amps[0]:g} m/s^2: {args.n_grid} loads, then {args.n_refine} "
+            f"refinements, {args.t1:g} s each (compiling on a first run)",
+        ):
+            opt = rj.optimal_load(
+                body,
+                float(freqs[0]),
+                accel_amplitude=float(amps[0]),
+                t1=args.t1,
+                t_avg=args.t_avg,
+                bounds=(lo, hi),
+                load_fraction=args.load_fraction,
+                drag=drag,
+                n_grid=args.n_grid,
+                n_refine=args.n_refine,
+            )
         print(f"platform {freqs[0]:g} Hz, {amps[0]:g} m/s^2, window [{args.t1 - args.t_avg:g}, {args.t1:g}] s")
         print(f"optimal load c_e = {opt.load:.3g} N m s -> mean power {opt.power * 1e6:.3g} uW")
         loads = opt.loads
@@ -217,7 +226,7 @@ def run(args) -> int:
         t_avg=args.t_avg,
         load_fraction=args.load_fraction,
         drag=drag,
-        progress=False,
+        progress=not args.quiet,
     )
     if args.load is not None:
         print(f"{'f (Hz)':>8} {'A (m/s^2)':>10} {'c_e (N m s)':>12} {'P (uW)':>10} {'n_rms (rad/s)':>14} {'eff':>6} ok")

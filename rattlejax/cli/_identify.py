@@ -107,6 +107,7 @@ def register(subparsers) -> None:
     p.add_argument("--g", type=float, default=rj.G, help=f"gravity in m/s^2 (default {rj.G})")
     c.add_out_option(p, "write the identified body (readable by --body) and the fit to this file (.json)", None)
     c.add_json_option(p)
+    c.add_quiet_option(p)
     c.add_body_options(p)
     p.set_defaults(func=run)
 
@@ -248,7 +249,8 @@ def run(args) -> int:
     start = _start(args, preset, inertia)
     if args.out:
         c.out_path("identify", args, (".json",))
-    res = rj.identify([o for _, o in fit], free, start, predict=[o for _, o in pred], inertia=inertia, g=args.g)
+    with c.phase(args, f"identify: fitting {', '.join(free)} to {len(fit)} observations (compiling on a first run)"):
+        res = rj.identify([o for _, o in fit], free, start, predict=[o for _, o in pred], inertia=inertia, g=args.g)
 
     def row(i, o, v, r):
         return {

@@ -69,6 +69,7 @@ def register(subparsers) -> None:
     c.add_out_option(p, "write the bank and the reading as JSON (.json; readable by --bank)", None)
     p.add_argument("--save-bank", metavar="JSON", help=argparse.SUPPRESS)  # deprecated: the bank alone, as a list
     c.add_json_option(p)
+    c.add_quiet_option(p)
     p.set_defaults(func=run, datasets=True)
 
 
@@ -133,12 +134,16 @@ def run(args) -> int:
     if args.bank:
         arr = rj.sensor_array_from_bodies(_load_bank(args.bank))
     else:
-        arr = rj.design_sensor_array(
-            band[0], band[1], args.K, reference=c.body_from_args(args), method=args.bank_method
-        )
-    resp = rj.read_sensor_array(arr, base, t_read=args.t_read, tilt=tilt)
-    spins, ok = resp["spin"].values, ~resp["failed"].values
-    n0 = rj.sensor_baseline_spins(arr, t_read=args.t_read, tilt=tilt)[:, 0]
+        with c.phase(args, f"sensor: designing a bank of {args.K} over {band[0]:g}-{band[1]:g} Hz"):
+            arr = rj.design_sensor_array(
+                band[0], band[1], args.K, reference=c.body_from_args(args), method=args.bank_method
+            )
+    with c.phase(
+        args, f"sensor: shaking the {arr.size} bodies for {args.t_read:g} s, then at rest (compiling on a first run)"
+    ):
+        resp = rj.read_sensor_array(arr, base, t_read=args.t_read, tilt=tilt)
+        spins, ok = resp["spin"].values, ~resp["failed"].values
+        n0 = rj.sensor_baseline_spins(arr, t_read=args.t_read, tilt=tilt)[:, 0]
     est = rj.estimate_frequency(arr, spins[:, 0], threshold=args.threshold, bias=args.bias, baseline=n0)
     result = {
         "bank": [rj.body_to_dict(arr.body(k)) for k in range(arr.size)],
