@@ -168,6 +168,13 @@ def test_simulate_writes_the_format_of_its_extension(tmp_path, capsys):
     assert png.stat().st_size > 1000
     assert main([*common, "--out", str(csv)]) == 0
     np.testing.assert_allclose(np.loadtxt(csv, delimiter=",", skiprows=1)[:, 0], t)
+    capsys.readouterr()
+    # --json: the result as JSON on stdout, the human text on stderr
+    assert main([*common, "--out", str(nc), "--json"]) == 0
+    got = capsys.readouterr()
+    res = json.loads(got.out)
+    assert res["out"] == str(nc) and res["lift_off"] is False and res["steps"] > 0
+    assert "spin at t1" in got.err and f"{res['spin_t1']:.4f}" in got.err
     assert not (tmp_path / "run.png").with_name("run.csv.png").exists()
 
 
@@ -268,6 +275,19 @@ def test_all_failed_sweep_is_reported_and_plotted(tmp_path, capsys):
         assert main(["plot", str(nc)]) == 0
     assert "2 failed" in capsys.readouterr().out
     assert (tmp_path / "si.png").stat().st_size > 1000
+    # --json: strict JSON (a failed lane is null, never NaN), the text on stderr
+    with _no_runtime_warning():
+        assert main([*argv, "--json"]) == 0
+    got = capsys.readouterr()
+
+    def strict(text):
+        return json.loads(text, parse_constant=lambda c: pytest.fail(f"non-JSON constant {c} in {text}"))
+
+    res = strict(got.out)
+    assert res["lanes"] == 2 and res["failed"] == 2 and res["spin"] == [None, None] and "peak" not in res
+    assert res["out"] == str(nc) and "all 2 lanes failed" in got.err
+    assert main(["plot", str(nc), "--json"]) == 0
+    assert strict(capsys.readouterr().out)["out"] == str(tmp_path / "si.png")
 
 
 def _write_simulate_nc(path):
@@ -668,3 +688,16 @@ def test_long_commands_show_their_phase_on_stderr_unless_quiet(capsys):
     sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
     for name in ("sweep", "harvest", "design", "identify", "sensor", "demo"):
         assert any("--quiet" in a.option_strings for a in sub.choices[name]._actions), name
+
+
+def test_every_command_takes_json():
+    """The shared grammar the top-level help promises: --json on every command."""
+    import argparse
+
+    from rattlejax.cli import build_parser
+
+    parser = build_parser()
+    assert "--json prints the result as JSON" in parser.description
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    lacking = [n for n, sp in sub.choices.items() if not any("--json" in a.option_strings for a in sp._actions)]
+    assert not lacking, lacking

@@ -336,6 +336,47 @@ def phase(args, text: str):
         print(f"rattlejax: {text}: done in {time.perf_counter() - t0:.1f} s", file=sys.stderr, flush=True)
 
 
+class _Emit:
+    """The result a command hands to `json_output` (`emit(dict)`)."""
+
+    def __init__(self):
+        self.result = None
+
+    def __call__(self, result: dict) -> None:
+        self.result = result
+
+
+@contextlib.contextmanager
+def json_output(args):
+    """With --json: everything the block prints goes to stderr, and the dict passed to the
+    yielded `emit` is printed as JSON on stdout at the end. Without: nothing changes."""
+    emit = _Emit()
+    if not getattr(args, "json", False):
+        yield emit
+        return
+    with contextlib.redirect_stdout(sys.stderr):
+        yield emit
+    if emit.result is not None:
+        print(json.dumps(emit.result, indent=2, default=_json_default))
+
+
+def _json_default(x):
+    import numpy as np
+
+    if isinstance(x, np.generic):
+        return x.item()
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    raise TypeError(f"not JSON serialisable: {type(x).__name__}")
+
+
+def json_list(values) -> list:
+    """Floats for JSON, None where not finite (JSON has no NaN)."""
+    import numpy as np
+
+    return [finite_or_none(v) for v in np.asarray(values, np.float64).ravel()]
+
+
 def say(args, text: str) -> None:
     """Human-readable progress: stdout, or stderr when stdout carries --json."""
     print(text, file=sys.stderr if getattr(args, "json", False) else sys.stdout)

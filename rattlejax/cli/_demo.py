@@ -28,6 +28,7 @@ def register(sub) -> None:
     p.add_argument("--fmax", type=float, default=35.0, help="highest platform frequency in Hz (default 35)")
     c.add_n_freq_option(p, 31)
     c.add_quiet_option(p)
+    c.add_json_option(p)
     p.add_argument(
         "--t1", type=float, default=10.0, help="horizon of both runs in s (default 10, the paper's read-out time)"
     )
@@ -35,6 +36,11 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
+    with c.json_output(args) as emit:
+        return _run(args, emit)
+
+
+def _run(args, emit) -> int:
     c.require(args.n_freq >= 1, f"--n-freq must be >= 1, got {args.n_freq}")
     c.positive(args.fmin, "--fmin", "Hz")
     c.require(args.fmax >= args.fmin, f"need --fmin <= --fmax (Hz), got {args.fmin}, {args.fmax}")
@@ -96,11 +102,21 @@ def run(args) -> int:
             f"resonance scan ({len(freqs)} frequencies, {dt:.1f} s): all {n_failed} lanes failed; "
             f"wrote {os.path.join(out, 'resonance.png')}"
         )
+        emit({"out": out, "wrote": sorted(os.listdir(out)), "resonance": None, "failed_lanes": n_failed})
         return 0
     k = int(np.nanargmax(spin))
     print(
         f"resonance scan ({len(freqs)} frequencies, {dt:.1f} s): peak {spin[k]:.2f} rad/s "
         f"at {freqs[k]:.2f} Hz (predicted {f_pred:.2f} Hz; paper: ~19 Hz, 11.5 rad/s); "
         f"{n_failed} failed lanes; wrote {os.path.join(out, 'resonance.png')}"
+    )
+    emit(
+        {
+            "out": out,
+            "wrote": sorted(os.listdir(out)),
+            "reversal": {"spin_t0": float(cols["spin"][0]), "spin_t1": float(cols["spin"][-1])},
+            "resonance": {"peak_spin": float(spin[k]), "peak_freq_hz": float(freqs[k]), "predicted_hz": f_pred},
+            "failed_lanes": n_failed,
+        }
     )
     return 0

@@ -108,6 +108,7 @@ def register(sub) -> None:
         "(default max(5 x --t1, 60))",
     )
     c.add_out_option(p, "output JSON (.json; readable by --body)", "out/design-<hash of the arguments>.json")
+    c.add_json_option(p)
     c.add_body_options(p)
     p.set_defaults(func=run, datasets=True)
 
@@ -149,11 +150,16 @@ def _width_text(width_hz: float, level: float) -> str:
 
 
 def run(args) -> int:
+    with c.json_output(args) as emit:
+        return _run(args, emit)
+
+
+def _run(args, emit) -> int:
     import numpy as np
 
     c.check_body_args(args)
     if args.objective == "power":
-        return run_power(args)
+        return run_power(args, emit)
     c.require(args.target_hz is not None, "--target-hz is required (unless --objective power)")
     if args.free is None:
         args.free = "a1,a2,delta"
@@ -257,6 +263,7 @@ def run(args) -> int:
     with open(out_file, "w") as f:
         json.dump(out, f, indent=1)
     print(f"wrote {out_file} (read it back with --body {out_file})")
+    emit({"out": out_file, **out})
     return 0
 
 
@@ -269,7 +276,7 @@ def _tolerances(text):
     return out
 
 
-def run_power(args) -> int:
+def run_power(args, emit) -> int:
     """`--objective power`: rj.design_harvester on --vibration (or the sine --accel/--freq)."""
     c.require(args.target_hz is None, "--target-hz does not apply to --objective power (it maximises the power)")
     c.require(
@@ -386,6 +393,7 @@ def run_power(args) -> int:
             else f" --freq {args.freq:g} --accel {args.accel:g})"
         )
     )
+    emit({"out": out_file, **out})
     return 0
 
 

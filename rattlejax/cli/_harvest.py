@@ -43,6 +43,7 @@ def register(subparsers) -> None:
     g.add_argument("--t-avg", type=float, default=40.0, help="averaging window [t1 - t_avg, t1] in s (default 40)")
     c.add_out_option(p, "write the result grid to this file: .nc (NetCDF) or .csv", None)
     c.add_quiet_option(p)
+    c.add_json_option(p)
     p.add_argument(
         "--plot", metavar="PNG", help="also write a heat map (two swept axes) or power-vs-load plot to this PNG"
     )
@@ -92,7 +93,7 @@ def _design_load(path):
     return float(load) if isinstance(load, (int, float)) else None
 
 
-def run_vibration(args) -> int:
+def run_vibration(args, emit) -> int:
     """--vibration: the power on a measured record, at --load or the load of a designed harvester."""
     import numpy as np
     import xarray as xr
@@ -164,16 +165,34 @@ def run_vibration(args) -> int:
         else:
             ds.to_netcdf(args.out)
         print(f"wrote {args.out}")
+    emit(
+        {
+            "body": c.body_label(args),
+            "vibration": args.vibration,
+            "window_s": [args.t1 - args.t_avg, args.t1],
+            "load": c.json_list(loads),
+            "power_w": c.json_list(res.power),
+            "mean_spin": c.json_list(res.mean_spin),
+            "efficiency": c.json_list(res.efficiency),
+            "ok": [bool(x) for x in np.asarray(res.ok)],
+            "out": args.out,
+        }
+    )
     return 0
 
 
 def run(args) -> int:
+    with c.json_output(args) as emit:
+        return _run(args, emit)
+
+
+def _run(args, emit) -> int:
     import numpy as np
 
     c.check_body_args(args)
     if args.vibration:
         c.require(not args.plot, "--plot draws maps over --freq/--accel; it does not apply to --vibration")
-        return run_vibration(args)
+        return run_vibration(args, emit)
     if args.load is None and args.body and _design_load(args.body) is not None:
         args.load = repr(_design_load(args.body))  # a designed harvester: its own load
         print(f"load c_e = {args.load} N m s from {args.body}")
@@ -196,6 +215,7 @@ def run(args) -> int:
         f"body {c.body_label(args)}: mass {float(body.mass) * 1e3:.4g} g, semi-axes "
         f"{np.round(np.asarray(body.semi_axes) * 1e3, 3).tolist()} mm"
     )
+    opt = None
     if loads is None:
         with c.phase(
             args,
@@ -253,4 +273,20 @@ def run(args) -> int:
         c.make_parent(args.plot)
         plot_map(ds, args.plot)
         print(f"wrote {args.plot}")
+    result = {
+        "body": c.body_label(args),
+        "window_s": [args.t1 - args.t_avg, args.t1],
+        "freq_hz": c.json_list(ds.freq.values),
+        "accel_amplitude": c.json_list(ds.accel_amplitude.values),
+        "load": c.json_list(ds["load"].values),
+        "power_w": [c.finite_or_none(x) for x in np.asarray(ds.power.values).ravel()],
+        "power_dims": list(ds.power.dims),
+        "failed_lanes": bad,
+        "out": args.out,
+        "plot": args.plot,
+    }
+    if opt is not None:
+        result["optimal_load"] = float(opt.load)
+        result["optimal_power_w"] = float(opt.power)
+    emit(result)
     return 0

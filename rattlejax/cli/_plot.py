@@ -19,6 +19,7 @@ def register(sub) -> None:
     )
     p.add_argument("path", help="sweep output of `rattlejax sweep` (.nc or .csv)")
     c.add_out_option(p, "PNG file", "the input with .png")
+    c.add_json_option(p)
     p.add_argument("--var", default="spin", help="variable to plot (default spin)")
     p.set_defaults(func=run, datasets=True)
 
@@ -236,6 +237,11 @@ def plot_dataset(ds, out, var="spin"):
 
 
 def run(args) -> int:
+    with c.json_output(args) as emit:
+        return _run(args, emit)
+
+
+def _run(args, emit) -> int:
     out = args.out or os.path.splitext(args.path)[0] + ".png"
     c.require(out.lower().endswith(".png"), f"--out must end in .png, got {out!r}")
     c.check_writable(out)
@@ -244,4 +250,5 @@ def run(args) -> int:
     plot_dataset(ds, out, args.var)
     print(f"{args.path}: {status_counts(ds)}")
     print(f"wrote {out}")
+    emit({"input": args.path, "var": args.var, "out": out, "lanes": status_counts(ds)})
     return 0

@@ -57,10 +57,16 @@ def register(sub) -> None:
     g.add_argument("--atol", type=float, default=1e-12, help="absolute tolerance (default 1e-12)")
     c.add_out_option(p, "time series file: .nc (NetCDF) or .csv", "out/simulate-<hash>.nc")
     p.add_argument("--plot", metavar="PNG", help="also plot spin and roll/pitch rates against time to this PNG")
+    c.add_json_option(p)
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
+    with c.json_output(args) as emit:
+        return _run(args, emit)
+
+
+def _run(args, emit) -> int:
     c.check_body_args(args)
     tilt, omega = c.state_from_args(args)
     check_platform(args)
@@ -99,6 +105,20 @@ def run(args) -> int:
         f"max friction demand {cols['friction_demand'].max():.3g}; lift-off: {'YES (model invalid)' if lift else 'no'}"
     )
     print(f"wrote {out}")
+    plot = None
     if args.plot:
-        print(f"wrote {rj.plot_solution_table(cols, args.plot, title=title)}")
+        plot = str(rj.plot_solution_table(cols, args.plot, title=title))
+        print(f"wrote {plot}")
+    emit(
+        {
+            "out": out,
+            "plot": plot,
+            "body": label,
+            "t1": float(args.t1),
+            "steps": int(sol.stats["num_steps"]),
+            "spin_t1": float(cols["spin"][-1]),
+            "max_friction_demand": c.finite_or_none(cols["friction_demand"].max()),
+            "lift_off": lift,
+        }
+    )
     return 0

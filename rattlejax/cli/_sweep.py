@@ -111,6 +111,7 @@ def register(sub) -> None:
     g = p.add_argument_group("output")
     g.add_argument("--chunk-size", type=int, default=256, help="lanes per compiled chunk (default 256)")
     c.add_out_option(g, "sweep file: .nc (resumable NetCDF) or .csv", "out/sweep-<hash of the arguments>.nc")
+    c.add_json_option(g)
     g.add_argument("--no-resume", action="store_true", help="recompute even if finished chunks exist")
     g.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run, datasets=True)
@@ -170,6 +171,11 @@ def _rephrase(e: ValueError) -> ValueError:
 
 
 def run(args) -> int:
+    with c.json_output(args) as emit:
+        return _run(args, emit)
+
+
+def _run(args, emit) -> int:
     _check(args)
     import numpy as np
 
@@ -229,6 +235,7 @@ def run(args) -> int:
             f.attrs["body_label"] = label
     spin = np.asarray(ds.spin.values)
     n_failed, n_invalid = int(ds.failed.sum()), int(ds.invalid.sum())
+    emit(_json_result(ds, out, label))
     print(f"{spin.size} lanes: {status_counts(ds)}; {n_invalid} invalid")
     print(accuracy_summary(ds))
     if not np.isfinite(spin).any():
@@ -245,3 +252,40 @@ def run(args) -> int:
             f"({n_failed} failed, {n_invalid} invalid) -> {out}"
         )
     return 0
+
+
+def _json_result(ds, out: str, label: str) -> dict:
+    """What `rattlejax sweep --json` prints: the file, the counts, the accuracy and the curve
+    (1-D sweeps; a body-parameter grid gives its peak only)."""
+    import numpy as np
+
+    spin = np.asarray(ds.spin.values, np.float64)
+    res = {
+        "out": out,
+        "body": label,
+        "lanes": int(spin.size),
+        "failed": int(ds.failed.sum()),
+        "invalid": int(ds.invalid.sum()),
+        "tol": ds.attrs.get("tol"),
+        "accuracy": {
+            name: int((np.asarray(ds["accuracy"].values) == code).sum())
+            for code, name in zip(
+                np.asarray(ds["accuracy"].attrs["flag_values"]).tolist(),
+                str(ds["accuracy"].attrs["flag_meanings"]).split(),
+            )
+        }
+        if "accuracy" in ds
+        else None,
+        "largest_spin_error": c.finite_or_none(np.nanmax(ds.spin_error.values))
+        if "spin_error" in ds and np.isfinite(ds.spin_error.values).any()
+        else None,
+    }
+    if np.isfinite(spin).any():
+        k = np.unravel_index(int(np.nanargmax(spin)), spin.shape)
+        res["peak"] = {"spin": float(spin[k]), "freq_hz": float(ds.freq.values[k[-1]])}
+    if spin.ndim == 1:
+        res["freq_hz"] = c.json_list(ds.freq.values)
+        res["spin"] = c.json_list(spin)
+        if "spin_error" in ds:
+            res["spin_error"] = c.json_list(ds.spin_error.values)
+    return res
