@@ -34,7 +34,7 @@ from ._integrate import ADAPTIVE_SOLVERS, SUCCESSFUL, UNROLL, Adaptive, Fixed, i
 from ._runner import run_lanes
 from ._simulate import upright_state
 from ._sweep import body_mode_hz, lane_step_estimate, parse_method
-from ._validate import check_body, check_excitation, check_finite, check_state, is_traced
+from ._validate import check_below_g, check_body, check_excitation, check_finite, check_int, check_state, is_traced
 
 
 def _harvest_field(t, z, args):
@@ -278,15 +278,9 @@ def harvest(
         check_state(y0)
         _check_times(t1, t_avg)
         _check_load(load, load_fraction)
-        if not (isinstance(max_steps, int) and max_steps > 0):
-            raise ValueError(f"max_steps must be a positive int, got {max_steps!r}")
+        check_int("max_steps", max_steps, minimum=1)
         check_excitation(base, g=None)
-        peak = np.asarray(base.peak_accel())
-        if np.any(~(peak < float(g))):
-            raise ValueError(
-                f"base acceleration peak must be below g ({float(g)} m/s^2), otherwise the body leaves the platform; "
-                f"got {float(peak.max())!r} m/s^2"
-            )
+        check_below_g("base.peak_accel()", base.peak_accel(), g)
     load = jnp.asarray(load, jnp.float64)
     load_fraction = jnp.asarray(load_fraction, jnp.float64)
     if batched_base:
@@ -611,10 +605,8 @@ def harvest_dataset(
     check_body(body)
     y0 = upright_state() if y0 is None else y0
     check_state(y0)
-    if not (isinstance(max_steps, int) and max_steps > 0):
-        raise ValueError(f"max_steps must be a positive int, got {max_steps!r}")
-    if np.any(~(np.abs(A) < float(g))):
-        raise ValueError(f"accel_amplitude must be below g ({float(g)} m/s^2), got {A[~(np.abs(A) < float(g))][0]!r}")
+    check_int("max_steps", max_steps, minimum=1)
+    check_below_g("accel_amplitude", A, g)
     core, adaptive, spp = parse_method(method, steps_per_period)
     F, AA, C = np.meshgrid(f, A, c, indexing="ij")
     ff, aa, cc = F.ravel(), AA.ravel(), C.ravel()

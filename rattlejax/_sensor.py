@@ -35,7 +35,7 @@ from ._linear import predicted_resonance_hz
 from ._presets import PRESETS
 from ._runner import run_lanes
 from ._simulate import upright_state
-from ._validate import check_body, check_excitation
+from ._validate import as_real, check_below_g, check_body, check_excitation, check_finite
 
 
 class SensorArray(eqx.Module):
@@ -340,9 +340,9 @@ def array_response(
     f = np.atleast_1d(np.asarray(freq_hz, dtype=np.float64))
     if f.ndim != 1 or not np.all(np.isfinite(f) & (f > 0)):
         raise ValueError(f"freq_hz must be > 0 Hz, got {freq_hz!r}")
-    A = float(accel_amplitude)
-    if not (np.isfinite(A) and abs(A) < array.g):
-        raise ValueError(f"accel_amplitude must be finite and below g ({array.g} m/s^2), got {accel_amplitude!r}")
+    A = float(as_real("accel_amplitude", accel_amplitude, "m/s^2"))  # pyright: ignore[reportArgumentType]
+    check_finite("accel_amplitude", A, "m/s^2")
+    check_below_g("accel_amplitude", A, array.g)
     ts = _check_times(t_read)
     K = array.size
     nf = f.size
@@ -395,9 +395,7 @@ def read_array(
     _check_array(array)
     ts = _check_times(t_read)
     check_excitation(base, g=None)
-    peak = float(np.max(np.asarray(base.peak_accel())))
-    if not peak < array.g:
-        raise ValueError(f"base acceleration peak must be below g ({array.g} m/s^2), got {peak!r}")
+    check_below_g("base.peak_accel()", base.peak_accel(), array.g)
     if dtmax is None:
         dtmax = default_dtmax(base)
     K = array.size

@@ -126,8 +126,7 @@ def prepare_times(t0, t1, ts, n_save, validate: bool = True):
 
 def check_solver_options(rtol, atol, max_steps) -> None:
     """Tolerances > 0 and a positive integer step limit."""
-    if not (isinstance(max_steps, (int, np.integer)) and not isinstance(max_steps, bool) and max_steps > 0):
-        raise ValueError(f"max_steps must be a positive int, got {max_steps!r}")
+    check_int("max_steps", max_steps, minimum=1)
     r, a = np.asarray(rtol, dtype=np.float64), np.asarray(atol, dtype=np.float64)
     if not (np.all(np.isfinite(r)) and np.all(r > 0) and np.all(np.isfinite(a)) and np.all(a > 0)):
         raise ValueError(f"rtol and atol must be finite and > 0, got rtol={rtol!r}, atol={atol!r}")

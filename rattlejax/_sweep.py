@@ -61,6 +61,7 @@ from ._runner import choose_executor, run_lanes
 from ._simulate import upright_state
 from ._validate import (
     as_real,
+    check_below_g,
     check_body,
     check_bool,
     check_finite,
@@ -668,10 +669,8 @@ def sweep(
     bad = ~(np.abs(amp) < g)
     if bad.any():
         i = int(np.argmax(bad))
-        raise ValueError(
-            f"base acceleration amplitude must be below g = {g} m/s^2 (else the body leaves the platform); "
-            f"got {float(amp[i])!r} m/s^2 at {float(freqs[i])!r} Hz"
-        )
+        what = "accel_amplitude" if displacement_amplitude is None else "displacement_amplitude * (2 pi f)^2"
+        check_below_g(what, amp[i], g, f" at {float(freqs[i])!r} Hz")
     requested = method
     if method == "auto":
         tol = DEFAULT_TOL if tol is None else tol
@@ -782,8 +781,8 @@ def sweep(
                     "widen it, raise steps_per_period, or use an adaptive method"
                 )
         max_steps = 0
-    if not (isinstance(max_steps, (int, np.integer)) and max_steps >= 1) and adaptive:
-        raise ValueError(f"max_steps must be a positive int, got {max_steps!r}")
+    if adaptive:
+        check_int("max_steps", max_steps, minimum=1)
     # one body: unbatched, so that the loop reads its constants once instead of per lane
     shared_body = B == 1
     cfg = _Cfg(core, adaptive, n_stats, n_window, int(max_steps), drag is not None, window is not None, bool(lyapunov))

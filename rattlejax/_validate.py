@@ -418,10 +418,27 @@ def check_excitation(base, *, g=None, name: str = "base"):
     if peak is not None and gg is not None:
         bad = ~(peak < gg)
         if bad.any():
-            raise ValueError(
-                f"base acceleration amplitude must be below g ({float(np.min(gg)):.4g} m/s^2), otherwise the body "
-                f"leaves the platform; got {_first(peak, bad)!r} m/s^2{_where(bad)}"
-            )
+            check_below_g(f"{name}.peak_accel()", _first(peak, bad), gg, _where(bad))
+
+
+def check_below_g(what: str, accel, g, where: str = "") -> None:
+    """The platform's acceleration (`what`: the parameter, e.g. "accel_amplitude" or
+    "base.peak_accel()"; m/s^2, any shape) must stay below `g`: the rolling model assumes the
+    body stays on the platform.
+    `where` says where the first offending value is (e.g. " at 25 Hz").
+
+    **Raises:**
+
+    `ValueError` naming the value, g and why.
+    """
+    a = np.abs(np.asarray(accel, np.float64))
+    gv = float(np.min(np.asarray(g, np.float64)))
+    bad = ~(a < gv)
+    if bad.any():
+        raise ValueError(
+            f"{what} must be below g = {gv:.4g} m/s^2, otherwise the body leaves the platform (the rolling model "
+            f"assumes contact); got {float(a[bad].ravel()[0])!r} m/s^2{where}"
+        )
 
 
 def check_model(model, *, warn_unstable: bool = True):
@@ -440,7 +457,7 @@ def check_model(model, *, warn_unstable: bool = True):
     check_body(model.body, warn_unstable=warn_unstable)
     check_positive("g", model.g, "m/s^2")
     if model.base is not None:
-        check_excitation(model.base, g=model.g)
+        check_excitation(model.base, g=model.g, name="model.base")
     if model.drag is not None:
         if not isinstance(model.drag, AbstractDissipation):
             raise TypeError(

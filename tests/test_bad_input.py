@@ -41,3 +41,38 @@ def test_cli_refuses_an_output_it_cannot_write_before_the_run(capsys):
     assert main(["sweep", "--n-freq", "2", "--out", "/proc/rattlejax/x.nc"]) == 2
     err = capsys.readouterr().err
     assert "cannot write '/proc/rattlejax/x.nc'" in err and "kernel interface" in err
+
+
+_BELOW_G = (
+    r"must be below g = 9\.81 m/s\^2, otherwise the body leaves the platform \(the rolling model assumes contact\)"
+)
+
+
+def _paper():
+    return rj.PRESETS["paper-I"]
+
+
+@pytest.mark.parametrize(
+    "call, name",
+    [
+        (lambda: rj.simulate(rj.Model(_paper(), rj.Sinusoid(10.0, 19.0)), rj.upright_state(), 0.1), "model.base"),
+        (lambda: rj.sweep(_paper(), [19.0], accel_amplitude=10.0, progress=False), "accel_amplitude"),
+        (lambda: rj.harvest(_paper(), rj.Sinusoid(-12.0, 19.0), load=1e-7, t1=1.0, t_avg=0.5), "base.peak_accel()"),
+        (lambda: rj.harvest_dataset(_paper(), [19.0], [10.0], [1e-7], t1=1.0, t_avg=0.5), "accel_amplitude"),
+        (
+            lambda: rj.array_response(rj.design_sensor_array(12.0, 30.0, 2), [19.0], accel_amplitude=9.9, t_read=1.0),
+            "accel_amplitude",
+        ),
+        (
+            lambda: rj.read_sensor_array(rj.design_sensor_array(12.0, 30.0, 2), rj.Sinusoid(9.9, 19.0), t_read=1.0),
+            "base.peak_accel()",
+        ),
+    ],
+    ids=["simulate", "sweep", "harvest", "harvest_dataset", "array_response", "read_sensor_array"],
+)
+def test_every_entry_point_refuses_g_with_one_message(call, name):
+    """One check (`check_below_g`), one message naming the parameter, wherever the platform's
+    acceleration reaches g."""
+    with pytest.raises(ValueError, match=_BELOW_G) as e:
+        call()
+    assert str(e.value).startswith(name), str(e.value)

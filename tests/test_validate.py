@@ -56,7 +56,7 @@ def test_bad_state_and_times(paper1):
 
 
 def test_base_acceleration_above_g(paper1):
-    with pytest.raises(ValueError, match="base acceleration amplitude must be below g"):
+    with pytest.raises(ValueError, match=r"model.base.peak_accel\(\) must be below g = 9.81 m/s\^2"):
         run(rj.Model(paper1, base=rj.Sinusoid(10.0, 19.0)))
 
 

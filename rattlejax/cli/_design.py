@@ -165,7 +165,8 @@ def _run(args, emit) -> int:
         args.free = "a1,a2,delta"
     c.positive(args.target_hz, "--target-hz", "Hz")
     c.require(
-        math.isfinite(args.accel) and 0 < args.accel < 9.81, f"--accel must be in (0, 9.81) m/s^2, got {args.accel!r}"
+        math.isfinite(args.accel) and 0 < args.accel < rj.G,
+        f"--accel must be in (0, g = {rj.G:g}) m/s^2 (the rolling model keeps contact), got {args.accel!r}",
     )
     c.require(0 < args.width_level < 1, f"--width-level must be in (0, 1), got {args.width_level!r}")
     c.require(args.starts >= 1, f"--starts must be >= 1, got {args.starts}")
@@ -280,7 +281,8 @@ def run_power(args, emit) -> int:
     """`--objective power`: rj.design_harvester on --vibration (or the sine --accel/--freq)."""
     c.require(args.target_hz is None, "--target-hz does not apply to --objective power (it maximises the power)")
     c.require(
-        math.isfinite(args.accel) and 0 < args.accel < 9.81, f"--accel must be in (0, 9.81) m/s^2, got {args.accel!r}"
+        math.isfinite(args.accel) and 0 < args.accel < rj.G,
+        f"--accel must be in (0, g = {rj.G:g}) m/s^2 (the rolling model keeps contact), got {args.accel!r}",
     )
     c.positive(args.freq, "--freq", "Hz")
     c.positive(args.t1, "--t1", "s")
