@@ -11,6 +11,9 @@ os.environ.setdefault("RATTLEJAX_WORKERS", "1")
 import jax
 
 jax.config.update("jax_enable_x64", True)
+# One JAX device in this process, as the tests were written for (rattlejax would ask for one per
+# core); the tests of several devices start their own processes, which keep rattlejax's default.
+jax.config.update("jax_num_cpu_devices", 1)
 
 import pytest
 

@@ -161,7 +161,7 @@ def test_the_key_changes_with_each_version_the_device_kind_and_count(monkeypatch
             keys[p] = key(bump=p)
         kind = real_devices[0].device_kind
         keys["device kind"] = key(devices=[FakeDevice(0, kind + " (other)")])
-        keys["device count"] = key(devices=[FakeDevice(0, kind), FakeDevice(1, kind)])
+        keys["device count"] = key(devices=[FakeDevice(i, kind) for i in range(len(real_devices) + 1)])
         if len(real_devices) == 1:
             assert key(devices=[FakeDevice(real_devices[0].id, kind)]) == base  # the fake stands in faithfully
         assert len(set(keys.values())) == len(keys), keys
