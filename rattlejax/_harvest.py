@@ -684,6 +684,12 @@ def harvest_dataset(
         if k in units:
             ds[k].attrs["units"] = units[k]
     ds["status"].attrs.update(_io.status_attrs())
+    _io.describe_file(
+        ds,
+        title="rattlejax harvester map: mean electrical power of a rattleback harvester over frequency, "
+        "amplitude and load",
+        source="rattlejax.harvest_dataset",
+    )
     return ds
 
 

@@ -82,6 +82,44 @@ def software_attrs() -> dict:
     }
 
 
+#: The paper every file cites (CF `references`).
+PAPER_REFERENCE = (
+    "Nanda, Singla & Karami, Energy harvesting using a Rattleback: Theoretical analysis and simulations "
+    "of spin resonance, J. Sound Vib. 369 (2016) 195-208"
+)
+
+
+def describe_file(ds: xr.Dataset, *, title: str, source: str) -> xr.Dataset:
+    """The attributes every NetCDF file rattlejax writes carries (CF-1.8): `Conventions`,
+    `title`, `references` (the paper), `history` (UTC time, what wrote it, the versions), the
+    software versions, and `flag_values`/`flag_meanings` on boolean variables. In place."""
+    import datetime
+
+    from . import __version__
+
+    ds.attrs.update(software_attrs())
+    ds.attrs["Conventions"] = "CF-1.8"
+    ds.attrs["title"] = title
+    ds.attrs.setdefault("references", PAPER_REFERENCE)
+    now = datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
+    ds.attrs["history"] = f"{now} {source} (rattlejax {__version__}, jax {jax.__version__})"
+    for v in ds.variables.values():
+        if v.dtype == bool:
+            v.attrs.setdefault("flag_values", np.array([0, 1], np.int8))
+            v.attrs.setdefault("flag_meanings", "false true")
+    return ds
+
+
+def netcdf_encoding(ds: xr.Dataset) -> dict:
+    """`to_netcdf` encoding: no `_FillValue` on coordinates (they have no missing values)."""
+    return {k: {"_FillValue": None} for k in ds.coords if ds[k].dtype.kind in "fc"}
+
+
+def write_netcdf(ds: xr.Dataset, path) -> None:
+    """`ds` as NetCDF-4 (h5netcdf), with `netcdf_encoding`."""
+    ds.to_netcdf(path, engine="h5netcdf", encoding=netcdf_encoding(ds))
+
+
 def describe(x) -> str:
     """A drag law, excitation or other Module as text for a file attribute."""
     if x is None:
@@ -285,7 +323,7 @@ class ChunkStore:
             ds.to_dataframe().to_csv(self.path)
             return
         tmp = f"{self.path}.{os.getpid()}.tmp"
-        ds.to_netcdf(tmp, engine="h5netcdf")
+        write_netcdf(ds, tmp)
         os.replace(tmp, self.path)
         self._pending.clear()  # they are in the final file
         shutil.rmtree(self.parts, ignore_errors=True)
@@ -401,12 +439,10 @@ def build_dataset(
             ds[k].attrs["long_name"] = _LONG[k]
     ds.attrs.update({k: (json.dumps(v) if isinstance(v, (list, dict)) else v) for k, v in meta.items()})
 
-    ds.attrs.update(software_attrs())
-    ds.attrs["Conventions"] = "CF-1.8"
-    ds.attrs["title"] = "rattlejax resonance sweep: spin rate of a rattleback against base frequency"
-    ds.attrs["references"] = (
-        "Nanda, Singla & Karami, Energy harvesting using a Rattleback: Theoretical analysis and simulations "
-        "of spin resonance, J. Sound Vib. 369 (2016) 195-208"
+    describe_file(
+        ds,
+        title="rattlejax resonance sweep: spin rate of a rattleback against base frequency",
+        source="rattlejax.sweep",
     )
     ds.attrs["model"] = "Nanda, Singla & Karami (2016) rolling rattleback, platform a(t) = A cos(2 pi f t)"
     ds.attrs["excitation"] = "Sinusoid: platform acceleration A cos(2 pi f t), A = accel_amplitude, f = freq"

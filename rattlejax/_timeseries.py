@@ -50,9 +50,28 @@ UNITS = {
 }
 
 
+LONG_NAMES = {
+    "t": "time",
+    "w1": "body-frame angular velocity, component 1 (roll rate)",
+    "w2": "body-frame angular velocity, component 2 (pitch rate)",
+    "w3": "body-frame angular velocity, component 3",
+    "u1": "body-frame unit vector along gravity (down), component 1",
+    "u2": "body-frame unit vector along gravity (down), component 2",
+    "u3": "body-frame unit vector along gravity (down), component 3",
+    "spin": "spin rate n = -w.u",
+    "energy": "mechanical energy (kinetic + potential, platform frame)",
+    "normal_force": "normal contact force (<= 0: the body would lift off)",
+    "friction_demand": "tangential / normal contact force: the friction coefficient rolling needs",
+}
+
+
 def write_table(cols: dict[str, np.ndarray], path: str | pathlib.Path, attrs: dict | None = None) -> list[pathlib.Path]:
-    """Write the columns as CSV (`path` with .csv) and NetCDF (.nc); return the paths written."""
+    """Write the columns as CSV (`path` with .csv; a header of names with units) and
+    NetCDF (.nc; units, long names and the attributes of `rattlejax._io.describe_file`);
+    return the paths written."""
     import xarray as xr
+
+    from . import _io
 
     path = pathlib.Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -61,12 +80,21 @@ def write_table(cols: dict[str, np.ndarray], path: str | pathlib.Path, attrs: di
     header = ",".join(f"{n} [{UNITS.get(n, '')}]" for n in names)
     np.savetxt(csv, np.column_stack([cols[n] for n in names]), delimiter=",", header=header, comments="")
     ds = xr.Dataset(
-        {n: ("t", cols[n], {"units": UNITS.get(n, "")}) for n in names if n != "t"},
-        coords={"t": ("t", cols["t"], {"units": "s"})},
+        {
+            n: ("t", cols[n], {"units": UNITS.get(n, ""), **({"long_name": LONG_NAMES[n]} if n in LONG_NAMES else {})})
+            for n in names
+            if n != "t"
+        },
+        coords={"t": ("t", cols["t"], {"units": "s", "long_name": "time", "standard_name": "time"})},
         attrs={k: (v if isinstance(v, (int, float)) else str(v)) for k, v in (attrs or {}).items()},
     )
+    _io.describe_file(
+        ds,
+        title="rattlejax time series: one run of a rattleback (Nanda, Singla & Karami 2016)",
+        source=str((attrs or {}).get("command", "rattlejax.write_solution_table")),
+    )
     nc = path.with_suffix(".nc")
-    ds.to_netcdf(nc, engine="h5netcdf")
+    _io.write_netcdf(ds, nc)
     return [csv, nc]
 
 

@@ -701,3 +701,54 @@ def test_every_command_takes_json():
     sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
     lacking = [n for n, sp in sub.choices.items() if not any("--json" in a.option_strings for a in sp._actions)]
     assert not lacking, lacking
+
+
+def _check_cf_file(path):
+    """One convention for every NetCDF file the command line writes."""
+    import h5py
+
+    with xr.open_dataset(path, engine="h5netcdf") as ds:
+        assert ds.attrs["Conventions"] == "CF-1.8", path
+        for key in ("title", "history", "references", "rattlejax_version"):
+            assert ds.attrs.get(key), (path, key)
+        assert "rattlejax" in ds.attrs["history"] and "Nanda" in ds.attrs["references"]
+        missing = [k for k, v in ds.variables.items() if "long_name" not in v.attrs or "units" not in v.attrs]
+        missing = [k for k in missing if "flag_values" not in ds[k].attrs and ds[k].dtype != bool]
+        assert not missing, (path, missing)
+        coords = list(ds.coords)
+    with h5py.File(path, "r") as f:
+        filled = [k for k in coords if k in f and "_FillValue" in f[k].attrs]
+        assert not filled, (path, filled)
+
+
+def test_every_netcdf_file_describes_itself(tmp_path):
+    """Sweep, simulate and harvest (a map and a recorded vibration) files: CF-1.8 with a title,
+    a history and the paper, units and long names on every variable, CF flags on booleans, no
+    fill value on coordinates."""
+    files = {
+        "sweep": (tmp_path / "s.nc", [*TINY_SWEEP]),
+        "simulate": (tmp_path / "r.nc", ["simulate", "--t1", "0.2", "--n-save", "11"]),
+        "harvest": (
+            tmp_path / "h.nc",
+            ["harvest", "--freq", "19", "--accel", "3", "--load", "1e-7", "--t1", "0.5", "--t-avg", "0.25", "--quiet"],
+        ),
+        "vibration": (
+            tmp_path / "v.nc",
+            [
+                "harvest",
+                "--vibration",
+                "docs/data/example_accel.csv",
+                "--periodic",
+                "--load",
+                "1e-7",
+                "--t1",
+                "0.5",
+                "--t-avg",
+                "0.25",
+                "--quiet",
+            ],
+        ),
+    }
+    for name, (path, argv) in files.items():
+        assert main([*argv, "--out", str(path)]) == 0, name
+        _check_cf_file(path)

@@ -80,6 +80,18 @@ def plot_map(ds, path, var="power"):
     plt.close(fig)
 
 
+#: Units and long names of the `harvest --vibration --out` variables.
+_VIBRATION_VARIABLES = {
+    "power": ("W", "mean electrical power delivered to the load over the window"),
+    "absorbed_power": ("W", "mean power absorbed by the electromagnetic load"),
+    "injected_power": ("W", "mean power injected by the platform over the window"),
+    "mean_spin": ("rad/s", "RMS spin rate over the window"),
+    "efficiency": ("1", "power / injected_power"),
+    "status": ("1", "lane status code (0: successful; rattlejax.STATUS_MEANINGS)"),
+    "load": ("N m s", "load coefficient c_e"),
+}
+
+
 def _design_load(path):
     """The load a `rattlejax design --objective power` file holds (N m s), or None."""
     import json
@@ -157,13 +169,18 @@ def run_vibration(args, emit) -> int:
                 "body": c.body_label(args),
             },
         )
-        ds["power"].attrs["units"] = "W"
-        ds["load"].attrs["units"] = "N m s"
+        for k, (units, long_name) in _VIBRATION_VARIABLES.items():
+            ds[k].attrs.update(units=units, long_name=long_name)
         c.make_parent(args.out)
         if args.out.lower().endswith(".csv"):
             ds.to_dataframe().to_csv(args.out)
         else:
-            ds.to_netcdf(args.out)
+            from .. import _io
+
+            _io.describe_file(
+                ds, title="rattlejax harvester on a recorded vibration: power per load", source="rattlejax harvest"
+            )
+            _io.write_netcdf(ds, args.out)
         print(f"wrote {args.out}")
     emit(
         {
@@ -267,7 +284,9 @@ def _run(args, emit) -> int:
         if args.out.lower().endswith(".csv"):
             ds.to_dataframe().to_csv(args.out)
         else:
-            ds.to_netcdf(args.out)
+            from .. import _io
+
+            _io.write_netcdf(ds, args.out)
         print(f"wrote {args.out}")
     if args.plot:
         c.make_parent(args.plot)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import shutil
@@ -91,6 +92,11 @@ def _run(args, emit) -> int:
         "accel_amplitude_m_s2": amp,
         "freq_hz": args.freq if model.base is not None else 0.0,
         "drag": args.drag,
+        "solver": f"adaptive Dopri8 (diffrax PID controller), rtol {args.rtol:g}, atol {args.atol:g}",
+        "rtol": float(args.rtol),
+        "atol": float(args.atol),
+        "t1": float(args.t1),
+        "initial_state": json.dumps([float(x) for x in y0.tolist()]),
     }
     c.make_parent(out)
     with tempfile.TemporaryDirectory(dir=os.path.dirname(os.path.abspath(out))) as tmp:
