@@ -34,8 +34,9 @@ def local(paper1):
 
 def _same(a, b):
     a, b = a.copy(), b.copy()
-    for ds in (a, b):
+    for ds in (a, b):  # provenance: where and when it ran
         ds.attrs.pop("computed_with")
+        ds.attrs.pop("history")
     diff = [(k, float(abs(a[k] - b[k]).max())) for k in a.data_vars if not a[k].identical(b[k])]
     diff += [k for k in set(a.attrs) | set(b.attrs) if str(a.attrs.get(k)) != str(b.attrs.get(k))]
     assert a.identical(b), diff  # every variable, coordinate and attribute, bit for bit

@@ -15,8 +15,9 @@ KW = dict(t1=0.2, method="rk4", chunk_size=2, progress=False)
 
 def _same(a, b):
     a, b = a.copy(), b.copy()
-    for ds in (a, b):
+    for ds in (a, b):  # provenance: where and when it ran
         ds.attrs.pop("computed_with")
+        ds.attrs.pop("history")
     assert a.identical(b), [k for k in a.data_vars if not a[k].identical(b[k])]
 
 
