@@ -660,30 +660,7 @@ def harvest_dataset(
             **_io.software_attrs(),
         },
     )
-    units = {
-        "power": "W",
-        "power_error": "W",
-        "absorbed_power": "W",
-        "injected_power": "W",
-        "dissipated_power": "W",
-        "mean_spin": "rad/s",
-        "final_spin": "rad/s",
-        "work_injected": "J",
-        "work_load": "J",
-        "work_dissipated": "J",
-        "energy_change": "J",
-        "bookkeeping_residual": "J",
-        "efficiency": "1",
-        "num_steps": "1",
-        "freq": "Hz",
-        "accel_amplitude": "m/s^2",
-        "load": "N m s",
-    }
-    for k, doc in _LONG_NAMES.items():
-        ds[k].attrs["long_name"] = doc
-        if k in units:
-            ds[k].attrs["units"] = units[k]
-    ds["status"].attrs.update(_io.status_attrs())
+    describe_variables(ds)
     _io.describe_file(
         ds,
         title="rattlejax harvester map: mean electrical power of a rattleback harvester over frequency, "
@@ -692,6 +669,40 @@ def harvest_dataset(
     )
     return ds
 
+
+def describe_variables(ds) -> None:
+    """Long names and units of the harvester variables `ds` holds (any subset of those of
+    `harvest_dataset`), and the CF flags of its `status`. In place."""
+    from . import _io
+
+    for k, doc in _LONG_NAMES.items():
+        if k in ds.variables:
+            ds[k].attrs["long_name"] = doc
+            if k in _UNITS:
+                ds[k].attrs["units"] = _UNITS[k]
+    if "status" in ds.variables:
+        ds["status"].attrs.update(_io.status_attrs())
+
+
+_UNITS = {
+    "power": "W",
+    "power_error": "W",
+    "absorbed_power": "W",
+    "injected_power": "W",
+    "dissipated_power": "W",
+    "mean_spin": "rad/s",
+    "final_spin": "rad/s",
+    "work_injected": "J",
+    "work_load": "J",
+    "work_dissipated": "J",
+    "energy_change": "J",
+    "bookkeeping_residual": "J",
+    "efficiency": "1",
+    "num_steps": "1",
+    "freq": "Hz",
+    "accel_amplitude": "m/s^2",
+    "load": "N m s",
+}
 
 _LONG_NAMES = {
     "power": "mean electrical power delivered to the load over the window",

@@ -395,39 +395,30 @@ def _refine(
             idx = np.nonzero(need)[0]
             if idx.size == 0:
                 break
-            # padded (with its last lane) to a size that recurs, so that the refinement
-            # program is compiled once per sweep shape, not once per count of lanes to refine
-            size = min(max(2, 1 << int(idx.size - 1).bit_length()), max(int(chunk_size), 2))
-            size = max(size, min(first_chunk, 16))
-            pad = np.concatenate([idx, np.full(-idx.size % size, idx[-1])])
-            sub_lanes = jax.tree_util.tree_map(lambda x: np.asarray(x)[pad], lanes)
-            if not cfg.adaptive:
-                n_new = step_rule(spp_lane)[pad]
-                sub_lanes = eqx.tree_at(lambda ln: ln.n_steps, sub_lanes, n_new)
-            n_sub = np.asarray(sub_lanes.n_steps)
-            n_final[idx] = n_sub[: idx.size]
-            sub, _ = run_lanes(
-                _lane,
+            n_new = None if cfg.adaptive else step_rule(spp_lane)[idx]
+            sub = _rerun(
+                lanes,
+                idx,
                 cfg_r,
-                sub_lanes,
                 shared_r,
-                n_lanes=pad.size,
-                cost=np.asarray(n_sub if not cfg.adaptive else sub_lanes.freq, np.float64),
-                per_chunk=lambda j, n_sub=n_sub: np.asarray(n_sub[j].max()),
+                n_steps=n_new,
+                min_size=min(first_chunk, 16),
+                desc=f"refine {r + 1}",
                 chunk_size=chunk_size,
                 sort_lanes=sort_lanes,
                 devices=devices,
                 progress=progress,
-                desc=f"refine {r + 1}",
                 executor=executor,
             )
+            if n_new is not None:
+                n_final[idx] = n_new
             for k, v in sub.items():
                 if k in flat and k != "lane":
-                    flat[k][idx] = v[: idx.size]
+                    flat[k][idx] = v
             rounds[idx] += 1
             ok = computed & (flat["status"] == SUCCESSFUL)
             err = _lane_error(flat, cfg.method, has_window)
-            lyap_growth[idx] = np.asarray(sub["log_growth"][: idx.size], np.float64)
+            lyap_growth[idx] = np.asarray(sub["log_growth"], np.float64)
             sens[idx] = ok[idx] & is_sensitive(lyap_growth[idx], tol)
     spread = np.full(L, np.nan)
     if has_window and tol is not None:
@@ -437,7 +428,17 @@ def _refine(
         idx = np.nonzero(ok & sens)[0]
         if idx.size:
             mean, sem, spread[idx] = _ensemble(
-                flat, lanes, idx, n_final, cfg, shared_r, chunk_size, sort_lanes, devices, progress, executor
+                flat,
+                lanes,
+                idx,
+                n_final,
+                cfg,
+                shared_r,
+                chunk_size=chunk_size,
+                sort_lanes=sort_lanes,
+                devices=devices,
+                progress=progress,
+                executor=executor,
             )
             flat["spin_window"][idx] = mean
             err[idx] = sem
@@ -449,34 +450,52 @@ def _refine(
     return _LaneAccuracy(err, code.astype(np.int32), lyap_growth / t1, rounds, spread)
 
 
-def _ensemble(flat, lanes, idx, n_steps, cfg: _Cfg, shared, chunk_size, sort_lanes, devices, progress, executor):
-    """`(mean, standard error, spread)` of the window mean of lanes `idx` over an ensemble of
-    `ENSEMBLE_SIZE` initial states (each lane's own and perturbed copies, `perturbed_states`),
-    at each lane's final step count (adaptive: the last tolerances)."""
-    K = ENSEMBLE_SIZE - 1
-    y_pert = perturbed_states(np.asarray(lanes.y0)[idx], idx).reshape(-1, 6)
-    rep = np.repeat(idx, K)
-    size = min(max(2, 1 << int(rep.size - 1).bit_length()), max(int(chunk_size), 2))
-    pad = np.concatenate([np.arange(rep.size), np.full(-rep.size % size, rep.size - 1)])
-    sub_lanes = jax.tree_util.tree_map(lambda x: np.asarray(x)[rep[pad]], lanes)
-    sub_lanes = eqx.tree_at(lambda ln: (ln.y0, ln.n_steps), sub_lanes, (y_pert[pad], np.asarray(n_steps)[rep[pad]]))
+def _rerun(lanes, rows, cfg: _Cfg, shared, *, y0=None, n_steps=None, min_size=2, desc, **run):
+    """Lanes `rows` of `lanes` run again (a row may repeat; `y0` and `n_steps`, one per row,
+    replace theirs where given): padded with the last row to a size that recurs (a power of
+    two up to the chunk size, at least `min_size`), so that the program is compiled once per
+    sweep shape, not once per count of lanes. Returns the lane outputs of the rows.
+    `run`: `chunk_size`, `sort_lanes`, `devices`, `progress`, `executor` of `run_lanes`."""
+    chunk_size = run["chunk_size"]
+    size = max(min(max(2, 1 << int(rows.size - 1).bit_length()), max(int(chunk_size), 2)), min_size)
+    pad = np.concatenate([np.arange(rows.size), np.full(-rows.size % size, rows.size - 1)])
+    sub_lanes = jax.tree_util.tree_map(lambda x: np.asarray(x)[rows[pad]], lanes)
+    if y0 is not None:
+        sub_lanes = eqx.tree_at(lambda ln: ln.y0, sub_lanes, np.asarray(y0)[pad])
+    if n_steps is not None:
+        sub_lanes = eqx.tree_at(lambda ln: ln.n_steps, sub_lanes, np.asarray(n_steps)[pad])
     n_sub = np.asarray(sub_lanes.n_steps)
     sub, _ = run_lanes(
         _lane,
-        cfg._replace(tangent=False),
+        cfg,
         sub_lanes,
         shared,
         n_lanes=pad.size,
         cost=np.asarray(n_sub if not cfg.adaptive else sub_lanes.freq, np.float64),
         per_chunk=lambda j: np.asarray(n_sub[j].max()),
-        chunk_size=chunk_size,
-        sort_lanes=sort_lanes,
-        devices=devices,
-        progress=progress,
-        desc="ensemble",
-        executor=executor,
+        desc=desc,
+        **run,
     )
-    w = np.where(sub["status"][: rep.size] == SUCCESSFUL, sub["spin_window"][: rep.size], np.nan)
+    return {k: v[: rows.size] for k, v in sub.items()}
+
+
+def _ensemble(flat, lanes, idx, n_steps, cfg: _Cfg, shared, **run):
+    """`(mean, standard error, spread)` of the window mean of lanes `idx` over an ensemble of
+    `ENSEMBLE_SIZE` initial states (each lane's own and perturbed copies, `perturbed_states`),
+    at each lane's final step count (adaptive: the last tolerances)."""
+    K = ENSEMBLE_SIZE - 1
+    rep = np.repeat(idx, K)
+    sub = _rerun(
+        lanes,
+        rep,
+        cfg._replace(tangent=False),
+        shared,
+        y0=perturbed_states(np.asarray(lanes.y0)[idx], idx).reshape(-1, 6),
+        n_steps=np.asarray(n_steps)[rep],
+        desc="ensemble",
+        **run,
+    )
+    w = np.where(sub["status"] == SUCCESSFUL, sub["spin_window"], np.nan)
     members = np.concatenate([np.asarray(flat["spin_window"])[idx, None], w.reshape(idx.size, K)], axis=1)
     return ensemble_summary(members)
 

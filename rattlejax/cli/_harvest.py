@@ -80,18 +80,6 @@ def plot_map(ds, path, var="power"):
     plt.close(fig)
 
 
-#: Units and long names of the `harvest --vibration --out` variables.
-_VIBRATION_VARIABLES = {
-    "power": ("W", "mean electrical power delivered to the load over the window"),
-    "absorbed_power": ("W", "mean power absorbed by the electromagnetic load"),
-    "injected_power": ("W", "mean power injected by the platform over the window"),
-    "mean_spin": ("rad/s", "RMS spin rate over the window"),
-    "efficiency": ("1", "power / injected_power"),
-    "status": ("1", "lane status code (0: successful; rattlejax.STATUS_MEANINGS)"),
-    "load": ("N m s", "load coefficient c_e"),
-}
-
-
 def _design_load(path):
     """The load a `rattlejax design --objective power` file holds (N m s), or None."""
     import json
@@ -169,8 +157,9 @@ def run_vibration(args, emit) -> int:
                 "body": c.body_label(args),
             },
         )
-        for k, (units, long_name) in _VIBRATION_VARIABLES.items():
-            ds[k].attrs.update(units=units, long_name=long_name)
+        from .._harvest import describe_variables
+
+        describe_variables(ds)  # the long names and units of harvest_dataset's variables
         c.make_parent(args.out)
         if args.out.lower().endswith(".csv"):
             ds.to_dataframe().to_csv(args.out)
