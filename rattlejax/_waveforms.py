@@ -506,6 +506,48 @@ def _norm(name: str) -> str:
     return "".join(name.lower().split())
 
 
+def read_csv_rows(path, *, example: str = "time,accel") -> list[tuple[int, list[str]]]:
+    """The non-blank, non-comment rows of a CSV text file as (line number, cells); the
+    first is the header. `example` is a header quoted in the errors.
+
+    **Raises:**
+
+    `ValueError` naming the file: missing, a folder, not UTF-8 text, not CSV, unreadable,
+    or empty. `TypeError` if `path` is not a file name.
+    """
+    try:
+        path = os.fspath(path)
+    except TypeError:
+        raise TypeError(f"path must be a file name (str or os.PathLike), got {type(path).__name__}") from None
+    if os.path.isdir(path):
+        raise ValueError(f"CSV file {path!r} is a folder, not a file")
+    if not os.path.isfile(path):
+        raise ValueError(f"CSV file {path!r} does not exist")
+    rows = []  # (line number in the file, cells)
+    try:
+        with open(path, newline="", encoding="utf-8-sig") as f:
+            reader = csv.reader(f)
+            for r in reader:
+                if r and r[0].lstrip().startswith("#"):
+                    continue
+                if r and any(c.strip() for c in r):
+                    rows.append((reader.line_num, r))
+    except UnicodeDecodeError as e:
+        raise ValueError(
+            f"CSV file {path!r} is not a text file (byte {e.object[e.start : e.start + 1]!r} at offset {e.start} is not "
+            f"UTF-8): give a CSV text file with a header row, e.g. {example!r}"
+        ) from None
+    except csv.Error as e:
+        raise ValueError(
+            f"CSV file {path!r} cannot be read as CSV ({e}); is it a text file with a header row?"
+        ) from None
+    except OSError as e:
+        raise ValueError(f"cannot read CSV file {path!r}: {e.strerror or e}") from None
+    if not rows:
+        raise ValueError(f"CSV file {path!r} is empty (no header row such as {example!r})")
+    return rows
+
+
 def read_accel_csv(path, *, time_column: str = "time", accel_column: str = "accel"):
     """Read (times, accelerations) from a CSV with a header row; see `RecordedAccel.from_csv`.
 
@@ -527,36 +569,8 @@ def read_accel_csv(path, *, time_column: str = "time", accel_column: str = "acce
     for name, col in (("time_column", time_column), ("accel_column", accel_column)):
         if not isinstance(col, str):
             raise TypeError(f"{name} must be a column name (str), got {col!r}")
-    try:
-        path = os.fspath(path)
-    except TypeError:
-        raise TypeError(f"path must be a file name (str or os.PathLike), got {type(path).__name__}") from None
-    if os.path.isdir(path):
-        raise ValueError(f"CSV file {path!r} is a folder, not a file")
-    if not os.path.isfile(path):
-        raise ValueError(f"CSV file {path!r} does not exist")
-    rows = []  # (line number in the file, cells)
-    try:
-        with open(path, newline="", encoding="utf-8-sig") as f:
-            reader = csv.reader(f)
-            for r in reader:
-                if r and r[0].lstrip().startswith("#"):
-                    continue
-                if r and any(c.strip() for c in r):
-                    rows.append((reader.line_num, r))
-    except UnicodeDecodeError as e:
-        raise ValueError(
-            f"CSV file {path!r} is not a text file (byte {e.object[e.start : e.start + 1]!r} at offset {e.start} is not "
-            "UTF-8): give a CSV text file with a header row, e.g. 'time,accel'"
-        ) from None
-    except csv.Error as e:
-        raise ValueError(
-            f"CSV file {path!r} cannot be read as CSV ({e}); is it a text file with a header row?"
-        ) from None
-    except OSError as e:
-        raise ValueError(f"cannot read CSV file {path!r}: {e.strerror or e}") from None
-    if not rows:
-        raise ValueError(f"CSV file {path!r} is empty (no header row such as 'time,accel')")
+    rows = read_csv_rows(path)
+    path = os.fspath(path)
     header = [_norm(h) for h in rows[0][1]]
     want = {"time": _norm(time_column), "accel": _norm(accel_column)}
     if want["time"] == want["accel"]:
