@@ -181,6 +181,14 @@ _EXPORTS: dict[str, str] = {
     "identify": "_identify",
     "printed": "_identify",
     "table_observation": "_identify:table",
+    "identify_motion": "_identify_motion",
+    "MotionFit": "_identify_motion",
+    "drag_coefficients": "_identify_motion",
+    "default_segment": "_identify_motion",
+    "plot_motion_fit": "_identify_motion",
+    "MOTION_VARIABLES": "_motion_record",
+    "read_motion_record": "_motion_record",
+    "write_motion_record": "_motion_record",
     # --- batch: frequency sweeps over many lanes ---
     "STATUS_MEANINGS": "_integrate",
     "run_lanes": "_runner",
@@ -331,6 +339,11 @@ if _typing.TYPE_CHECKING:
     from ._identify import identify as identify
     from ._identify import printed as printed
     from ._identify import table as table_observation
+    from ._identify_motion import MotionFit as MotionFit
+    from ._identify_motion import default_segment as default_segment
+    from ._identify_motion import drag_coefficients as drag_coefficients
+    from ._identify_motion import identify_motion as identify_motion
+    from ._identify_motion import plot_motion_fit as plot_motion_fit
     from ._integrate import FIXED_METHODS as FIXED_METHODS
     from ._integrate import STATUS_MEANINGS as STATUS_MEANINGS
     from ._integrate import Adaptive as Adaptive
@@ -350,6 +363,9 @@ if _typing.TYPE_CHECKING:
     from ._linear import predicted_resonance_hz as predicted_resonance_hz
     from ._linear import rest_eigenvalues as rest_eigenvalues
     from ._linear import upright_spin_state as upright_spin_state
+    from ._motion_record import MOTION_VARIABLES as MOTION_VARIABLES
+    from ._motion_record import read_motion_record as read_motion_record
+    from ._motion_record import write_motion_record as write_motion_record
     from ._presets import PAPER_DELTA as PAPER_DELTA
     from ._presets import PRESETS as PRESETS
     from ._presets import get_preset as get_preset

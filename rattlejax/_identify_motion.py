@@ -227,17 +227,16 @@ def _segment(theta, fixed, s, t0, t1, ts, spec, drag, base, g, rtol, atol, dtmax
     return _observe(out.ys, bias, spec.variables), out.y1, out.status
 
 
-@functools.partial(jax.jit, static_argnames=("spec", "max_steps", "with_jacobian"))
-def _segments(theta, fixed, S, t0, t1, ts, drag, base, g, rtol, atol, dtmax, *, spec, max_steps, with_jacobian):
+@functools.partial(jax.jit, static_argnames=("spec", "max_steps"))
+def _segments(theta, fixed, S, t0, t1, ts, drag, base, g, rtol, atol, dtmax, *, spec, max_steps):
     """All segments (vmapped): predictions (K, L, V), end states (K, 6), statuses, and
-    with `with_jacobian` their forward-mode derivatives with respect to theta and s_k."""
+    their forward-mode derivatives with respect to theta and s_k (one program: a fit
+    compiles once per record shape)."""
 
     def one(s, a, b, tk):
         return _segment(theta, fixed, s, a, b, tk, spec, drag, base, g, rtol, atol, dtmax, max_steps)
 
     pred, end, status = jax.vmap(one)(S, t0, t1, ts)
-    if not with_jacobian:
-        return pred, end, status, None
 
     def f(th, s, a, b, tk):
         p, e, _ = _segment(th, fixed, s, a, b, tk, spec, drag, base, g, rtol, atol, dtmax, max_steps)
@@ -338,7 +337,7 @@ class MotionFit:
         if self.unidentifiable:
             lines.append("not identifiable from this record:")
             for names, why in zip(self.unidentifiable, self.unidentifiable_reasons):
-                lines.append(f"  {' + '.join(names) if len(names) > 1 else names[0]}: {why}")
+                lines.append(f"  {', '.join(names)}: {why}")
         else:
             lines.append("every free parameter is pinned down by the record")
         return "\n".join(lines)
@@ -402,13 +401,27 @@ def _check_noise(noise, variables) -> dict:
     return out
 
 
-def _boundaries(t: np.ndarray, segment: float | None, n_free: int) -> np.ndarray:
-    """Indices of the segment boundaries: about `segment` seconds apart, each segment
-    holding at least 8 samples."""
+#: Default segment length, in periods of the fastest rocking mode of the starting body.
+SEGMENT_PERIODS = 2.5
+
+
+def default_segment(body: Rattleback, g: float = G) -> float:
+    """The default shooting segment (s): `SEGMENT_PERIODS` periods of the body's fastest
+    rocking mode at upright rest. Over a segment the phase error of a body whose
+    frequencies are 10-20 % off stays below a cycle, so each segment starts near the
+    data and the fit converges from a rough guess (measured in docs/identify_motion.md)."""
+    from ._linear import rest_eigenvalues
+
+    lam = np.asarray(rest_eigenvalues(body, g))
+    f = float(np.max(np.abs(lam.imag))) / (2 * np.pi)
+    return SEGMENT_PERIODS / f if f > 0 else 1.0
+
+
+def _boundaries(t: np.ndarray, segment: float) -> np.ndarray:
+    """Indices of the segment boundaries, about `segment` seconds apart, each segment
+    holding at least 4 samples."""
     span = t[-1] - t[0]
-    if segment is None:
-        segment = max(1.0, span / 24.0)
-    k = max(1, min(int(round(span / segment)), t.size // 8))
+    k = max(1, min(int(round(span / segment)), (t.size - 1) // 4))
     return np.unique(np.round(np.linspace(0, t.size - 1, k + 1)).astype(int))
 
 
@@ -455,8 +468,8 @@ def identify_motion(
         `"solid_ellipsoid"` or `"semi_ellipsoid"` (moments from the shape and mass), as in
         `identify`.
     - `g`: gravity (m/s^2).
-    - `segment`: length of a shooting segment (s); default about a 24th of the record and
-        at least 1 s.
+    - `segment`: length of a shooting segment (s); default `default_segment(init, g)`,
+        2.5 periods of the fastest rocking mode.
     - `rtol`, `atol`: integration tolerances (the result reports whether the fitted motion
         is accurate enough for the noise).
     - `max_steps`: step limit per segment; `max_iterations`: solver iterations.
@@ -584,7 +597,7 @@ def identify_motion(
 
     # segments: boundary indices b_0 = 0 < ... < b_K = N-1; segment k saves samples b_k..b_{k+1}-1
     # (the last one through N-1) and ends at t[b_{k+1}]
-    bidx = _boundaries(t, segment, n_free)
+    bidx = _boundaries(t, default_segment(init, g) if segment is None else float(segment))
     K = bidx.size - 1
     counts = [bidx[k + 1] - bidx[k] + (1 if k == K - 1 else 0) for k in range(K)]
     L = max(counts)
@@ -604,7 +617,7 @@ def identify_motion(
     args = (jnp.asarray(t0s), jnp.asarray(t1s), jnp.asarray(ts), drag, base, jnp.asarray(g, jnp.float64))
     tol = (jnp.asarray(rtol, jnp.float64), jnp.asarray(atol, jnp.float64), jnp.asarray(dtmax, jnp.float64))
 
-    def run(theta, S, jac, r_tol=tol[0], a_tol=tol[1]):
+    def run(theta, S, r_tol=tol[0], a_tol=tol[1]):
         out = _segments(
             jnp.asarray(theta),
             fixed_values,
@@ -615,9 +628,8 @@ def identify_motion(
             tol[2],
             spec=spec,
             max_steps=int(max_steps),
-            with_jacobian=jac,
         )
-        return jax.tree_util.tree_map(lambda x: None if x is None else np.asarray(x), out, is_leaf=lambda x: x is None)
+        return jax.tree_util.tree_map(np.asarray, out)
 
     # segment starting states: the start of a simulation of the guess, with the measured
     # w and u where the record has them
@@ -644,23 +656,24 @@ def identify_motion(
     n_v = len(variables)
     wmask = (wvec[None, None, :] * mask[..., None]).reshape(K, L * n_v)  # (K, L*V)
 
-    def evaluate(theta, S, with_jacobian: bool = True):
-        """Residuals (and sensitivities) of every segment, or None where a solve fails."""
-        pred, end, status, jac = run(theta, S, with_jacobian)
+    def evaluate(theta, S):
+        """Residuals and sensitivities of every segment, or None where a solve fails."""
+        pred, end, status, jac = run(theta, S)
         ok = bool(np.all(status == int(LaneStatus.successful._value)))  # pyright: ignore[reportAttributeAccessIssue]
         r = ((pred - obs).reshape(K, L * n_v)) * wmask
         if not ok or not (np.all(np.isfinite(r)) and np.all(np.isfinite(end))):
             return None
-        ev = {"pred": pred, "end": end, "r": r, "mismatch": end[:-1, :5] - S[1:]}
-        if with_jacobian:
-            (jp_t, jp_s), (je_t, je_s) = jac
-            ev.update(
-                Jt=jp_t.reshape(K, L * n_v, n_th) * wmask[..., None],
-                Js=jp_s.reshape(K, L * n_v, 5) * wmask[..., None],
-                A=je_s[:, :5, :],  # d end[:5] / d s_k
-                B=je_t[:, :5, :],  # d end[:5] / d theta
-            )
-        return ev
+        (jp_t, jp_s), (je_t, je_s) = jac
+        return {
+            "pred": pred,
+            "end": end,
+            "r": r,
+            "mismatch": end[:-1, :5] - S[1:],
+            "Jt": jp_t.reshape(K, L * n_v, n_th) * wmask[..., None],
+            "Js": jp_s.reshape(K, L * n_v, 5) * wmask[..., None],
+            "A": je_s[:, :5, :],  # d end[:5] / d s_k
+            "B": je_t[:, :5, :],  # d end[:5] / d theta
+        }
 
     def condensed(ev):
         """The data residuals and their Jacobian with respect to p = (theta, s_0) after the
@@ -837,30 +850,30 @@ def identify_motion(
         if hw <= UNIDENTIFIABLE_HALF_WIDTH:
             continue
         v = Vt[i] / np.max(np.abs(Vt[i]))
-        members = tuple(p_names[j] for j in np.argsort(-np.abs(v)) if abs(v[j]) > 0.3)
+        members = tuple(p_names[j] for j in range(n_p) if abs(v[j]) > 0.3)  # in parameter order
         if not members:
             continue
+        signs = [v[p_names.index(m)] > 0 for m in members]
+        all_log = all(m in _BODY_POSITIVE or m in coeffs for m in members)
         if null[i]:
-            why = (
-                "changing it leaves the fitted motion unchanged"
-                + (
-                    " (the platform rests, so the record has no clock to be offset against)"
-                    if members == ("time_offset",) and base is None
-                    else ""
-                )
-                + ("; only their ratios enter the motion" if len(members) > 1 else "")
-            )
+            why = "changing it leaves the fitted motion unchanged"
+            if members == ("time_offset",) and base is None:
+                why += " (the platform rests, so the record has no clock to be offset against)"
+            if len(members) > 1:
+                why = "changing them together leaves the fitted motion unchanged"
+                if all_log and len(set(signs)) == 1:
+                    why += "; only their ratios enter the motion"
         else:
             why = f"the record pins it down only to about +-{100 * hw:.0f} % of its scale (95 %)"
         if len(members) > 1:
-            signs = " ".join(f"{'+' if v[p_names.index(m)] > 0 else '-'}{m}" for m in members)
-            why += f"; the direction is {signs} (log scale for positive parameters)"
+            direction = " ".join(f"{'+' if sg else '-'}{m}" for m, sg in zip(members, signs))
+            why += f"; the direction is {direction}" + (" (in log)" if all_log else "")
         groups.append(members)
         reasons.append(why)
 
     # the fitted motion, its residuals and its integration error
     fitted_vals = np.concatenate([pred[k][mask[k]] for k in range(K)], axis=0)
-    pred_tight, _, st_tight, _ = run(theta, S, False, tol[0] / 100.0, tol[1] / 100.0)
+    pred_tight, _, st_tight, _ = run(theta, S, tol[0] / 100.0, tol[1] / 100.0)
     tight_vals = np.concatenate([pred_tight[k][mask[k]] for k in range(K)], axis=0)
     integ = float(np.max(np.abs(tight_vals - fitted_vals) * wvec[None, :]))
     cont = float(np.max(np.abs(end[:-1] - np.asarray(jax.vmap(_state)(jnp.asarray(S)))[1:]))) if K > 1 else 0.0
@@ -912,7 +925,7 @@ def _chain_guess(run, theta0, y0, K):
     the previous one ends (K runs of the vmapped segments, each adding one segment)."""
     S = np.tile(np.asarray(y0[:5]), (K, 1))
     for k in range(1, K):
-        _, end, status, _ = run(theta0, S, False)
+        _, end, status, _ = run(theta0, S)
         e = end[k - 1]
         if not np.all(np.isfinite(e)) or e[5] >= 0:
             break

@@ -1,4 +1,5 @@
-"""`rattlejax identify`: body parameters from reported eigenvalues, with rounding intervals."""
+"""`rattlejax identify`: body parameters from reported eigenvalues (with rounding intervals), or
+from a record of measured motion (`--motion`, with 95 % intervals)."""
 
 from __future__ import annotations
 
@@ -42,12 +43,15 @@ _COMPLEX = re.compile(
 def register(subparsers) -> None:
     p = subparsers.add_parser(
         "identify",
-        help="fit body parameters to reported eigenvalues, with rounding intervals",
-        description="Least-squares identification of rattleback parameters from printed eigenvalues (paper "
-        "section 4.3). Residuals are scaled by half a unit of each number's last printed digit, so type the "
-        "numbers exactly as printed (trailing zeros count). Eigenvalues in 1/s (rad/s), spin in rad/s, "
-        "lengths in m, mass in kg, delta in rad. The starting point is the body named by --preset/--body/"
-        "explicit options (default paper-I), overridden by --start.",
+        help="fit body parameters to reported eigenvalues, or to a measured motion record (--motion)",
+        description="Least-squares identification of rattleback parameters. From printed eigenvalues (paper "
+        "section 4.3): residuals are scaled by half a unit of each number's last printed digit, so type the "
+        "numbers exactly as printed (trailing zeros count). From a record of measured motion (--motion "
+        "record.csv|.nc with time [s] and any of w1..w3 [rad/s], u1..u3 [1], spin [rad/s]): body, drag, "
+        "initial state and sensor nuisances by multiple shooting, with 95 %% intervals and the parameters "
+        "the record cannot pin down. Eigenvalues in 1/s (rad/s), spin in rad/s, lengths in m, mass in kg, "
+        "delta in rad. The starting point is the body named by --preset/--body/explicit options (default "
+        "paper-I), overridden by --start.",
     )
     p.add_argument(
         "--paper",
@@ -105,6 +109,34 @@ def register(subparsers) -> None:
         "them, by the ids the output lists (e.g. n0.5-c-im,n0.5-u-re)",
     )
     p.add_argument("--g", type=float, default=rj.G, help=f"gravity in m/s^2 (default {rj.G})")
+    m = p.add_argument_group("from a motion record (--motion)")
+    m.add_argument(
+        "--motion",
+        metavar="RECORD",
+        help="fit to this record of measured motion (.csv with a units header, or .nc) instead of eigenvalues; "
+        "--free then names body parameters, drag coefficients (dv1..dw3), y0, gyro_bias, time_offset",
+    )
+    m.add_argument(
+        "--noise",
+        metavar="VAR=STD,...",
+        help="standard deviation of each recorded variable's noise, e.g. w=0.02,u=0.005 (w: w1..w3 in rad/s, "
+        "u: u1..u3; or by name, w1=0.02,...); required with --motion",
+    )
+    m.add_argument(
+        "--y0",
+        metavar="W1,W2,W3,U1,U2,U3",
+        help="initial state at the record's first time (default: its first sample; the starting guess when y0 is free)",
+    )
+    m.add_argument(
+        "--accel", type=float, default=0.0, help="platform acceleration amplitude in m/s^2 (default 0: at rest)"
+    )
+    m.add_argument("--freq", type=float, help="platform frequency in Hz (with --accel)")
+    c.add_drag_option(m)
+    m.add_argument(
+        "--segment", type=float, help="shooting segment in s (default 2.5 periods of the fastest rocking mode)"
+    )
+    m.add_argument("--rtol", type=float, default=1e-9, help="integration tolerance (default 1e-9)")
+    m.add_argument("--plot", metavar="PNG", help="draw the measured against the fitted motion to this .png")
     c.add_out_option(p, "write the identified body (readable by --body) and the fit to this file (.json)", None)
     c.add_json_option(p)
     c.add_quiet_option(p)
@@ -216,7 +248,141 @@ def _start(args, preset, inertia):
     return start
 
 
+def _noise(text: str | None, record) -> dict:
+    if not text:
+        raise ValueError("--noise is required with --motion, e.g. --noise w=0.02,u=0.005 (standard deviations)")
+    out = {}
+    for k, v in _key_values(text, "--noise").items():
+        value = _finite(v, "--noise")
+        names = [f"{k}{i}" for i in (1, 2, 3)] if k in ("w", "u") else [k]
+        for n in names:
+            if n in record:
+                out[n] = value
+            elif k not in ("w", "u"):
+                raise ValueError(
+                    f"--noise names {n!r}, which the record does not hold; it has "
+                    f"{', '.join(v for v in rj.MOTION_VARIABLES if v in record)}"
+                )
+    return out
+
+
+def _strict(x):
+    """`x` with every non-finite float as None (strict JSON)."""
+    if isinstance(x, dict):
+        return {k: _strict(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_strict(v) for v in x]
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    return x
+
+
+def _run_motion(args) -> int:
+    c.require(
+        not (args.paper or args.rest or args.spin or args.spin_eig or args.table or args.predict),
+        "--motion fits a record; --paper, --rest, --spin, --spin-eig, --table and --predict are for eigenvalues",
+    )
+    if not (math.isfinite(args.g) and args.g > 0):
+        raise ValueError(f"--g must be > 0 m/s^2, got {args.g!r}")
+    c.require(math.isfinite(args.accel) and args.accel >= 0, f"--accel must be >= 0 m/s^2, got {args.accel!r}")
+    base = None
+    if args.accel > 0:
+        c.require(args.freq is not None, "--accel needs --freq (Hz)")
+        c.positive(args.freq, "--freq", "Hz")
+        base = rj.Sinusoid(args.accel, args.freq)
+    if args.plot:
+        c.require(args.plot.lower().endswith(".png"), f"--plot must end in .png, got {args.plot!r}")
+    if args.out:
+        c.out_path("identify", args, (".json",))
+    record = rj.read_motion_record(args.motion)
+    noise = _noise(args.noise, record)
+    body = c.body_from_args(args)
+    if args.start:
+        p = rj.body_to_dict(body)
+        a, I = list(p["semi_axes"]), list(p["principal_inertia"])
+        vals = {
+            "mass": p["mass"],
+            "a1": a[0],
+            "a2": a[1],
+            "a3": a[2],
+            "delta": p["delta"],
+            "com_offset": p.get("com_offset", 0.0),
+            "I11": I[0],
+            "I22": I[1],
+            "I33": I[2],
+        }
+        for k, v in _key_values(args.start, "--start").items():
+            if k not in vals:
+                raise ValueError(f"--start: unknown parameter {k!r}; valid: {', '.join(vals)}")
+            vals[k] = _finite(v, "--start")
+        body = rj.Rattleback(
+            vals["mass"],
+            (vals["a1"], vals["a2"], vals["a3"]),
+            (vals["I11"], vals["I22"], vals["I33"]),
+            vals["delta"],
+            vals["com_offset"],
+        )
+    y0 = None
+    if args.y0:
+        y0 = c.parse_floats(args.y0, "--y0", 6)
+    free = args.free or "delta,com_offset,y0"
+    inertia = args.inertia or "principal"
+    with c.phase(args, f"identify: fitting {free} to {args.motion} (compiling on a first run)"):
+        fit = rj.identify_motion(
+            record,
+            body,
+            free=free,
+            noise=noise,
+            y0=y0,
+            base=base,
+            drag=c.drag_from_args(args),
+            inertia=inertia,
+            g=args.g,
+            segment=args.segment,
+            rtol=args.rtol,
+            progress=not args.quiet,
+        )
+    out = {
+        "motion": args.motion,
+        "inertia": inertia,
+        "free": list(fit.params),
+        "parameters": fit.params,
+        "interval_95": {k: list(v) for k, v in fit.intervals.items()},
+        "std": fit.std,
+        "units": fit.units,
+        "unidentifiable": [list(g) for g in fit.unidentifiable],
+        "unidentifiable_reasons": list(fit.unidentifiable_reasons),
+        "rms_normalised": fit.rms_normalised,
+        "integration_error": fit.integration_error,
+        "converged": fit.converged,
+        "y0": [float(x) for x in fit.y0],
+        "drag": None if fit.drag is None else rj.drag_coefficients(fit.drag),
+        "body": rj.body_to_dict(fit.body),
+    }
+    out = _strict(out)
+    if args.out:
+        c.make_parent(args.out)
+        with open(args.out, "w") as f:
+            json.dump(out, f, indent=2)
+    plot = None
+    if args.plot:
+        plot = str(fit.plot(args.plot))
+    if args.json:
+        print(json.dumps(out, indent=2))
+    else:
+        print(fit)
+    for path, what in ((args.out, f" (use it with --body {args.out})"), (plot, "")):
+        if path:
+            c.say(args, f"wrote {path}{what}") if args.json else print(f"wrote {path}{what}")
+    return 0
+
+
 def run(args) -> int:
+    if args.motion:
+        return _run_motion(args)
+    for opt in ("noise", "y0", "segment", "plot", "freq"):
+        c.require(getattr(args, opt) is None, f"--{opt.replace('_', '-')} belongs to --motion")
+    c.require(args.accel == 0.0 and args.drag == "none", "--accel and --drag belong to --motion")
     INERTIA_MODELS, PARAMETER_NAMES = rj.INERTIA_MODELS, rj.IDENTIFY_PARAMETERS
 
     preset = None
