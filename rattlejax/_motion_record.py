@@ -107,20 +107,20 @@ def _check_columns(t, cols: dict, where: str, row_of=None) -> None:
         if bad_v.any():
             i = int(np.argmax(bad_v))
             raise ValueError(
-                f"{where}: {name} is {v[i]!r} at {row(i)} (t = {t[i]!r} s); a record must be finite: drop the "
+                f"{where}: {name} is {float(v[i])!r} at {row(i)} (t = {float(t[i])!r} s); a record must be finite: drop the "
                 "rows with missing values (or interpolate them) before fitting"
             )
     if bad.any():
         i = int(np.argmax(bad))
-        raise ValueError(f"{where}: time is {t[i]!r} at {row(i)}; times must be finite")
+        raise ValueError(f"{where}: time is {float(t[i])!r} at {row(i)}; times must be finite")
     d = np.diff(t)
     if np.any(d == 0):
         i = int(np.argmax(d == 0))
-        raise ValueError(f"{where}: time {t[i]!r} s is repeated ({row(i)} and {row(i + 1)}); give each sample once")
+        raise ValueError(f"{where}: time {float(t[i])!r} s is repeated ({row(i)} and {row(i + 1)}); give each sample once")
     if np.any(d < 0):
         i = int(np.argmax(d < 0))
         raise ValueError(
-            f"{where}: times are not sorted: {row(i)} has t = {t[i]!r} s and {row(i + 1)} t = {t[i + 1]!r} s; "
+            f"{where}: times are not sorted: {row(i)} has t = {float(t[i])!r} s and {row(i + 1)} t = {float(t[i + 1])!r} s; "
             "sort the record by time"
         )
     us = [k for k in ("u1", "u2", "u3") if k in cols]
@@ -129,7 +129,7 @@ def _check_columns(t, cols: dict, where: str, row_of=None) -> None:
         if np.any(np.abs(norm - 1.0) > 0.5):
             i = int(np.argmax(np.abs(norm - 1.0)))
             raise ValueError(
-                f"{where}: |u| = {norm[i]:.3g} at {row(i)} (t = {t[i]!r} s); u1..u3 are the components of a unit "
+                f"{where}: |u| = {norm[i]:.3g} at {row(i)} (t = {float(t[i])!r} s); u1..u3 are the components of a unit "
                 "vector (divide an accelerometer's reading by its magnitude or by g)"
             )
 

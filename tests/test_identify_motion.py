@@ -7,6 +7,7 @@ Newton-Euler with the contact force as an unknown, scipy DOP853), with gyro nois
 """
 
 import functools
+import json
 import os
 import sys
 
@@ -143,3 +144,145 @@ def test_a_parameter_the_record_cannot_pin_down_is_reported():
         np.testing.assert_allclose(f.params[k] / f.params["mass"], TRUTH["inertia"][i] / TRUTH["mass"], rtol=0.02)
     text = str(f)
     assert "not identifiable" in text and "platform rests" in text and "only their ratios" in text
+
+
+@pytest.mark.slow
+def test_a_vibrating_platform_gives_the_gyro_bias_and_the_timing_offset():
+    """On a shaken platform the record's clock matters: a gyro bias and the offset between
+    the record's clock and the platform's are recovered with the body."""
+    accel, freq, tau, bias = 3.0, 18.0, 0.004, (0.03, -0.02, 0.01)
+    t = np.arange(0.0, 2.0, 1.0 / RATE)
+    p = dict(TRUTH, accel=lambda s: accel * np.cos(2 * np.pi * freq * (s + tau)))
+    rec = noisy(t, mr.record(p, Y0, t), 3, bias=bias)
+    body, drag = rough_start(3)
+    f = rj.identify_motion(
+        rec,
+        body,
+        free=["delta", "I11", "com_offset", "gyro_bias", "time_offset", "y0"],
+        noise=NOISE,
+        drag=DRAG,
+        base=rj.Sinusoid(accel, freq),
+    )
+    assert f.converged and 0.9 < f.rms_normalised < 1.1
+    truth = {"delta": 0.16, "I11": 2.9e-8, "com_offset": 0.001, "time_offset": tau}
+    truth.update({f"gyro_bias_w{i + 1}": b for i, b in enumerate(bias)})
+    for k, v in truth.items():
+        lo, hi = f.intervals[k]
+        assert lo <= v <= hi, (k, v, lo, hi)
+    assert f.intervals["time_offset"][1] - f.intervals["time_offset"][0] < 1e-3  # pinned to a fraction of a ms
+    assert not f.unidentifiable
+
+
+def _record(t, cols, units=None):
+    units = units or {k: ("rad/s" if k[0] in "ws" else "1") for k in cols}
+    return xr.Dataset(
+        {k: ("time", np.asarray(v, float), {"units": units[k]}) for k, v in cols.items()},
+        coords={"time": ("time", np.asarray(t, float), {"units": "s"})},
+    )
+
+
+def test_records_round_trip_through_csv_and_netcdf_in_si(tmp_path):
+    t = np.arange(20) * 0.005
+    w = np.sin(t)
+    ds = _record(t, {"w1": w, "w2": 2 * w, "w3": 3 * w, "spin": -w})
+    for ext in ("csv", "nc"):
+        path = tmp_path / f"r.{ext}"
+        rj.write_motion_record(ds, path)
+        back = rj.read_motion_record(path)
+        np.testing.assert_allclose(back["w2"].values, 2 * w, rtol=1e-9)
+        np.testing.assert_allclose(back["time"].values, t, rtol=1e-9)
+        assert back["w1"].attrs["units"] == "rad/s"
+    (tmp_path / "deg.csv").write_text(
+        "# a gyro log in degrees per second and ms\ntime [ms],w3 [deg/s]\n"
+        + "".join(f"{1000 * a},{b}\n" for a, b in zip(t, np.degrees(w)))
+    )
+    back = rj.read_motion_record(tmp_path / "deg.csv")
+    np.testing.assert_allclose(back["w3"].values, w, rtol=1e-9)
+    np.testing.assert_allclose(back["time"].values, t, rtol=1e-9)
+
+
+@pytest.mark.parametrize(
+    "body, match",
+    [
+        ("time [s],w1\n", r"'w1' has no unit"),
+        ("time [s],w1 [m/s]\n", r"'w1' is in 'm/s'.*rad/s"),
+        ("time,w1 [rad/s]\n", r"'time' has no unit"),
+        ("t [s],x [1]\n", r"no motion column"),
+        ("w1 [rad/s]\n", r"no time column"),
+    ],
+)
+def test_a_csv_header_without_names_or_units_is_refused(tmp_path, body, match):
+    rows = "".join(f"{0.01 * i},{i}\n" for i in range(10))
+    path = tmp_path / "r.csv"
+    path.write_text(body + rows)
+    with pytest.raises(ValueError, match=match):
+        rj.read_motion_record(path)
+
+
+@pytest.mark.parametrize(
+    "change, match",
+    [
+        (lambda t, w: (t[::-1].copy(), w), r"not sorted.*row 1"),
+        (lambda t, w: (np.r_[t[:3], t[2], t[4:]], w), r"time 0\.01 s is repeated \(row 3 and row 4\)"),
+        (lambda t, w: (t, np.r_[w[:5], np.nan, w[6:]]), r"w1 is nan at row 6 \(t = 0\.025 s\).*drop the rows"),
+        (lambda t, w: (t[:5], w[:5]), r"at least 8 samples, got 5"),
+    ],
+)
+def test_a_record_that_cannot_be_fitted_is_refused_with_where(change, match):
+    t, w = change(np.arange(12) * 0.005, np.ones(12))
+    with pytest.raises(ValueError, match=match):
+        rj.read_motion_record(_record(t, {"w1": w}))
+
+
+def test_bad_arguments_are_refused_before_any_integration():
+    t = np.arange(12) * 0.005
+    rec = _record(t, {"w1": np.zeros(12), "w2": np.zeros(12), "w3": np.zeros(12)})
+    body = rj.PRESETS["paper-I"]
+    noise = {"w1": 0.02, "w2": 0.02, "w3": 0.02}
+    cases = [
+        (dict(free=["delta", "a9"]), ValueError, r"free names 'a9'.*choose from"),
+        (dict(free=["delta"], noise={"w1": 0.02}), ValueError, r"noise lacks the standard deviation of \['w2', 'w3'\]"),
+        (dict(free=["delta"], noise={**noise, "u1": 0.01}), ValueError, r"noise names \['u1'\].*does not hold"),
+        (dict(free=["delta"], noise={**noise, "w2": -1.0}), ValueError, r"noise\['w2'\]"),
+        (dict(free=["delta"]), ValueError, r"y0 is needed"),
+        (dict(free=["delta", "y0_w1"]), ValueError, r"free 'y0' for all of it"),
+        (dict(free=["dw3", "y0"]), ValueError, r"free names 'dw3'"),  # no drag given
+        (dict(free=["delta", "y0"], base=rj.Sinusoid(12.0, 18.0)), ValueError, r"below g = 9.81"),
+        (dict(free=["delta", "I11", "I22", "I33", "com_offset", "a1", "a2", "a3", "y0"]), ValueError, r"too short"),
+    ]
+    for kw, exc, match in cases:
+        kw = {"noise": noise, **kw}
+        with pytest.raises(exc, match=match):
+            rj.identify_motion(rec, body, **kw)
+    with pytest.raises(TypeError, match="init must be a rattlejax Rattleback"):
+        rj.identify_motion(rec, "paper-I", free=["delta"], noise=noise)
+
+
+@pytest.mark.slow
+def test_cli_identifies_a_recorded_body_and_writes_one_the_other_commands_read(tmp_path, capsys):
+    """`rattlejax identify --motion`: the record as CSV, the rough start as a body file; the
+    body it writes loads with --body, the fit's intervals hold the truth, a plot is drawn.
+    (Its program is the one test_intervals_shrink_as_the_record_lengthens compiled.)"""
+    from rattlejax.cli import main
+
+    t, Y = clean_record(2.0)
+    csv = tmp_path / "record.csv"
+    rj.write_motion_record(noisy(t, Y, 0), csv)
+    start, _ = rough_start(0)
+    rj.save_body(start, tmp_path / "start.json")
+    out, png = tmp_path / "body.json", tmp_path / "fit.png"
+    argv = ["identify", "--motion", str(csv), "--noise", "w=0.02,u=0.005", "--free", "delta,I11,com_offset,dw3,y0"]
+    argv += ["--body", str(tmp_path / "start.json"), "--drag", "cgs", "--out", str(out), "--plot", str(png)]
+    assert main(argv + ["--quiet"]) == 0
+    text = capsys.readouterr().out
+    assert "95 %" in text and "wrote" in text
+    d = json.loads(out.read_text())
+    for k, v in TRUE_VALUES.items():
+        lo, hi = d["interval_95"][k]
+        assert lo <= v <= hi, (k, lo, hi)
+    body = rj.load_body(out)
+    np.testing.assert_allclose(float(body.delta), d["parameters"]["delta"])
+    assert png.stat().st_size > 10_000
+    # bad input: a clear one-line error before any fit
+    assert main(["identify", "--motion", str(csv), "--free", "delta"]) == 2
+    assert "--noise is required" in capsys.readouterr().err
