@@ -76,6 +76,7 @@ nav:
       - Accuracy of a sweep: accuracy.md
       - Sweeps on a cluster: cluster.md
       - Inverse design: design.md
+      - Identification from motion: identify_motion.md
       - Applications: applications.md
       - Attitude and animation: attitude.md
       - Paper errata: paper_errata.md
@@ -83,6 +84,8 @@ nav:
   - Notebooks:
       - Linear analysis: notebooks/linear_analysis.ipynb
       - Inverse design: notebooks/inverse_design.ipynb
+      - Harvester design: notebooks/harvester_design.ipynb
+      - Identification from motion: notebooks/identify_motion.ipynb
   - API reference:
       - reference/index.md
       - Model: reference/model.md

@@ -54,10 +54,6 @@ COMMANDS = [
 ]
 QUICK = [
     ("a script: `rj.sweep(..., 4 lanes, t1=0.5)`", [PYTHON, SCRIPT.format(lanes=4, extra="t1=0.5, ")]),
-    (
-        "`rattlejax sweep --n-freq 4 --t1 0.5`",
-        ["sweep", "--n-freq", "4", "--t1", "0.5", "--quiet", "--no-resume", "--out", "{out}/s4.nc"],
-    ),
     ("`rattlejax --help`", ["--help"]),
 ]
 

@@ -29,6 +29,7 @@ import math
 import os
 import sys
 import time as _time
+import typing
 from collections.abc import Mapping, Sequence
 
 import jax
@@ -43,6 +44,10 @@ from ._excitation import AbstractExcitation
 from ._identify import INERTIA_MODELS, _model_parameters, body_from_parameters
 from ._integrate import Adaptive, LaneStatus, default_dtmax, integrate
 from ._motion_record import MOTION_UNITS, MOTION_VARIABLES, read_motion_record
+
+if typing.TYPE_CHECKING:
+    import xarray as xr
+
 from ._validate import check_body, check_choice, check_excitation, check_int, check_positive, check_state
 
 #: Names of the nuisance parameters.
@@ -90,7 +95,7 @@ CONTINUITY = 1e-4
 # the dissipation's coefficients, by name
 
 
-def _leaf_name(path) -> str:
+def _leaf_name(path) -> tuple[str, str]:
     parts = []
     for k in path:
         if isinstance(k, jax.tree_util.GetAttrKey):
@@ -233,16 +238,13 @@ def _segments(theta, fixed, S, t0, t1, ts, drag, base, g, rtol, atol, dtmax, *, 
     their forward-mode derivatives with respect to theta and s_k (one program: a fit
     compiles once per record shape)."""
 
-    def one(s, a, b, tk):
-        return _segment(theta, fixed, s, a, b, tk, spec, drag, base, g, rtol, atol, dtmax, max_steps)
-
-    pred, end, status = jax.vmap(one)(S, t0, t1, ts)
-
     def f(th, s, a, b, tk):
-        p, e, _ = _segment(th, fixed, s, a, b, tk, spec, drag, base, g, rtol, atol, dtmax, max_steps)
-        return p, e
+        p, e, status = _segment(th, fixed, s, a, b, tk, spec, drag, base, g, rtol, atol, dtmax, max_steps)
+        return (p, e), (p, e, status)  # the values ride along as aux: one integration traced, not two
 
-    jac = jax.vmap(jax.jacfwd(f, argnums=(0, 1)), in_axes=(None, 0, 0, 0, 0))(theta, S, t0, t1, ts)
+    jac, (pred, end, status) = jax.vmap(jax.jacfwd(f, argnums=(0, 1), has_aux=True), in_axes=(None, 0, 0, 0, 0))(
+        theta, S, t0, t1, ts
+    )
     return pred, end, status, jac
 
 
@@ -299,9 +301,9 @@ class MotionFit:
     correlation: np.ndarray
     unidentifiable: tuple
     unidentifiable_reasons: tuple
-    fitted: object
-    residuals: object
-    record: object
+    fitted: xr.Dataset
+    residuals: xr.Dataset
+    record: xr.Dataset
     noise: dict
     rms_normalised: float
     continuity: float
@@ -315,7 +317,7 @@ class MotionFit:
     def summary(self) -> str:
         """The fit in words: each parameter with its interval, then what is not pinned down."""
         rec = self.record
-        t = np.asarray(rec["time"].values)  # pyright: ignore[reportAttributeAccessIssue]
+        t = np.asarray(rec["time"].values)
         lines = [
             f"identify_motion: {len(self.params)} free parameters from {t.size} samples of "
             f"{', '.join(self.noise)} over {t[-1] - t[0]:.3g} s ({self.segments} shooting segments, "
@@ -413,7 +415,7 @@ def default_segment(body: Rattleback, g: float = G) -> float:
     from ._linear import rest_eigenvalues
 
     lam = np.asarray(rest_eigenvalues(body, g))
-    f = float(np.max(np.abs(lam.imag))) / (2 * np.pi)
+    f = float(np.max(np.abs(np.imag(lam)))) / (2 * np.pi)
     return SEGMENT_PERIODS / f if f > 0 else 1.0
 
 
@@ -952,10 +954,10 @@ def plot_motion_fit(fit: MotionFit, path, title: str = ""):
     fig = Figure(figsize=(9, 1.8 * len(variables) + 1.0))
     FigureCanvasAgg(fig)
     axes = fig.subplots(len(variables), 1, sharex=True, squeeze=False)[:, 0]
-    t = np.asarray(fit.record["time"].values)  # pyright: ignore[reportAttributeAccessIssue]
+    t = np.asarray(fit.record["time"].values)
     for ax, v in zip(axes, variables):
-        ax.plot(t, np.asarray(fit.record[v].values), ".", ms=1.5, color="0.55", label="measured")  # pyright: ignore[reportAttributeAccessIssue]
-        ax.plot(t, np.asarray(fit.fitted[v].values), lw=0.9, color="C3", label="fitted")  # pyright: ignore[reportAttributeAccessIssue]
+        ax.plot(t, np.asarray(fit.record[v].values), ".", ms=1.5, color="0.55", label="measured")
+        ax.plot(t, np.asarray(fit.fitted[v].values), lw=0.9, color="C3", label="fitted")
         ax.set_ylabel(f"{v} ({MOTION_UNITS[v]})")
     axes[0].legend(loc="upper right", fontsize=8)
     axes[-1].set_xlabel("time (s)")

@@ -15,30 +15,13 @@ import os
 
 import numpy as np
 
+from ._timeseries import LONG_NAMES, UNITS
+
 #: The variables a motion record may hold, in the order fits report them.
 MOTION_VARIABLES = ("w1", "w2", "w3", "u1", "u2", "u3", "spin")
 
-MOTION_UNITS = {
-    "time": "s",
-    "w1": "rad/s",
-    "w2": "rad/s",
-    "w3": "rad/s",
-    "u1": "1",
-    "u2": "1",
-    "u3": "1",
-    "spin": "rad/s",
-}
-
-MOTION_LONG_NAMES = {
-    "time": "time",
-    "w1": "body-frame angular velocity, component 1 (roll rate)",
-    "w2": "body-frame angular velocity, component 2 (pitch rate)",
-    "w3": "body-frame angular velocity, component 3",
-    "u1": "upward vertical in body axes, component 1",
-    "u2": "upward vertical in body axes, component 2",
-    "u3": "upward vertical in body axes, component 3",
-    "spin": "spin rate n = -w.u",
-}
+MOTION_UNITS = {"time": "s", **{k: UNITS[k] for k in MOTION_VARIABLES}}
+MOTION_LONG_NAMES = {"time": "time", **{k: LONG_NAMES[k] for k in MOTION_VARIABLES}}
 
 # unit spellings accepted per kind, with the factor to SI
 _RATE_UNITS = {
@@ -116,7 +99,9 @@ def _check_columns(t, cols: dict, where: str, row_of=None) -> None:
     d = np.diff(t)
     if np.any(d == 0):
         i = int(np.argmax(d == 0))
-        raise ValueError(f"{where}: time {float(t[i])!r} s is repeated ({row(i)} and {row(i + 1)}); give each sample once")
+        raise ValueError(
+            f"{where}: time {float(t[i])!r} s is repeated ({row(i)} and {row(i + 1)}); give each sample once"
+        )
     if np.any(d < 0):
         i = int(np.argmax(d < 0))
         raise ValueError(

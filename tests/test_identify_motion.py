@@ -71,10 +71,12 @@ def rough_start(seed: int):
 FREE = ["delta", "I11", "com_offset", "dw3", "y0"]
 
 
-def fit(seed: int, t1: float = 4.0, **kw):
+@functools.cache
+def fit(seed: int, t1: float = 2.0):
+    """The fit of seed `seed` on a record of `t1` s (kept: tests share fits and programs)."""
     t, Y = clean_record(t1)
     body, drag = rough_start(seed)
-    return rj.identify_motion(noisy(t, Y, seed), body, free=FREE, noise=NOISE, drag=drag, **kw)
+    return rj.identify_motion(noisy(t, Y, seed), body, free=FREE, noise=NOISE, drag=drag)
 
 
 def test_the_reference_integrator_is_rattlejax_s_model():
@@ -91,7 +93,7 @@ def test_the_reference_integrator_is_rattlejax_s_model():
 
 @pytest.mark.slow
 def test_intervals_cover_the_truth_at_their_level():
-    """20 noise seeds, each from its own rough start: every parameter's 95 % interval holds
+    """20 noise seeds on 2 s records, each from its own rough start: every parameter's 95 % interval holds
     the truth in at least 19 of 20, and the errors over the standard errors have a mean
     square near 1 (intervals neither too narrow nor too wide: a chi-square with 80 degrees
     of freedom lies in [0.6, 1.5] with probability > 99 %)."""
@@ -115,7 +117,7 @@ def test_intervals_cover_the_truth_at_their_level():
 
 @pytest.mark.slow
 def test_intervals_shrink_as_the_record_lengthens():
-    short, long = fit(0, t1=2.0), fit(0, t1=4.0)
+    short, long = fit(0, t1=2.0), fit(0, t1=4.0)  # the 2 s fit is the coverage test's seed 0
     for k in TRUE_VALUES:
         w_short = short.intervals[k][1] - short.intervals[k][0]
         w_long = long.intervals[k][1] - long.intervals[k][0]
