@@ -69,7 +69,7 @@ def main() -> None:
     times = []
     for seed in range(a.seeds):
         t0 = time.perf_counter()
-        f = T.fit(seed)
+        f = T.fit(seed, t1=4.0)
         times.append(time.perf_counter() - t0)
         for k, v in T.TRUE_VALUES.items():
             lo, hi = f.intervals[k]

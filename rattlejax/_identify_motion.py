@@ -44,11 +44,10 @@ from ._excitation import AbstractExcitation
 from ._identify import INERTIA_MODELS, _model_parameters, body_from_parameters
 from ._integrate import Adaptive, LaneStatus, default_dtmax, integrate
 from ._motion_record import MOTION_UNITS, MOTION_VARIABLES, read_motion_record
+from ._validate import check_body, check_choice, check_excitation, check_int, check_positive, check_state
 
 if typing.TYPE_CHECKING:
     import xarray as xr
-
-from ._validate import check_body, check_choice, check_excitation, check_int, check_positive, check_state
 
 #: Names of the nuisance parameters.
 NUISANCES = ("gyro_bias_w1", "gyro_bias_w2", "gyro_bias_w3", "time_offset")
