@@ -288,3 +288,17 @@ def test_cli_identifies_a_recorded_body_and_writes_one_the_other_commands_read(t
     # bad input: a clear one-line error before any fit
     assert main(["identify", "--motion", str(csv), "--free", "delta"]) == 2
     assert "--noise is required" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_a_gyro_alone_is_enough():
+    """Without the accelerometer (w1..w3 only) the segment states start from a chained
+    simulation of the start for u; the body is still recovered within its intervals."""
+    t, Y = clean_record(2.0)
+    rec = noisy(t, Y, 0)[["w1", "w2", "w3"]]
+    body, _ = rough_start(0)
+    f = rj.identify_motion(rec, body, free=["delta", "I11", "com_offset", "y0"], noise={k: SW for k in rec}, drag=DRAG)
+    assert f.converged and 0.9 < f.rms_normalised < 1.1
+    for k in ("delta", "I11", "com_offset"):
+        lo, hi = f.intervals[k]
+        assert lo <= TRUE_VALUES[k] <= hi, (k, lo, hi)

@@ -128,9 +128,14 @@ def register(subparsers) -> None:
         help="initial state at the record's first time (default: its first sample; the starting guess when y0 is free)",
     )
     m.add_argument(
-        "--accel", type=float, default=0.0, help="platform acceleration amplitude in m/s^2 (default 0: at rest)"
+        "--platform-accel",
+        type=float,
+        default=0.0,
+        metavar="A",
+        help="acceleration amplitude (m/s^2) of the platform during the record (default 0: at rest; "
+        "the recorded platform has no paper default, unlike --accel of the other commands)",
     )
-    m.add_argument("--freq", type=float, help="platform frequency in Hz (with --accel)")
+    m.add_argument("--platform-freq", type=float, metavar="F", help="frequency (Hz) of the platform during the record")
     c.add_drag_option(m)
     m.add_argument(
         "--segment", type=float, help="shooting segment in s (default 2.5 periods of the fastest rocking mode)"
@@ -284,12 +289,13 @@ def _run_motion(args) -> int:
     )
     if not (math.isfinite(args.g) and args.g > 0):
         raise ValueError(f"--g must be > 0 m/s^2, got {args.g!r}")
-    c.require(math.isfinite(args.accel) and args.accel >= 0, f"--accel must be >= 0 m/s^2, got {args.accel!r}")
+    A, f = args.platform_accel, args.platform_freq
+    c.require(math.isfinite(A) and A >= 0, f"--platform-accel must be >= 0 m/s^2, got {A!r}")
     base = None
-    if args.accel > 0:
-        c.require(args.freq is not None, "--accel needs --freq (Hz)")
-        c.positive(args.freq, "--freq", "Hz")
-        base = rj.Sinusoid(args.accel, args.freq)
+    if A > 0:
+        c.require(f is not None, "--platform-accel needs --platform-freq (Hz)")
+        c.positive(f, "--platform-freq", "Hz")
+        base = rj.Sinusoid(A, f)
     if args.plot:
         c.require(args.plot.lower().endswith(".png"), f"--plot must end in .png, got {args.plot!r}")
     if args.out:
@@ -380,9 +386,9 @@ def _run_motion(args) -> int:
 def run(args) -> int:
     if args.motion:
         return _run_motion(args)
-    for opt in ("noise", "y0", "segment", "plot", "freq"):
+    for opt in ("noise", "y0", "segment", "plot", "platform_freq"):
         c.require(getattr(args, opt) is None, f"--{opt.replace('_', '-')} belongs to --motion")
-    c.require(args.accel == 0.0 and args.drag == "none", "--accel and --drag belong to --motion")
+    c.require(args.platform_accel == 0.0 and args.drag == "none", "--platform-accel and --drag belong to --motion")
     INERTIA_MODELS, PARAMETER_NAMES = rj.INERTIA_MODELS, rj.IDENTIFY_PARAMETERS
 
     preset = None
