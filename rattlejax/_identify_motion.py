@@ -41,6 +41,7 @@ from ._constants import G
 from ._dissipation import AbstractDissipation
 from ._dynamics import Model
 from ._excitation import AbstractExcitation
+from ._identify import _UNITS as _BODY_UNITS
 from ._identify import INERTIA_MODELS, _model_parameters, body_from_parameters
 from ._integrate import Adaptive, LaneStatus, default_dtmax, integrate
 from ._motion_record import MOTION_UNITS, MOTION_VARIABLES, read_motion_record
@@ -62,15 +63,7 @@ _GROUPS = {
     "y0": STATE_NAMES,
 }
 _UNITS = {
-    "mass": "kg",
-    "a1": "m",
-    "a2": "m",
-    "a3": "m",
-    "delta": "rad",
-    "com_offset": "m",
-    "I11": "kg m^2",
-    "I22": "kg m^2",
-    "I33": "kg m^2",
+    **_BODY_UNITS,
     "gyro_bias_w1": "rad/s",
     "gyro_bias_w2": "rad/s",
     "gyro_bias_w3": "rad/s",
