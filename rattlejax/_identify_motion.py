@@ -88,15 +88,10 @@ CONTINUITY = 1e-4
 
 
 def _leaf_name(path) -> tuple[str, str]:
-    parts = []
-    for k in path:
-        if isinstance(k, jax.tree_util.GetAttrKey):
-            parts.append(k.name)
-        elif isinstance(k, jax.tree_util.SequenceKey):
-            parts.append(f"[{k.idx}]")
-        else:
-            parts.append(str(k))
-    return ".".join(p for p in parts if not p.startswith("[")), "".join(p for p in parts if p.startswith("["))
+    """The last attribute name on a leaf's path and its sequence indices, e.g. ('dw', '[1]')."""
+    names = [k.name for k in path if isinstance(k, jax.tree_util.GetAttrKey)]
+    index = "".join(f"[{k.idx}]" for k in path if isinstance(k, jax.tree_util.SequenceKey))
+    return (names[-1] if names else ""), index
 
 
 def drag_coefficients(drag: AbstractDissipation | None) -> dict[str, float]:
@@ -109,7 +104,6 @@ def drag_coefficients(drag: AbstractDissipation | None) -> dict[str, float]:
     raw = []
     for path, leaf in leaves:
         base, index = _leaf_name(path)
-        base = base.split(".")[-1]
         arr = np.asarray(leaf, np.float64)
         comps = [""] if arr.ndim == 0 else [str(i + 1) for i in range(arr.size)]
         for i, c in enumerate(comps):
@@ -163,7 +157,6 @@ class _Spec:
     inertia: str
     drag_names: tuple
     variables: tuple  # the fitted variables of the record
-    state_free: bool
 
 
 def _theta_to_values(theta, fixed, spec: _Spec) -> dict:
@@ -238,9 +231,6 @@ def _segments(theta, fixed, S, t0, t1, ts, drag, base, g, rtol, atol, dtmax, *, 
         theta, S, t0, t1, ts
     )
     return pred, end, status, jac
-
-
-_state_jac = jax.jit(jax.vmap(jax.jacfwd(_state)))
 
 
 # ---------------------------------------------------------------------------------
@@ -567,7 +557,6 @@ def identify_motion(
         inertia=inertia,
         drag_names=tuple(coeffs),
         variables=variables,
-        state_free=state_free,
     )
     fixed_values = jnp.asarray([v0[k] for k in fixed_names] + list(scale), jnp.float64)
     theta0 = np.array([math.log(v0[n]) if lg else v0[n] / s for n, lg, s in zip(theta_names, log, scale)])
@@ -660,7 +649,6 @@ def identify_motion(
         (jp_t, jp_s), (je_t, je_s) = jac
         return {
             "pred": pred,
-            "end": end,
             "r": r,
             "mismatch": end[:-1, :5] - S[1:],
             "Jt": jp_t.reshape(K, L * n_v, n_th) * wmask[..., None],
@@ -670,23 +658,20 @@ def identify_motion(
         }
 
     def condensed(ev):
-        """The data residuals and their Jacobian with respect to p = (theta, s_0) after the
-        linearised continuity conditions eliminate s_1..s_{K-1}: rhs + J dp (at a solution,
-        where the mismatches vanish, the Jacobian of a single shooting)."""
-        a = np.zeros(5)
-        M = np.zeros((5, n_p))
+        """The Jacobian of the data residuals with respect to p = (theta, s_0) once the
+        linearised continuity conditions eliminate s_1..s_{K-1} (the segment sensitivities
+        chained: at a solution, where the mismatches vanish, the Jacobian of a single
+        shooting from s_0)."""
+        M = np.zeros((5, n_p))  # d s_k / d p
         if state_free:
             M[:, n_th:] = np.eye(5)
         E = np.zeros((n_th, n_p))
         E[:, :n_th] = np.eye(n_th)
-        rows, rhs = [], []
+        rows = []
         for k in range(K):
             rows.append(ev["Jt"][k] @ E + ev["Js"][k] @ M)
-            rhs.append(ev["r"][k] + ev["Js"][k] @ a)
-            if k < K - 1:
-                a = ev["mismatch"][k] + ev["A"][k] @ a
-                M = ev["B"][k] @ E + ev["A"][k] @ M
-        return np.concatenate(rhs), np.vstack(rows)
+            M = ev["B"][k] @ E + ev["A"][k] @ M
+        return np.vstack(rows)
 
     n_x = n_th + 5 * n_s
     th_idx = np.arange(n_th)
@@ -777,9 +762,9 @@ def identify_motion(
         if last:
             converged = True
             message = "the cost cannot decrease by more than 1e-4 (noise units)"
-    pred, end = ev["pred"], ev["end"]
+    pred = ev["pred"]
     # the single-shooting Jacobian: the condensed one at the solution
-    _, Jss = condensed(ev)
+    Jss = condensed(ev)
     p_names = list(theta_names) + (list(STATE_NAMES) if state_free else [])
     values_z = np.concatenate([theta, S[0] if state_free else []])
     is_log = list(log) + ([False] * 5 if state_free else [])
@@ -835,7 +820,7 @@ def identify_motion(
         params[n] = float(phys[i])
         intervals[n] = (float(lo), float(hi))
         stds[n] = float(sd)
-        units[n] = _UNITS.get(n, _coeff_unit(drag, n))
+        units[n] = _UNITS.get(n, _coeff_unit(n))
 
     # what the record cannot pin down: directions whose 95 % half-width exceeds the threshold
     groups, reasons = [], []
@@ -870,8 +855,9 @@ def identify_motion(
     pred_tight, _, st_tight, _ = run(theta, S, tol[0] / 100.0, tol[1] / 100.0)
     tight_vals = np.concatenate([pred_tight[k][mask[k]] for k in range(K)], axis=0)
     integ = float(np.max(np.abs(tight_vals - fitted_vals) * wvec[None, :]))
-    cont = float(np.max(np.abs(end[:-1] - np.asarray(jax.vmap(_state)(jnp.asarray(S)))[1:]))) if K > 1 else 0.0
-    cont_n = cont / min(sig.values())
+    if not np.all(st_tight == int(LaneStatus.successful._value)):  # pyright: ignore[reportAttributeAccessIssue]
+        integ = math.inf  # the tighter run failed: the accuracy is not established
+    cont_n = float(np.max(np.abs(ev["mismatch"]))) / min(sig.values()) if K > 1 else 0.0
     resid = data - fitted_vals
     rms = float(np.sqrt(np.mean((resid * wvec[None, :]) ** 2)))
 
@@ -927,7 +913,7 @@ def _chain_guess(run, theta0, y0, K):
     return S
 
 
-def _coeff_unit(drag, name: str) -> str:
+def _coeff_unit(name: str) -> str:
     base = name.split(".")[-1].rstrip("0123456789")
     return {"dv": "kg/m", "dw": "kg m^2", "c": "N m s", "c_e": "N m s"}.get(base, "")
 

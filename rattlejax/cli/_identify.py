@@ -302,32 +302,8 @@ def _run_motion(args) -> int:
         c.out_path("identify", args, (".json",))
     record = rj.read_motion_record(args.motion)
     noise = _noise(args.noise, record)
-    body = c.body_from_args(args)
-    if args.start:
-        p = rj.body_to_dict(body)
-        a, I = list(p["semi_axes"]), list(p["principal_inertia"])
-        vals = {
-            "mass": p["mass"],
-            "a1": a[0],
-            "a2": a[1],
-            "a3": a[2],
-            "delta": p["delta"],
-            "com_offset": p.get("com_offset", 0.0),
-            "I11": I[0],
-            "I22": I[1],
-            "I33": I[2],
-        }
-        for k, v in _key_values(args.start, "--start").items():
-            if k not in vals:
-                raise ValueError(f"--start: unknown parameter {k!r}; valid: {', '.join(vals)}")
-            vals[k] = _finite(v, "--start")
-        body = rj.Rattleback(
-            vals["mass"],
-            (vals["a1"], vals["a2"], vals["a3"]),
-            (vals["I11"], vals["I22"], vals["I33"]),
-            vals["delta"],
-            vals["com_offset"],
-        )
+    # the body named by --preset/--body/explicit options, with --start's values over it
+    body = rj.body_from_parameters(_start(args, None, "principal"), "principal")
     y0 = None
     if args.y0:
         y0 = c.parse_floats(args.y0, "--y0", 6)
