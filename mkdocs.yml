@@ -13,6 +13,8 @@ hooks:
 
 theme:
   name: material
+  # the system's fonts: the theme would fetch Roboto from Google Fonts, which fails offline
+  font: false
   features:
     - navigation.sections
     - navigation.top
@@ -91,6 +93,7 @@ nav:
       - Applications: applications.md
       - Attitude and animation: attitude.md
       - Paper errata: paper_errata.md
+      - The command line: cli.md
       - Errors and their remedies: errors.md
   - Notebooks:
       - Linear analysis: notebooks/linear_analysis.ipynb

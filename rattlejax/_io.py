@@ -120,6 +120,29 @@ def write_netcdf(ds: xr.Dataset, path) -> None:
     ds.to_netcdf(path, engine="h5netcdf", encoding=netcdf_encoding(ds))
 
 
+def csv_column(name: str, units: str | None) -> str:
+    """The header of a CSV column: `name [unit]`, as in the time-series CSVs, or `name` alone
+    where the variable has no unit (flags, booleans, an index)."""
+    return f"{name} [{units}]" if units else name
+
+
+def split_csv_column(header: str) -> tuple[str, str | None]:
+    """`"freq [Hz]"` -> `("freq", "Hz")`, `"failed"` -> `("failed", None)`: the inverse of `csv_column`."""
+    text = header.strip()
+    if text.endswith("]") and " [" in text:
+        name, _, unit = text[:-1].rpartition(" [")
+        return name.strip(), unit.strip()
+    return text, None
+
+
+def write_csv(ds: xr.Dataset, path) -> None:
+    """`ds` as one CSV table, a row per lane: the dimensions first, then the variables, each
+    column headed `name [unit]` (`csv_column`)."""
+    df = ds.to_dataframe().reset_index()
+    df.columns = [csv_column(str(k), ds[k].attrs.get("units") if k in ds.variables else None) for k in df.columns]
+    df.to_csv(path, index=False)
+
+
 def describe(x) -> str:
     """A drag law, excitation or other Module as text for a file attribute."""
     if x is None:
@@ -320,7 +343,7 @@ class ChunkStore:
             self.flush()
             return
         if self.csv:
-            ds.to_dataframe().to_csv(self.path)
+            write_csv(ds, self.path)
             return
         tmp = f"{self.path}.{os.getpid()}.tmp"
         write_netcdf(ds, tmp)

@@ -2,6 +2,7 @@
 
 import json
 import os
+import pathlib
 import re
 import signal
 import subprocess
@@ -117,6 +118,119 @@ def test_one_grammar_across_subcommands(capsys):
     assert (a.out, a.t1, a.drag) == ("v.gif", 2.0, "cgs")
     err = capsys.readouterr().err
     assert "use --n-freq" in err and "use --out" in err and "use --t1" in err and "use --drag cgs" in err
+
+
+def _options(p):
+    """(visible flag -> action, hidden old spelling -> action) of one subcommand."""
+    visible, old = {}, {}
+    for a in p._actions:
+        for s in a.option_strings:
+            if isinstance(a, _common._Deprecated):
+                old[s] = a
+            elif a.help != "==SUPPRESS==":
+                visible[s] = a
+    return visible, old
+
+
+# The one spelling of each concept that several commands share (docs/cli.md), by what its
+# help says: an option whose help reads like this must have this name.
+_CONCEPTS = [
+    (r"CSV file with time \(s\) and acceleration", "--vibration"),
+    (r"load coefficients lo,hi in N m s", "--load-bounds"),
+    (r"Dask cluster", "--dask-workers"),
+    (r"number of rattlebacks", "--n-bodies"),
+    (r"components u1,u2 of the vertical", "--tilt"),
+    (r"centre-of-mass offset", "--com-offset"),
+    (r"^number of frequencies", "--n-freq"),
+    (r"phase messages or progress bars", "--quiet"),
+]
+
+
+def test_one_spelling_per_concept_and_old_spellings_hidden():
+    """Across commands, one visible name per option and one option per name, with the same
+    metavar; each concept of `_CONCEPTS` under its one name; every old spelling hidden,
+    stored where its replacement is, nowhere the primary name of what it meant (sensor's old
+    --method is the bank design; sweep's --method, the integration method, is another
+    option), and listed in docs/cli.md."""
+    subs = _subcommands()
+    dests, flags, metavars, olds, offenders = {}, {}, {}, {}, []
+    for name, p in subs.items():
+        visible, old = _options(p)
+        for s, a in old.items():
+            olds.setdefault(s, set()).add(a.dest)
+        for s, a in visible.items():
+            flags.setdefault(s, set()).add(a.dest)
+            dests.setdefault(a.dest, set()).add(tuple(a.option_strings))
+            if not (s == "--out" and name == "demo"):  # the one --out that is a folder
+                metavars.setdefault(s, set()).add(a.metavar)
+            for pattern, want in _CONCEPTS:
+                if re.search(pattern, a.help or "") and want not in a.option_strings:
+                    offenders.append(f"{name} {s}: reads like {want}")
+        for s, a in old.items():
+            new = a.new.split()[0]
+            if new not in visible or visible[new].dest != a.dest:
+                offenders.append(f"{name} {s}: its replacement {new} is not an option storing {a.dest!r}")
+    offenders += [f"{s} means {d}" for s, d in flags.items() if len(d) > 1]
+    offenders += [f"{d} is spelled {sorted(f)}" for d, f in dests.items() if len(f) > 1]
+    offenders += [f"{s} has metavars {m}" for s, m in metavars.items() if len(m) > 1]
+    offenders += [f"{s} is deprecated and a primary name" for s, d in olds.items() if d & flags.get(s, set())]
+    assert not offenders, offenders
+    assert {"-K", "--K", "--csv", "--bounds", "--workers", "--nfreq", "--nparam", "--duration"} <= set(olds)
+    page = (pathlib.Path(__file__).parent.parent / "docs" / "cli.md").read_text()
+    table = page[page.index("## Old spellings") :]
+    assert not [s for s in olds if f"`{s}" not in table], "old spellings missing from docs/cli.md"
+
+
+@pytest.mark.parametrize(
+    "old, new, dest",
+    [
+        (["sensor", "-K", "4"], ["sensor", "--n-bodies", "4"], "n_bodies"),
+        (["sensor", "--K", "4"], ["sensor", "--n-bodies", "4"], "n_bodies"),
+        (["sensor", "--csv", "r.csv"], ["sensor", "--vibration", "r.csv"], "vibration"),
+        (["harvest", "--bounds", "1e-8,1e-5"], ["harvest", "--load-bounds", "1e-8,1e-5"], "load_bounds"),
+        (["sweep", "--workers", "3"], ["sweep", "--dask-workers", "3"], "dask_workers"),
+        (["sweep", "--nfreq", "3"], ["sweep", "--n-freq", "3"], "n_freq"),
+    ],
+)
+def test_old_spellings_work_and_say_so(old, new, dest, capsys):
+    """An old spelling stores what the new one does, and prints one line on stderr naming it;
+    the new one prints nothing."""
+    parser = build_parser()
+    want = getattr(parser.parse_args(new), dest)
+    assert capsys.readouterr().err == ""
+    assert getattr(parser.parse_args(old), dest) == want
+    assert capsys.readouterr().err == f"rattlejax: warning: {old[1]} is deprecated; use {new[1]}\n"
+
+
+def test_old_sensor_waveform_csv(capsys):
+    """`sensor --waveform csv --csv FILE` still reads the record FILE; `--vibration FILE`
+    alone is the new spelling, and a synthetic --waveform beside a record is refused."""
+    from rattlejax.cli._sensor import _waveform
+
+    parser = build_parser()
+    args = parser.parse_args(["sensor", "--waveform", "csv", "--csv", "r.csv"])
+    assert (_waveform(args), args.vibration) == ("csv", "r.csv")
+    err = capsys.readouterr().err.splitlines()
+    assert err == [
+        "rattlejax: warning: --waveform csv is deprecated; use --vibration CSV alone",
+        "rattlejax: warning: --csv is deprecated; use --vibration",
+    ]
+    assert _waveform(parser.parse_args(["sensor", "--vibration", "r.csv"])) == "csv"
+    assert _waveform(parser.parse_args(["sensor"])) == "sine"
+    with pytest.raises(ValueError, match="--vibration replaces --waveform"):
+        _waveform(parser.parse_args(["sensor", "--vibration", "r.csv", "--waveform", "sine"]))
+
+
+def test_old_body_parameter_name_h_is_com_offset(capsys):
+    """`design --free ...,h` (the paper's symbol) still works, as `com_offset`."""
+    assert _common.parameter_names("a1,h,delta", "--free") == "a1,com_offset,delta"
+    assert _common.parameter_values({"h": 1e-4}, "--tolerances") == {"com_offset": 1e-4}
+    assert _common.public_parameter_names(("a1", "h")) == ["a1", "com_offset"]
+    err = capsys.readouterr().err.splitlines()
+    assert err == [
+        "rattlejax: warning: --free h is deprecated; use --free com_offset",
+        "rattlejax: warning: --tolerances h=... is deprecated; use --tolerances com_offset=...",
+    ]
 
 
 def test_default_out_names_follow_the_arguments(tmp_path):
@@ -348,8 +462,9 @@ def bad_files(tmp_path):
         (["modes", "--body", "{d}"], "is a folder"),
         (["simulate", "--t1", "0.1", "--out", "{d}/a_file/run.nc"], "is a file, not a folder"),
         (["sweep", "--n-freq", "2", "--out", "{d}/a_file/s.nc"], "is a file, not a folder"),
-        (["sensor", "-K", "2", "--waveform", "csv", "--csv", "{d}/binary.csv"], "binary.csv"),
-        (["sensor", "-K", "2", "--bank", "{d}/keys.json"], "must hold a non-empty list"),
+        (["sensor", "--n-bodies", "2", "--vibration", "{d}/binary.csv"], "binary.csv"),
+        (["sensor", "--vibration", "{d}/binary.csv", "--waveform", "square"], "--vibration replaces --waveform"),
+        (["sensor", "--n-bodies", "2", "--bank", "{d}/keys.json"], "must hold a non-empty list"),
         (["sensor", "--bank", "{d}/missing.json"], "does not exist"),
         (["design", "--target-hz", "20", "--body", "{d}/list.json"], "JSON list"),
         (["identify", "--paper", "III"], "--paper must be I or II"),
@@ -609,8 +724,8 @@ def test_sweep_prints_how_many_lanes_met_tol(tmp_path, capsys):
 
 
 def test_every_help_text_names_its_default():
-    """Each option with a default says it in its help (so a changed default cannot leave a
-    stale help text behind): the default's value, as `str` or `%g`, appears there."""
+    """Each option with a default shows it in its help through argparse's `%(default)s`, so a
+    changed default cannot leave a stale help text behind."""
     import argparse
 
     from rattlejax.cli import build_parser
@@ -623,15 +738,12 @@ def test_every_help_text_names_its_default():
             d = a.default
             if d is None or d is False or d == argparse.SUPPRESS or isinstance(a, argparse._HelpAction) or not a.help:
                 continue
-            text = a.help % {"default": d} if "%(default)" in a.help else a.help
-            try:
-                value = float(d)
-            except (TypeError, ValueError):
-                value = None
-            numbers = {float(x) for x in re.findall(r"(?<![\w.])[-+]?\d+(?:\.\d*)?(?:e[-+]?\d+)?", text)}
-            if str(d) not in text and (value is None or value not in numbers):
+            if "%(default)s" not in a.help:
                 missing.append(f"{name} {'/'.join(a.option_strings)} (default {d!r}): {a.help!r}")
     assert not missing, "\n".join(missing)
+    # and the rendered help shows the value
+    text = " ".join(sub.choices["harvest"].format_help().split())
+    assert "(default 1e-9,1e-4)" in text and "(default 60.0)" in text
 
 
 def test_warnings_and_notes_go_to_stderr():
@@ -719,12 +831,31 @@ def _check_cf_file(path):
     with h5py.File(path, "r") as f:
         filled = [k for k in coords if k in f and "_FillValue" in f[k].attrs]
         assert not filled, (path, filled)
+        as_bytes = [k for k in f if isinstance(f[k], h5py.Dataset) and f[k].dtype.kind == "S"]
+        assert not as_bytes, (path, as_bytes)  # booleans are 0/1 integers with CF flags
+
+
+def _check_csv_file(path, nc_path):
+    """The CSV twin of a NetCDF file: one header row, each column `name [unit]` with the
+    NetCDF variable's unit, or `name` alone where the variable has none (flags, booleans)."""
+    header = path.read_text().splitlines()[0].split(",")
+    with xr.open_dataset(nc_path, engine="h5netcdf") as ds:
+        units = {k: v.attrs.get("units") or None for k, v in ds.variables.items()}
+        dims = set(ds.dims)
+    wrong = []
+    for head in header:
+        m = re.fullmatch(r"(\w+)(?: \[([^\]]+)\])?", head)
+        if m is None or (m[1] not in units and m[1] not in dims) or m[2] != units.get(m[1]):
+            wrong.append((head, units.get(m[1]) if m else None))
+    assert not wrong, (path, wrong)
+    assert any("[" in h for h in header), header
 
 
 def test_every_netcdf_file_describes_itself(tmp_path):
     """Sweep, simulate and harvest (a map and a recorded vibration) files: CF-1.8 with a title,
-    a history and the paper, units and long names on every variable, CF flags on booleans, no
-    fill value on coordinates."""
+    a history and the paper, units and long names on every variable, CF flags on booleans (no
+    booleans as bytes), no fill value on coordinates; and their CSV twins, `name [unit]` in
+    the header."""
     files = {
         "sweep": (tmp_path / "s.nc", [*TINY_SWEEP]),
         "simulate": (tmp_path / "r.nc", ["simulate", "--t1", "0.2", "--n-save", "11"]),
@@ -752,3 +883,12 @@ def test_every_netcdf_file_describes_itself(tmp_path):
     for name, (path, argv) in files.items():
         assert main([*argv, "--out", str(path)]) == 0, name
         _check_cf_file(path)
+        # the same run as CSV: units in the header, as in the NetCDF file
+        assert main([*argv, "--out", str(path.with_suffix(".csv"))]) == 0, name
+        _check_csv_file(path.with_suffix(".csv"), path)
+    # `rattlejax plot` reads the sweep CSV back, units included
+    from rattlejax.cli._plot import load
+
+    ds = load(str(tmp_path / "s.csv"))
+    assert ds["spin"].attrs["units"] == "rad/s" and ds["freq"].attrs["units"] == "Hz"
+    assert ds.sizes["freq"] == 2 and ds["failed"].dtype == bool

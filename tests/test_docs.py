@@ -202,7 +202,7 @@ _MATH_PAGES = [
 def test_site_math_renders_offline_in_a_browser(built_site, browser, page, sources, at_least):
     """Opened from file:// without a network, the page's math is typeset by the site's own
     MathJax, in its own fonts: no raw TeX is left, every formula has a size, none is an error,
-    and nothing but the theme's optional web font is asked of the network."""
+    and nothing is asked of the network (the theme's web font is off: `font: false`)."""
     tab = browser.new_page()
     errors, remote = [], []
     tab.on("pageerror", lambda e: errors.append(str(e)))
@@ -239,7 +239,7 @@ def test_site_math_renders_offline_in_a_browser(built_site, browser, page, sourc
     assert math["empty"] == 0 and math["errors"] == 0, math
     assert math["fonts"] == ["loaded"], f"MathJax's math italic font did not load: {math['fonts']}"
     assert not errors, errors
-    assert all(u.startswith("https://fonts.googleapis.com/") for u in remote), remote
+    assert not remote, remote
 
 
 def test_site_search_and_navigation_work_offline(built_site, browser):

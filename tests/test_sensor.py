@@ -155,7 +155,7 @@ def test_cli_sensor_estimates_and_saves_bank(tmp_path, capsys):
     from rattlejax.cli import main
 
     bank_json = tmp_path / "bank.json"
-    argv = ["sensor", "-K", str(K), "--band", "14,28", "--freq", "19.5", "--t-read", "3"]
+    argv = ["sensor", "--n-bodies", str(K), "--band", "14,28", "--freq", "19.5", "--t-read", "3"]
     assert main(argv + ["--save-bank", str(bank_json)]) == 0
     out = capsys.readouterr().out
     line = next(ln for ln in out.splitlines() if ln.startswith("estimated base frequency"))
@@ -177,20 +177,21 @@ def test_cli_sensor_estimates_and_saves_bank(tmp_path, capsys):
 @pytest.mark.parametrize(
     "argv, name",
     [
-        (["-K", "0"], "--K"),
+        (["--n-bodies", "0"], "--n-bodies"),
         (["--band", "30,10"], "band"),
         (["--band", "12"], "--band"),
         (["--t-read", "-1"], "--t-read"),
         (["--threshold", "0"], "--threshold"),
         (["--tilt", "0.1"], "--tilt"),
         (["--accel", "12"], "below g"),
-        (["--waveform", "csv"], "--csv"),
+        (["--waveform", "csv"], "needs --vibration"),
+        (["--waveform", "random", "--vibration", "docs/data/example_accel.csv"], "--vibration replaces --waveform"),
     ],
 )
 def test_cli_sensor_bad_input(argv, name, capsys):
     from rattlejax.cli import main
 
-    assert main(["sensor", "-K", "3", *argv]) == 2
+    assert main(["sensor", "--n-bodies", "3", *argv]) == 2
     assert name in capsys.readouterr().err
 
 

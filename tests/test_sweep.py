@@ -275,7 +275,7 @@ def test_csv_output(paper1, tmp_path):
     p = tmp_path / "s.csv"
     rj.sweep(paper1, [10.0, 20.0], t1=0.2, method="rk4", chunk_size=2, progress=False, output=p)
     text = p.read_text().splitlines()
-    assert text[0].startswith("freq,") and "spin" in text[0] and len(text) == 3
+    assert text[0].startswith("freq [Hz],") and "spin [rad/s]" in text[0].split(",") and len(text) == 3
 
 
 def test_multi_device_equals_single_device(tmp_path):

@@ -31,7 +31,7 @@ from . import (
     _simulate,
     _sweep,
 )
-from ._common import Parser
+from ._common import DEFAULT_ACCEL, DEFAULT_FREQ, DRAG_CHOICES, Parser
 
 __all__ = ["build_parser", "cache_dir", "console_main", "main"]
 
@@ -46,7 +46,10 @@ def build_parser() -> argparse.ArgumentParser:
         description="Differentiable rattleback simulator (Nanda, Singla & Karami 2016). SI units, Hz for "
         "frequencies. Every subcommand shares one grammar: --out PATH is the file it writes (its "
         "extension picks the format; default out/<command>-<hash of the arguments>.<ext>), --json prints "
-        "the result as JSON, --accel is in m/s^2 (default 3), --drag is one of none,cgs,mixed,si.",
+        f"the result as JSON, --accel is in m/s^2 (default {DEFAULT_ACCEL:g}), --freq in Hz (default "
+        f"{DEFAULT_FREQ:g}), --drag is one of {','.join(DRAG_CHOICES)} (default none), --quiet silences "
+        "the progress that long commands show on stderr. Old option spellings still work, with a "
+        "one-line deprecation note on stderr.",
     )
     parser.add_argument("--version", action="version", version=f"rattlejax {rj.__version__}")
     parser.add_argument("--debug", action="store_true", help="show the full traceback of an error")

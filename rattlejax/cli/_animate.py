@@ -25,24 +25,26 @@ def register(subparsers) -> None:
     c.add_body_options(p)
     g = p.add_argument_group("initial state")
     c.add_state_options(g)
-    g.add_argument("--heading", type=float, default=0.0, help="initial heading in rad (default 0)")
+    g.add_argument("--heading", type=float, default=0.0, help="initial heading in rad (default %(default)s)")
     g = p.add_argument_group("platform and dissipation")
     add_platform_options(g)
     g = p.add_argument_group("video")
-    g.add_argument("--t1", type=float, default=3.0, help="simulated time in s (default 3)")
+    g.add_argument("--t1", type=float, default=3.0, help="simulated time in s (default %(default)s)")
     c.deprecated_alias(g, "--duration", new="--t1", dest="t1", type=float)
-    g.add_argument("--fps", type=float, default=20.0, help="video frames per second (default 20)")
+    g.add_argument("--fps", type=float, default=20.0, help="video frames per second (default %(default)s)")
     g.add_argument(
-        "--slowdown", type=float, default=1.0, help="1 = real time, 2 = half speed, 0.5 = double (default 1)"
+        "--slowdown", type=float, default=1.0, help="1 = real time, 2 = half speed, 0.5 = double (default %(default)s)"
     )
-    g.add_argument("--max-frames", type=int, default=600, help="refuse videos with more frames (default 600)")
-    g.add_argument("--dense", type=int, default=4, help="save points per frame for the contact path (default 4)")
-    g.add_argument("--dpi", type=float, default=60, help="resolution (default 60)")
-    g.add_argument("--size", metavar="W,H", default="4,3.2", help="figure size in inches (default 4,3.2)")
+    g.add_argument("--max-frames", type=int, default=600, help="refuse videos with more frames (default %(default)s)")
+    g.add_argument(
+        "--dense", type=int, default=4, help="save points per frame for the contact path (default %(default)s)"
+    )
+    g.add_argument("--dpi", type=float, default=60, help="resolution in dots per inch (default %(default)s)")
+    g.add_argument("--size", metavar="W,H", default="4,3.2", help="figure size in inches (default %(default)s)")
     c.add_out_option(g, "video file: .gif or .mp4 (mp4 needs ffmpeg)", "out/animate-<hash of the arguments>.gif")
     c.deprecated_alias(g, "-o", "--output", new="--out", dest="out")
     g.add_argument("--film-strip", metavar="PNG", help="also write a multi-panel film strip image")
-    g.add_argument("--panels", type=int, default=7, help="snapshots in the film strip (default 7)")
+    g.add_argument("--panels", type=int, default=7, help="snapshots in the film strip (default %(default)s)")
     c.add_json_option(p)
     p.set_defaults(func=run)
 

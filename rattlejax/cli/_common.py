@@ -45,6 +45,11 @@ class Parser(argparse.ArgumentParser):
         self.exit(2, f"rattlejax: error: {message}{where}\n")
 
 
+def deprecation(old: str, new: str) -> None:
+    """The one-line note an old spelling prints on stderr (the command goes on)."""
+    print(f"rattlejax: warning: {old} is deprecated; use {new}", file=sys.stderr)
+
+
 class _Deprecated(argparse.Action):
     """A hidden old spelling of an option: works, and says which spelling replaces it."""
 
@@ -53,12 +58,13 @@ class _Deprecated(argparse.Action):
         super().__init__(option_strings, dest, **kw)
 
     def __call__(self, parser, namespace, values, option_string=None):
-        print(f"rattlejax: warning: {option_string} is deprecated; use {self.new}", file=sys.stderr)
+        deprecation(str(option_string), self.new)
         setattr(namespace, self.dest, values)
 
 
 def deprecated_alias(p, *flags: str, new: str, dest: str, **kw) -> None:
-    """Accept `flags` as a hidden, deprecated spelling of the option `new`."""
+    """Accept `flags` as a hidden, deprecated spelling of the option `new` (same `dest`, so
+    the same value): it prints one line on stderr naming `new`, and `--help` does not show it."""
     p.add_argument(
         *flags, dest=dest, action=_Deprecated, new=new, default=argparse.SUPPRESS, help=argparse.SUPPRESS, **kw
     )
@@ -110,7 +116,7 @@ def add_body_options(p: argparse.ArgumentParser) -> None:
     """Add --preset / --body / explicit geometry options to a subparser."""
     g = p.add_argument_group("body (a preset, a JSON file, or explicit solid-ellipsoid parameters)")
     g.add_argument(
-        "--preset", default=DEFAULT_PRESET, help=f"named body: {', '.join(PRESET_NAMES)} (default {DEFAULT_PRESET})"
+        "--preset", default=DEFAULT_PRESET, help=f"named body: {', '.join(PRESET_NAMES)} (default %(default)s)"
     )
     g.add_argument(
         "--body",
@@ -121,7 +127,9 @@ def add_body_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--mass", type=float, help="mass M in kg (solid ellipsoid; overrides the preset's)")
     g.add_argument("--semi-axes", metavar="A1,A2,A3", help="semi-axes in m, e.g. 0.047,0.0104,0.00997")
     g.add_argument("--delta", type=float, help="inertia-axis angle delta in rad")
-    g.add_argument("--com-offset", type=float, help="centre-of-mass offset h in m (positive: lower)")
+    g.add_argument(
+        "--com-offset", type=float, help="centre-of-mass offset in m below the geometric centre (the paper's h)"
+    )
 
 
 def check_body_args(args) -> None:
@@ -172,7 +180,7 @@ def body_from_args(args):
 
 def _drag_choice(text: str) -> str:
     if text == "paper":  # the old spelling of `rattlejax animate`
-        print("rattlejax: warning: --drag paper is deprecated; use --drag cgs", file=sys.stderr)
+        deprecation("--drag paper", "--drag cgs")
         return "cgs"
     if text not in DRAG_CHOICES:
         raise argparse.ArgumentTypeError(f"invalid choice {text!r} (choose from {', '.join(DRAG_CHOICES)})")
@@ -185,9 +193,9 @@ def add_drag_option(g) -> None:
         type=_drag_choice,
         default="none",
         metavar="{" + ",".join(DRAG_CHOICES) + "}",
-        help="the paper's quadratic drag (rattlejax.paper_drag): none (conservative, default), its "
-        "table read in cgs units, linear part SI + angular part cgs (mixed), or literally in SI "
-        "(see docs/paper_errata.md)",
+        help="the paper's quadratic drag (rattlejax.paper_drag): none (conservative), its table read "
+        "in cgs units (cgs), linear part SI + angular part cgs (mixed), or literally in SI (si); "
+        "default %(default)s (see docs/paper_errata.md)",
     )
 
 
@@ -202,7 +210,7 @@ def add_accel_option(g, *, many: bool = False) -> None:
         "--accel",
         type=kind,
         default=kind(DEFAULT_ACCEL) if many else DEFAULT_ACCEL,
-        help=f"platform acceleration amplitude A in m/s^2, below g{extra} (default {DEFAULT_ACCEL:g}, the "
+        help=f"platform acceleration amplitude A in m/s^2, below g{extra} (default %(default)s, the "
         "paper's; 0 = fixed platform)",
     )
 
@@ -214,7 +222,7 @@ def add_freq_option(g, *, many: bool = False) -> None:
         "--freq",
         type=kind,
         default=kind(DEFAULT_FREQ) if many else DEFAULT_FREQ,
-        help=f"platform frequency f in Hz{extra} (default {DEFAULT_FREQ:g})",
+        help=f"platform frequency f in Hz{extra} (default %(default)s)",
     )
 
 
@@ -224,7 +232,7 @@ def add_n_freq_option(p, default: int) -> None:
         dest="n_freq",
         type=int,
         default=default,
-        help=f"number of frequencies, evenly spaced over [--fmin, --fmax] (default {default})",
+        help="number of frequencies, evenly spaced over [--fmin, --fmax] (default %(default)s)",
     )
     deprecated_alias(p, "--nfreq", new="--n-freq", dest="n_freq", type=int)
 
@@ -233,24 +241,117 @@ def add_state_options(g) -> None:
     g.add_argument(
         "--spin",
         type=float,
+        metavar="N",
         default=0.0,
-        help="initial w3 in rad/s (positive = preferred direction of the presets; default 0)",
+        help="initial w3 in rad/s (positive = preferred direction of the presets; default %(default)s)",
     )
     g.add_argument("--omega", metavar="W1,W2,W3", help="full initial angular velocity in rad/s (overrides --spin)")
+    add_tilt_option(g)
+
+
+def add_tilt_option(g) -> None:
+    """`--tilt U1,U2`: the initial tilt, the same option wherever a run starts from rest."""
     g.add_argument(
         "--tilt",
         metavar="U1,U2",
         default=DEFAULT_TILT,
-        help=f"initial horizontal components of the vertical u (default the paper's {DEFAULT_TILT})",
+        help="initial horizontal components u1,u2 of the vertical in body axes, dimensionless "
+        "(default the paper's %(default)s)",
     )
+
+
+def parse_tilt(args) -> list[float]:
+    """The two numbers of --tilt, checked."""
+    return parse_floats(args.tilt, "--tilt", 2, "(u1,u2: components of the vertical, dimensionless)")
+
+
+def add_displacement_option(g) -> None:
+    """`--displacement D`: the platform's amplitude as a displacement instead of --accel."""
+    g.add_argument(
+        "--displacement",
+        type=float,
+        help="platform displacement amplitude in m (instead of --accel: A = d (2 pi f)^2)",
+    )
+
+
+def add_load_bounds_option(g, what: str) -> None:
+    """`--load-bounds LO,HI` (N m s): the load range that `harvest` and `design` search."""
+    g.add_argument(
+        "--load-bounds",
+        dest="load_bounds",
+        metavar="LO,HI",
+        default="1e-9,1e-4",
+        help=f"{what}: load coefficients lo,hi in N m s (default %(default)s)",
+    )
+
+
+def add_vibration_options(g, *, deprecated_csv: bool = False) -> None:
+    """`--vibration CSV` (a measured platform acceleration) with its column names and
+    `--periodic`: the same options in every command that takes a record."""
+    g.add_argument(
+        "--vibration",
+        metavar="CSV",
+        help="measured platform acceleration: a CSV file with time (s) and acceleration (m/s^2) columns",
+    )
+    if deprecated_csv:
+        deprecated_alias(g, "--csv", new="--vibration", dest="vibration")
+    g.add_argument("--periodic", action="store_true", help="--vibration: repeat the record (else rest after its end)")
+    g.add_argument("--time-column", default="time", help="--vibration: name of the time column (default %(default)s)")
+    g.add_argument(
+        "--accel-column", default="accel", help="--vibration: name of the acceleration column (default %(default)s)"
+    )
+
+
+def vibration_from_args(args):
+    """The `RecordedAccel` of --vibration, or None."""
+    if not args.vibration:
+        return None
+    try:
+        return rj.RecordedAccel.from_csv(
+            args.vibration, time_column=args.time_column, accel_column=args.accel_column, periodic=args.periodic
+        )
+    except UnicodeDecodeError:
+        raise ValueError(f"--vibration {args.vibration!r} is not a text CSV file") from None
+
+
+# Body parameter names: the library's (`com_offset`); `h`, the paper's symbol, is an old spelling.
+_OLD_PARAM_NAMES = {"h": "com_offset"}
+
+
+def parameter_names(text: str | None, option: str) -> str | None:
+    """A comma list of body parameter names (`--free`), with the old spelling `h` read as
+    `com_offset` (and a deprecation note)."""
+    if text is None:
+        return None
+    names = [s.strip() for s in text.split(",")]
+    for k, n in enumerate(names):
+        if n in _OLD_PARAM_NAMES:
+            deprecation(f"{option} {n}", f"{option} {_OLD_PARAM_NAMES[n]}")
+            names[k] = _OLD_PARAM_NAMES[n]
+    return ",".join(names)
+
+
+def parameter_values(values: dict, option: str) -> dict:
+    """`{name: value}` (`--tolerances`), with the old name `h` read as `com_offset`."""
+    out = {}
+    for n, v in values.items():
+        if n in _OLD_PARAM_NAMES:
+            deprecation(f"{option} {n}=...", f"{option} {_OLD_PARAM_NAMES[n]}=...")
+            n = _OLD_PARAM_NAMES[n]
+        out[n] = v
+    return out
+
+
+def public_parameter_names(names) -> list[str]:
+    """Names as the command line writes them: `com_offset`, never the design module's `h`."""
+    return [_OLD_PARAM_NAMES.get(str(n), str(n)) for n in names]
 
 
 def state_from_args(args) -> tuple[list[float], list[float]]:
     """(tilt, omega) from --tilt / --omega / --spin, checked."""
     omega = parse_floats(args.omega, "--omega", 3, "rad/s") if args.omega else [0.0, 0.0, args.spin]
     require(math.isfinite(omega[2]), f"--spin must be finite (rad/s), got {args.spin!r}")
-    tilt = parse_floats(args.tilt, "--tilt", 2, "(u1,u2: components of the vertical, dimensionless)")
-    return tilt, omega
+    return parse_tilt(args), omega
 
 
 # ---------------------------------------------------------------- outputs
@@ -270,7 +371,7 @@ def add_json_option(p) -> None:
 # Options that change where or how results are shown, not what they are.
 _NOT_RESULT = {"out", "plot", "film_strip", "json", "quiet", "no_resume", "debug", "func", "command"}
 # Options naming input files: their content, not their name, enters the default output name.
-_INPUT_FILES = ("body", "bank", "csv")
+_INPUT_FILES = ("body", "bank", "vibration", "motion")
 
 
 def default_out(command: str, args, ext: str) -> str:

@@ -22,15 +22,18 @@ def register(sub) -> None:
         "--out",
         metavar="DIR",
         default=c.OUT_DIR,
-        help=f"output FOLDER (the one command whose --out is a folder; default {c.OUT_DIR})",
+        help="output FOLDER (the one command whose --out is a folder; default %(default)s)",
     )
-    p.add_argument("--fmin", type=float, default=5.0, help="lowest platform frequency in Hz (default 5)")
-    p.add_argument("--fmax", type=float, default=35.0, help="highest platform frequency in Hz (default 35)")
+    p.add_argument("--fmin", type=float, default=5.0, help="lowest platform frequency in Hz (default %(default)s)")
+    p.add_argument("--fmax", type=float, default=35.0, help="highest platform frequency in Hz (default %(default)s)")
     c.add_n_freq_option(p, 31)
     c.add_quiet_option(p)
     c.add_json_option(p)
     p.add_argument(
-        "--t1", type=float, default=10.0, help="horizon of both runs in s (default 10, the paper's read-out time)"
+        "--t1",
+        type=float,
+        default=10.0,
+        help="horizon of both runs in s (default %(default)s, the paper's read-out time)",
     )
     p.set_defaults(func=run, datasets=True)
 

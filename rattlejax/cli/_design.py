@@ -25,7 +25,8 @@ def register(sub) -> None:
     p.add_argument("--target-hz", type=float, help="target base frequency in Hz (required unless --objective power)")
     p.add_argument(
         "--free",
-        help="comma-separated free parameters among a1,a2,a3,delta,h,mass (default a1,a2,delta; "
+        metavar="P1,P2,...",
+        help="comma-separated free parameters among a1,a2,a3,delta,com_offset,mass (default a1,a2,delta; "
         "a2,a3,delta for --objective power, which keeps the length a1 and the mass)",
     )
     p.add_argument(
@@ -38,55 +39,60 @@ def register(sub) -> None:
         "--objective",
         choices=("peak", "spin", "bandwidth", "power"),
         default="peak",
-        help="stage two: peak only (default), or also maximise the resonant spin or the resonance "
+        help="stage two: peak only, or also maximise the resonant spin or the resonance "
         "width with the peak kept at the target (spin/bandwidth imply --stage nonlinear); power: "
         "the harvester (geometry and load) that harvests most from --vibration or the sine "
-        "--accel/--freq (rattlejax.design_harvester)",
+        "--accel/--freq (rattlejax.design_harvester) (default %(default)s)",
     )
     p.add_argument(
         "--width-level",
         type=float,
         default=0.8,
-        help="the bandwidth is the width at this fraction of the peak spin, in (0, 1) (default 0.8: "
+        help="the bandwidth is the width at this fraction of the peak spin, in (0, 1) (default %(default)s: "
         "the short-horizon resonance is broad, its half-maximum region spans more than +-20%%)",
     )
-    p.add_argument("--amin", type=float, default=1e-3, help="lower bound of every free semi-axis in m (default 1e-3)")
-    p.add_argument("--amax", type=float, default=0.5, help="upper bound of every free semi-axis in m (default 0.5)")
+    p.add_argument(
+        "--amin", type=float, default=1e-3, help="lower bound of every free semi-axis in m (default %(default)s)"
+    )
+    p.add_argument(
+        "--amax", type=float, default=0.5, help="upper bound of every free semi-axis in m (default %(default)s)"
+    )
     p.add_argument(
         "--margin",
         type=float,
         default=0.02,
-        help="stability margin: radii of curvature >= (1+margin) x centre-of-mass height (default 0.02)",
+        help="stability margin: radii of curvature >= (1+margin) x centre-of-mass height (default %(default)s)",
     )
     p.add_argument("--density", type=float, help="solid of this density in kg/m^3 (mass follows the geometry)")
-    p.add_argument("--starts", type=int, default=16, help="number of initial guesses, vmapped (default 16)")
+    p.add_argument("--starts", type=int, default=16, help="number of initial guesses, vmapped (default %(default)s)")
     c.add_accel_option(p)
     p.add_argument("--verify-t1", type=float, help="horizon of the verification sweep in s (default 120 periods)")
     p.add_argument("--no-verify", action="store_true", help="skip the verification sweep")
     c.add_quiet_option(p)
     g = p.add_argument_group("harvester (--objective power)")
-    add_vibration_options(g)
+    c.add_vibration_options(g)
     c.add_freq_option(g)
     g.add_argument(
         "--t1",
         type=float,
         default=20.0,
-        help="length of the optimised run in s (default 20; a short run can reward a transient that dies later)",
+        help="length of the optimised run in s (default %(default)s; a short run can reward a transient that dies later)",
     )
     g.add_argument(
         "--t-avg",
         type=float,
         default=10.0,
-        help="averaging window [t1 - t_avg, t1] of the mean power in s (default 10)",
+        help="averaging window [t1 - t_avg, t1] of the mean power in s (default %(default)s)",
     )
     g.add_argument(
-        "--offset", type=float, default=0.0, help="start of the optimised segment of the record in s (default 0)"
+        "--offset",
+        type=float,
+        default=0.0,
+        help="start of the optimised segment of the record in s (default %(default)s)",
     )
     g.add_argument("--load", type=float, help="fixed load coefficient c_e in N m s (default: co-optimised)")
-    g.add_argument(
-        "--load-bounds", default="1e-9,1e-4", help="co-optimised load range lo,hi in N m s (default 1e-9,1e-4)"
-    )
-    g.add_argument("--steps", type=int, default=30, help="gradient iterations (default 30)")
+    c.add_load_bounds_option(g, "the range of the co-optimised load")
+    g.add_argument("--steps", type=int, default=30, help="gradient iterations (default %(default)s)")
     g.add_argument(
         "--tolerances",
         metavar="NAME=HALF_WIDTH,...",
@@ -94,7 +100,10 @@ def register(sub) -> None:
         "a2=1e-4,a3=1e-4,delta=0.0087",
     )
     g.add_argument(
-        "--samples", type=int, default=8, help="--tolerances: bodies averaged, the nominal one included (default 8)"
+        "--samples",
+        type=int,
+        default=8,
+        help="--tolerances: bodies averaged, the nominal one included (default %(default)s)",
     )
     g.add_argument(
         "--segments",
@@ -111,32 +120,6 @@ def register(sub) -> None:
     c.add_json_option(p)
     c.add_body_options(p)
     p.set_defaults(func=run, datasets=True)
-
-
-def add_vibration_options(g) -> None:
-    """`--vibration CSV` (a measured record) with its column names and `--periodic`."""
-    g.add_argument(
-        "--vibration",
-        metavar="CSV",
-        help="measured platform acceleration: a CSV file with time (s) and acceleration (m/s^2) columns",
-    )
-    g.add_argument("--periodic", action="store_true", help="--vibration: repeat the record (else rest after its end)")
-    g.add_argument("--time-column", default="time", help="--vibration: name of the time column (default time)")
-    g.add_argument(
-        "--accel-column", default="accel", help="--vibration: name of the acceleration column (default accel)"
-    )
-
-
-def vibration_from_args(args):
-    """The `RecordedAccel` of --vibration, or None."""
-    if not args.vibration:
-        return None
-    try:
-        return rj.RecordedAccel.from_csv(
-            args.vibration, time_column=args.time_column, accel_column=args.accel_column, periodic=args.periodic
-        )
-    except UnicodeDecodeError:
-        raise ValueError(f"--vibration {args.vibration!r} is not a text CSV file") from None
 
 
 def _width_text(width_hz: float, level: float) -> str:
@@ -158,6 +141,7 @@ def _run(args, emit) -> int:
     import numpy as np
 
     c.check_body_args(args)
+    args.free = c.parameter_names(args.free, "--free")
     if args.objective == "power":
         return run_power(args, emit)
     c.require(args.target_hz is not None, "--target-hz is required (unless --objective power)")
@@ -202,7 +186,7 @@ def _run(args, emit) -> int:
     out = {
         "format": "rattlejax.design",
         "target_hz": args.target_hz,
-        "free": list(res.free),
+        "free": c.public_parameter_names(res.free),
         "stage": args.stage,
         "objective": args.objective,
         "accel_amplitude": args.accel,
@@ -210,7 +194,8 @@ def _run(args, emit) -> int:
         "units": {"frequency": "Hz", "spin": "rad/s"},
     }
     print(
-        f"target {args.target_hz:.6g} Hz, free: {', '.join(res.free)}, {res.linear.report['n_converged']}"
+        f"target {args.target_hz:.6g} Hz, free: {', '.join(c.public_parameter_names(res.free))}, "
+        f"{res.linear.report['n_converged']}"
         f"/{res.linear.report['n_starts']} starts converged"
     )
     # The simulated peak sits below the prediction; a widened resonance needs room above it.
@@ -219,7 +204,7 @@ def _run(args, emit) -> int:
         a = np.asarray(body.semi_axes)
         print(
             f"[{name}] a = ({a[0] * 1e3:.4f}, {a[1] * 1e3:.4f}, {a[2] * 1e3:.4f}) mm, delta = {float(body.delta):.5f} rad, "
-            f"h = {float(body.com_offset) * 1e3:.4f} mm, M = {float(body.mass) * 1e3:.4g} g"
+            f"com_offset = {float(body.com_offset) * 1e3:.4f} mm, M = {float(body.mass) * 1e3:.4g} g"
         )
         print(f"[{name}] predicted resonance 2 f_coupled = {float(rj.predicted_resonance_hz(body)):.6g} Hz")
         entry = {"body": rj.body_to_dict(body), "predicted_hz": float(pred)}
@@ -274,7 +259,7 @@ def _tolerances(text):
         name, eq, value = item.partition("=")
         c.require(bool(eq) and bool(name.strip()), f"--tolerances must be NAME=HALF_WIDTH,... (SI units), got {text!r}")
         out[name.strip()] = c.parse_floats(value, f"--tolerances {name.strip()}", 1)[0]
-    return out
+    return c.parameter_values(out, "--tolerances")
 
 
 def run_power(args, emit) -> int:
@@ -298,7 +283,7 @@ def run_power(args, emit) -> int:
     tolerances = _tolerances(args.tolerances) if args.tolerances else None
     segments = c.parse_floats(args.segments, "--segments", unit="s") if args.segments else None
     out_file = c.out_path("design", args, (".json",))
-    base = vibration_from_args(args)
+    base = c.vibration_from_args(args)
     source = args.vibration if base is not None else f"sine {args.accel:g} m/s^2 at {args.freq:g} Hz"
     if base is None:
         base = rj.Sinusoid(args.accel, args.freq)
@@ -341,7 +326,7 @@ def run_power(args, emit) -> int:
         "format": "rattlejax.design",
         "objective": "power",
         "vibration": source,
-        "free": list(res.report["free"]),
+        "free": c.public_parameter_names(res.report["free"]),
         "body": rj.body_to_dict(res.body),
         "load": res.load,
         "load_fraction": res.load_fraction,
@@ -353,7 +338,7 @@ def run_power(args, emit) -> int:
         "predicted_hz": res.predicted_hz,
         "lines_hz": res.lines_hz.tolist(),
         "lines_accel": res.lines_accel.tolist(),
-        "gradient": dict(res.gradient),
+        "gradient": dict(zip(c.public_parameter_names(res.gradient), res.gradient.values())),
         "stages": {
             k: {
                 "body": rj.body_to_dict(s.body),

@@ -7,7 +7,6 @@ import sys
 import rattlejax as rj
 
 from . import _common as c
-from . import _design
 
 
 def register(subparsers) -> None:
@@ -23,24 +22,27 @@ def register(subparsers) -> None:
     g = p.add_argument_group("platform and load")
     c.add_freq_option(g, many=True)
     c.add_accel_option(g, many=True)
-    _design.add_vibration_options(g)
+    c.add_vibration_options(g)
     c.add_drag_option(g)
     g.add_argument(
         "--load",
         help="load coefficient c_e in N m s (comma list for a map); default: the load of a --body "
         "written by `rattlejax design --objective power`, else search the optimum",
     )
-    g.add_argument("--bounds", default="1e-9,1e-4", help="load search bracket lo,hi in N m s (default 1e-9,1e-4)")
-    g.add_argument("--n-grid", type=int, default=13, help="load search: loads per round (default 13)")
-    g.add_argument("--n-refine", type=int, default=2, help="load search: refinement rounds (default 2)")
+    c.add_load_bounds_option(g, "the bracket of the optimal-load search")
+    c.deprecated_alias(g, "--bounds", new="--load-bounds", dest="load_bounds")
+    g.add_argument("--n-grid", type=int, default=13, help="load search: loads per round (default %(default)s)")
+    g.add_argument("--n-refine", type=int, default=2, help="load search: refinement rounds (default %(default)s)")
     g.add_argument(
         "--load-fraction",
         type=float,
         default=1.0,
-        help="R_L/(R_L+R_coil), share of c_e n^2 reaching the load (default 1)",
+        help="R_L/(R_L+R_coil), share of c_e n^2 reaching the load (default %(default)s)",
     )
-    g.add_argument("--t1", type=float, default=60.0, help="run length in s (default 60)")
-    g.add_argument("--t-avg", type=float, default=40.0, help="averaging window [t1 - t_avg, t1] in s (default 40)")
+    g.add_argument("--t1", type=float, default=60.0, help="run length in s (default %(default)s)")
+    g.add_argument(
+        "--t-avg", type=float, default=40.0, help="averaging window [t1 - t_avg, t1] in s (default %(default)s)"
+    )
     c.add_out_option(p, "write the result grid to this file: .nc (NetCDF) or .csv", None)
     c.add_quiet_option(p)
     c.add_json_option(p)
@@ -113,7 +115,7 @@ def run_vibration(args, emit) -> int:
     c.require(0 < args.t_avg <= args.t1, f"--t-avg must be in (0, --t1 = {args.t1:g}] s, got {args.t_avg!r}")
     if args.out:
         c.out_path("harvest", args, (".nc", ".csv"))
-    base = _design.vibration_from_args(args)
+    base = c.vibration_from_args(args)
     body = c.body_from_args(args)
     drag = c.drag_from_args(args)
     dur = float(base.duration)
@@ -157,15 +159,14 @@ def run_vibration(args, emit) -> int:
                 "body": c.body_label(args),
             },
         )
+        from .. import _io
         from .._harvest import describe_variables
 
         describe_variables(ds)  # the long names and units of harvest_dataset's variables
         c.make_parent(args.out)
         if args.out.lower().endswith(".csv"):
-            ds.to_dataframe().to_csv(args.out)
+            _io.write_csv(ds, args.out)
         else:
-            from .. import _io
-
             _io.describe_file(
                 ds, title="rattlejax harvester on a recorded vibration: power per load", source="rattlejax harvest"
             )
@@ -205,7 +206,7 @@ def _run(args, emit) -> int:
     freqs = np.asarray(c.parse_floats(args.freq, "--freq", unit="Hz"))
     amps = np.asarray(c.parse_floats(args.accel, "--accel", unit="m/s^2"))
     loads = np.asarray(c.parse_floats(args.load, "--load", unit="N m s")) if args.load is not None else None
-    lo, hi = c.parse_floats(args.bounds, "--bounds", 2, "N m s (lo,hi)")
+    lo, hi = c.parse_floats(args.load_bounds, "--load-bounds", 2, "N m s (lo,hi)")
     if loads is None:
         c.require(
             freqs.size == 1 and amps.size == 1,
@@ -270,11 +271,11 @@ def _run(args, emit) -> int:
     ds.attrs["body"] = c.body_label(args)
     if args.out:
         c.make_parent(args.out)
-        if args.out.lower().endswith(".csv"):
-            ds.to_dataframe().to_csv(args.out)
-        else:
-            from .. import _io
+        from .. import _io
 
+        if args.out.lower().endswith(".csv"):
+            _io.write_csv(ds, args.out)
+        else:
             _io.write_netcdf(ds, args.out)
         print(f"wrote {args.out}")
     if args.plot:

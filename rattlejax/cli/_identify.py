@@ -89,7 +89,7 @@ def register(subparsers) -> None:
         "--order",
         default="coupled",
         help="what the first/second value of --rest and --spin-eig "
-        "are: 'coupled' (coupled, uncoupled; default) or 'fast' (fast, slow)",
+        "are: 'coupled' (coupled, uncoupled) or 'fast' (fast, slow) (default %(default)s)",
     )
     p.add_argument("--inertia", help="parametrisation: solid_ellipsoid (default), semi_ellipsoid or principal")
     p.add_argument(
@@ -108,7 +108,7 @@ def register(subparsers) -> None:
         help="observations to report as predictions instead of fitting "
         "them, by the ids the output lists (e.g. n0.5-c-im,n0.5-u-re)",
     )
-    p.add_argument("--g", type=float, default=rj.G, help=f"gravity in m/s^2 (default {rj.G})")
+    p.add_argument("--g", type=float, default=rj.G, help="gravity in m/s^2 (default %(default)s)")
     m = p.add_argument_group("from a motion record (--motion)")
     m.add_argument(
         "--motion",
@@ -132,7 +132,7 @@ def register(subparsers) -> None:
         type=float,
         default=0.0,
         metavar="A",
-        help="acceleration amplitude (m/s^2) of the platform during the record (default 0: at rest; "
+        help="acceleration amplitude (m/s^2) of the platform during the record (default %(default)s: at rest; "
         "the recorded platform has no paper default, unlike --accel of the other commands)",
     )
     m.add_argument("--platform-freq", type=float, metavar="F", help="frequency (Hz) of the platform during the record")
@@ -140,7 +140,7 @@ def register(subparsers) -> None:
     m.add_argument(
         "--segment", type=float, help="shooting segment in s (default 2.5 periods of the fastest rocking mode)"
     )
-    m.add_argument("--rtol", type=float, default=1e-9, help="integration tolerance (default 1e-9)")
+    m.add_argument("--rtol", type=float, default=1e-9, help="integration tolerance (default %(default)s)")
     m.add_argument("--plot", metavar="PNG", help="draw the measured against the fitted motion to this .png")
     c.add_out_option(p, "write the identified body (readable by --body) and the fit to this file (.json)", None)
     c.add_json_option(p)

@@ -20,9 +20,13 @@ def register(subparsers) -> None:
     )
     c.add_body_options(p)
     p.add_argument(
-        "--spin", type=float, default=0.0, help="spin rate n of the linearisation state in rad/s (default 0)"
+        "--spin",
+        type=float,
+        metavar="N",
+        default=0.0,
+        help="spin rate n of the linearisation state in rad/s (default %(default)s)",
     )
-    p.add_argument("--g", type=float, default=rj.G, help=f"gravity in m/s^2 (default {rj.G})")
+    p.add_argument("--g", type=float, default=rj.G, help="gravity in m/s^2 (default %(default)s)")
     c.add_json_option(p)
     c.add_out_option(p, "also write the result as JSON to this file (.json)", None)
     p.set_defaults(func=run)

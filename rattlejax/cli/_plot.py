@@ -20,7 +20,7 @@ def register(sub) -> None:
     p.add_argument("path", help="sweep output of `rattlejax sweep` (.nc or .csv)")
     c.add_out_option(p, "PNG file", "the input with .png")
     c.add_json_option(p)
-    p.add_argument("--var", default="spin", help="variable to plot (default spin)")
+    p.add_argument("--var", default="spin", help="variable to plot (default %(default)s)")
     p.set_defaults(func=run, datasets=True)
 
 
@@ -39,13 +39,21 @@ def load(path: str):
             df = pd.read_csv(path)
         except (UnicodeDecodeError, ValueError) as e:  # pandas' parser errors are ValueErrors
             raise ValueError(f"{path!r} is not a CSV table ({c.one_line(e)})") from None
+        from .._io import split_csv_column
+
+        heads = [split_csv_column(str(k)) for k in df.columns]  # "freq [Hz]": name and unit
+        df.columns = [name for name, _ in heads]
+        units = {name: unit for name, unit in heads if unit}
         if "freq" not in df.columns:
             raise ValueError(
                 f"{path!r} is not a sweep file: it has no 'freq' column "
                 f"(columns: {', '.join(map(str, df.columns[:8]))})"
             )
         index = ["freq"] if df.columns[0] == "freq" else [df.columns[0], "freq"]
-        return xr.Dataset.from_dataframe(df.set_index(index))
+        ds = xr.Dataset.from_dataframe(df.set_index(index))
+        for name, unit in units.items():
+            ds[name].attrs["units"] = unit
+        return ds
     try:
         with xr.open_dataset(path) as ds:
             ds = ds.load()

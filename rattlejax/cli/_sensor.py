@@ -12,26 +12,60 @@ import rattlejax as rj
 
 from . import _common as c
 
+WAVEFORMS = ("sine", "square", "random")
+
+
+def _waveform_choice(text: str) -> str:
+    if text == "csv":  # the old spelling: --waveform csv --csv FILE
+        c.deprecation("--waveform csv", "--vibration CSV alone")
+        return "csv"
+    if text not in WAVEFORMS:
+        raise argparse.ArgumentTypeError(f"invalid choice {text!r} (choose from {', '.join(WAVEFORMS)})")
+    return text
+
+
+def _waveform(args) -> str:
+    """sine, square, random, or csv (the --vibration record), checked against --vibration."""
+    if args.waveform == "csv":
+        c.require(bool(args.vibration), "--waveform csv needs --vibration CSV (or give --vibration CSV alone)")
+        return "csv"
+    if args.vibration:
+        c.require(
+            args.waveform is None,
+            f"--vibration replaces --waveform (the record is the platform motion); drop --waveform {args.waveform}",
+        )
+        return "csv"
+    return args.waveform or "sine"
+
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
         "sensor",
         help="design or load a rattleback sensor bank, shake it, estimate the platform frequency",
         description=(
-            "A bank of K rattlebacks (scaled copies of the body, resonances log-spaced over --band, or loaded from "
-            "--bank JSON) shaken by one platform motion; prints each spin at --t-read and the estimated frequency."
+            "A bank of --n-bodies rattlebacks (scaled copies of the body, resonances log-spaced over --band, or "
+            "loaded from --bank JSON) shaken by one platform motion (a --waveform, or a measured --vibration "
+            "record); prints each spin at --t-read and the estimated frequency."
         ),
     )
     c.add_body_options(p)
     g = p.add_argument_group("bank")
-    g.add_argument("--band", default="12,30", help="f_lo,f_hi in Hz (default 12,30)")
-    g.add_argument("-K", "--K", type=int, default=6, help="number of rattlebacks (default 6)")
+    g.add_argument(
+        "--band",
+        metavar="F_LO,F_HI",
+        default="12,30",
+        help="band of the bank's resonances f_lo,f_hi in Hz (default %(default)s)",
+    )
+    g.add_argument(
+        "--n-bodies", dest="n_bodies", type=int, default=6, help="number of rattlebacks K (default %(default)s)"
+    )
+    c.deprecated_alias(g, "-K", "--K", new="--n-bodies", dest="n_bodies", type=int)
     g.add_argument(
         "--bank-method",
         dest="bank_method",
         choices=("scaled", "design"),
         default="scaled",
-        help="bank design: similar copies of the body (scaled, default) or design_for_resonance (design)",
+        help="bank design: similar copies of the body (scaled) or design_for_resonance (design) (default %(default)s)",
     )
     c.deprecated_alias(g, "--method", new="--bank-method", dest="bank_method", choices=("scaled", "design"))
     g.add_argument(
@@ -41,30 +75,30 @@ def register(subparsers) -> None:
     )
     g = p.add_argument_group("platform")
     g.add_argument(
-        "--waveform", choices=("sine", "square", "random", "csv"), default="sine", help="platform motion (default sine)"
+        "--waveform",
+        type=_waveform_choice,
+        metavar="{" + ",".join(WAVEFORMS) + "}",
+        help="platform motion at --freq and --accel (default sine; --vibration gives a measured record instead)",
     )
     c.add_freq_option(g)
     c.add_accel_option(g)
-    g.add_argument("--bandwidth", type=float, default=2.0, help="random: band width in Hz (default 2)")
-    g.add_argument("--seed", type=int, default=0, help="random: seed (default 0)")
-    g.add_argument("--csv", help="csv: file with time (s) and acceleration (m/s^2) columns")
-    g.add_argument("--periodic", action="store_true", help="csv: repeat the record (else rest after its end)")
-    g.add_argument("--time-column", default="time", help="csv: name of the time column (default time)")
-    g.add_argument("--accel-column", default="accel", help="csv: name of the acceleration column (default accel)")
+    g.add_argument("--bandwidth", type=float, default=2.0, help="random: band width in Hz (default %(default)s)")
+    g.add_argument("--seed", type=int, default=0, help="random: seed (default %(default)s)")
+    c.add_vibration_options(g, deprecated_csv=True)
     g = p.add_argument_group("read-out")
-    g.add_argument("--t-read", type=float, default=5.0, help="read-out time in s (default 5)")
+    g.add_argument("--t-read", type=float, default=5.0, help="read-out time in s (default %(default)s)")
     g.add_argument(
         "--threshold",
         type=float,
         default=1.0,
-        help="detection threshold on |spin - spin with the platform at rest| in rad/s (default 1)",
+        help="detection threshold on |spin - spin with the platform at rest| in rad/s (default %(default)s)",
     )
-    g.add_argument("--tilt", default=c.DEFAULT_TILT, help=f"initial tilt u1,u2 (default the paper's {c.DEFAULT_TILT})")
+    c.add_tilt_option(g)
     g.add_argument(
         "--bias",
         type=float,
         default=1.0,
-        help="ratio fastest-spin-up / predicted resonance (calibrate_bias; default 1)",
+        help="ratio fastest-spin-up / predicted resonance (calibrate_bias; default %(default)s)",
     )
     c.add_out_option(p, "write the bank and the reading as JSON (.json; readable by --bank)", None)
     p.add_argument("--save-bank", metavar="JSON", help=argparse.SUPPRESS)  # deprecated: the bank alone, as a list
@@ -86,12 +120,7 @@ def _base(args):
             period=max(64.0, 2 * args.t_read),
             seed=args.seed,
         )
-    try:
-        return rj.RecordedAccel.from_csv(
-            args.csv, time_column=args.time_column, accel_column=args.accel_column, periodic=args.periodic
-        )
-    except UnicodeDecodeError:
-        raise ValueError(f"--csv {args.csv!r} is not a text CSV file") from None
+    return c.vibration_from_args(args)
 
 
 def _load_bank(path: str):
@@ -117,26 +146,25 @@ def run(args) -> int:
     import numpy as np
 
     c.check_body_args(args)
-    c.require(args.K >= 1, f"--K (number of rattlebacks) must be >= 1, got {args.K}")
+    c.require(args.n_bodies >= 1, f"--n-bodies (number of rattlebacks) must be >= 1, got {args.n_bodies}")
+    args.waveform = _waveform(args)
     c.positive(args.t_read, "--t-read", "s")
     c.positive(args.threshold, "--threshold", "rad/s")
     c.require(math.isfinite(args.accel) and args.accel >= 0, f"--accel must be >= 0 m/s^2, got {args.accel!r}")
     if args.waveform != "csv":
         c.positive(args.freq, "--freq", "Hz")
-    else:
-        c.require(bool(args.csv), "--waveform csv needs --csv FILE")
-    tilt = tuple(c.parse_floats(args.tilt, "--tilt", 2, "(u1,u2: components of the vertical)"))
+    tilt = tuple(c.parse_tilt(args))
     band = None if args.bank else c.parse_floats(args.band, "--band", 2, "Hz (f_lo,f_hi)")
     if args.out:
         c.out_path("sensor", args, (".json",))
 
-    base = _base(args)  # a bad --csv is reported before the bank is designed
+    base = _base(args)  # a bad --vibration file is reported before the bank is designed
     if args.bank:
         arr = rj.sensor_array_from_bodies(_load_bank(args.bank))
     else:
-        with c.phase(args, f"sensor: designing a bank of {args.K} over {band[0]:g}-{band[1]:g} Hz"):
+        with c.phase(args, f"sensor: designing a bank of {args.n_bodies} over {band[0]:g}-{band[1]:g} Hz"):
             arr = rj.design_sensor_array(
-                band[0], band[1], args.K, reference=c.body_from_args(args), method=args.bank_method
+                band[0], band[1], args.n_bodies, reference=c.body_from_args(args), method=args.bank_method
             )
     with c.phase(
         args, f"sensor: shaking the {arr.size} bodies for {args.t_read:g} s, then at rest (compiling on a first run)"
@@ -164,10 +192,7 @@ def run(args) -> int:
         with open(args.out, "w") as f:
             json.dump(result, f, indent=1)
     if args.save_bank:
-        print(
-            "rattlejax: warning: --save-bank is deprecated; use --out (it writes the bank and the reading)",
-            file=sys.stderr,
-        )
+        c.deprecation("--save-bank", "--out (it writes the bank and the reading)")
         c.make_parent(args.save_bank)
         with open(args.save_bank, "w") as f:
             json.dump(result["bank"], f, indent=1)

@@ -16,9 +16,7 @@ from . import _common as c
 def add_platform_options(g) -> None:
     """--accel / --displacement / --freq / --drag, as simulate and animate share them."""
     c.add_accel_option(g)
-    g.add_argument(
-        "--displacement", type=float, help="platform displacement amplitude in m (instead of --accel: A = d (2 pi f)^2)"
-    )
+    c.add_displacement_option(g)
     c.add_freq_option(g)
     c.add_drag_option(g)
 
@@ -52,10 +50,10 @@ def register(sub) -> None:
     g = p.add_argument_group("initial state and platform")
     c.add_state_options(g)
     add_platform_options(g)
-    g.add_argument("--t1", type=float, default=10.0, help="horizon in s (default 10)")
-    g.add_argument("--n-save", type=int, default=2001, help="number of saved time points (default 2001)")
-    g.add_argument("--rtol", type=float, default=1e-10, help="relative tolerance (default 1e-10)")
-    g.add_argument("--atol", type=float, default=1e-12, help="absolute tolerance (default 1e-12)")
+    g.add_argument("--t1", type=float, default=10.0, help="horizon in s (default %(default)s)")
+    g.add_argument("--n-save", type=int, default=2001, help="number of saved time points (default %(default)s)")
+    g.add_argument("--rtol", type=float, default=1e-10, help="relative tolerance (default %(default)s)")
+    g.add_argument("--atol", type=float, default=1e-12, help="absolute tolerance (default %(default)s)")
     c.add_out_option(p, "time series file: .nc (NetCDF) or .csv", "out/simulate-<hash>.nc")
     p.add_argument("--plot", metavar="PNG", help="also plot spin and roll/pitch rates against time to this PNG")
     c.add_json_option(p)

@@ -13,18 +13,20 @@ PARAMS = ("delta", "a1", "a2", "a3", "com_offset", "mass")
 
 
 def _executor(args):
-    """The Dask client named by --workers / --scheduler (and how to close it), or ("auto", no-op):
-    the sweep's default (local worker processes for a sweep of two or more chunks)."""
-    if args.workers is None and args.scheduler is None:
+    """The Dask client named by --dask-workers / --scheduler (and how to close it), or ("auto",
+    no-op): the sweep's default (local worker processes for a large sweep, `RATTLEJAX_WORKERS`)."""
+    if args.dask_workers is None and args.scheduler is None:
         return "auto", lambda: None
-    if args.workers is not None and args.scheduler is not None:
-        raise ValueError("give --workers N (a local cluster) or --scheduler ADDRESS (an existing one), not both")
-    if args.workers is not None and args.workers < 1:
-        raise ValueError(f"--workers must be >= 1, got {args.workers}")
+    if args.dask_workers is not None and args.scheduler is not None:
+        raise ValueError(
+            "give --dask-workers N (a local Dask cluster) or --scheduler ADDRESS (an existing one), not both"
+        )
+    if args.dask_workers is not None and args.dask_workers < 1:
+        raise ValueError(f"--dask-workers must be >= 1, got {args.dask_workers}")
     try:
         import distributed
     except ImportError:
-        raise ValueError("--workers/--scheduler need Dask: pip install 'rattlejax[cluster]'") from None
+        raise ValueError("--dask-workers/--scheduler need Dask: pip install 'rattlejax[cluster]'") from None
     if args.scheduler is not None:
         try:
             client = distributed.Client(args.scheduler, timeout=30)
@@ -32,7 +34,7 @@ def _executor(args):
             raise ValueError(f"--scheduler {args.scheduler}: cannot reach the Dask scheduler ({e})") from None
         return client, client.close
     cluster = distributed.LocalCluster(
-        n_workers=args.workers, threads_per_worker=1, processes=True, dashboard_address=None
+        n_workers=args.dask_workers, threads_per_worker=1, processes=True, dashboard_address=None
     )
     client = distributed.Client(cluster)
 
@@ -52,20 +54,20 @@ def register(sub) -> None:
     )
     c.add_body_options(p)
     g = p.add_argument_group("frequencies and platform")
-    g.add_argument("--fmin", type=float, default=0.5, help="lowest platform frequency in Hz (default 0.5)")
-    g.add_argument("--fmax", type=float, default=38.0, help="highest platform frequency in Hz (default 38)")
+    g.add_argument("--fmin", type=float, default=0.5, help="lowest platform frequency in Hz (default %(default)s)")
+    g.add_argument("--fmax", type=float, default=38.0, help="highest platform frequency in Hz (default %(default)s)")
     c.add_n_freq_option(g, 1024)
     c.add_accel_option(g)
-    g.add_argument("--displacement", type=float, help="platform displacement amplitude in m (instead of --accel)")
+    c.add_displacement_option(g)
     c.add_drag_option(g)
     g = p.add_argument_group("read-out and solver")
-    g.add_argument("--t1", type=float, default=10.0, help="horizon and read-out time in s (default 10)")
+    g.add_argument("--t1", type=float, default=10.0, help="horizon and read-out time in s (default %(default)s)")
     g.add_argument("--window", metavar="TA,TB", help="average the spin over [TA, TB] s instead")
     g.add_argument(
         "--method",
         default="auto",
         help="auto (the fastest method that meets --tol), dopri8|tsit5|dopri5 (adaptive) or "
-        "rk4|fixed-tsit5|fixed-dopri5|fixed-dopri8 (default auto)",
+        "rk4|fixed-tsit5|fixed-dopri5|fixed-dopri8 (default %(default)s)",
     )
     g.add_argument(
         "--tol",
@@ -78,9 +80,14 @@ def register(sub) -> None:
         action="store_true",
         help="compute the finite-time Lyapunov exponent on every lane (default: on the lanes that need refining)",
     )
-    g.add_argument("--rtol", type=float, default=1e-8, help="adaptive methods: relative tolerance (default 1e-8)")
     g.add_argument(
-        "--atol", type=float, default=1e-10, help="adaptive methods: absolute tolerance, rad/s and 1 (default 1e-10)"
+        "--rtol", type=float, default=1e-8, help="adaptive methods: relative tolerance (default %(default)s)"
+    )
+    g.add_argument(
+        "--atol",
+        type=float,
+        default=1e-10,
+        help="adaptive methods: absolute tolerance, rad/s and 1 (default %(default)s)",
     )
     g.add_argument(
         "--steps-per-period",
@@ -92,13 +99,20 @@ def register(sub) -> None:
         type=float,
         help="flag lanes needing a friction coefficient (dimensionless) above this as invalid",
     )
-    g = p.add_argument_group("where to run (default: here, on every local device)")
+    g = p.add_argument_group(
+        "where to run",
+        "By default on this machine: a sweep of 10 million lane-steps or more runs in local worker "
+        "processes, one per core (the environment variable RATTLEJAX_WORKERS=N sets their number, 1 "
+        "none), a smaller one in this process. --dask-workers or --scheduler run it on Dask instead.",
+    )
     g.add_argument(
-        "--workers",
+        "--dask-workers",
+        dest="dask_workers",
         type=int,
         metavar="N",
         help="start a local Dask cluster of N worker processes on this machine and run the chunks there",
     )
+    c.deprecated_alias(g, "--workers", new="--dask-workers", dest="dask_workers", type=int)
     g.add_argument(
         "--scheduler", metavar="ADDRESS", help="run the chunks on an existing Dask scheduler, e.g. tcp://HOST:8786"
     )
@@ -106,14 +120,16 @@ def register(sub) -> None:
     g.add_argument("--param", choices=PARAMS, help="sweep this body parameter too (solid ellipsoid rebuilt per value)")
     g.add_argument("--pmin", type=float, help="lowest value of --param (SI)")
     g.add_argument("--pmax", type=float, help="highest value of --param (SI)")
-    g.add_argument("--n-param", dest="n_param", type=int, default=16, help="number of --param values (default 16)")
+    g.add_argument(
+        "--n-param", dest="n_param", type=int, default=16, help="number of --param values (default %(default)s)"
+    )
     c.deprecated_alias(g, "--nparam", new="--n-param", dest="n_param", type=int)
     g = p.add_argument_group("output")
-    g.add_argument("--chunk-size", type=int, default=256, help="lanes per compiled chunk (default 256)")
+    g.add_argument("--chunk-size", type=int, default=256, help="lanes per compiled chunk (default %(default)s)")
     c.add_out_option(g, "sweep file: .nc (resumable NetCDF) or .csv", "out/sweep-<hash of the arguments>.nc")
     c.add_json_option(g)
     g.add_argument("--no-resume", action="store_true", help="recompute even if finished chunks exist")
-    g.add_argument("--quiet", action="store_true", help="no progress bar")
+    c.add_quiet_option(g)
     p.set_defaults(func=run, datasets=True)
 
 
