@@ -47,6 +47,9 @@ else:
     diffrax = LazyModule("diffrax")
 
 ROLLING, SLIPPING, FLIGHT = 0, 1, 2
+#: Internal to the integrator: slipping at a speed below `STICK_SPEED` while rolling cannot
+#: hold, with the slip along the onset direction (reported as slipping).
+_ONSET = 3
 #: Mode code -> name (the `mode` of a `ContactSolution`).
 MODES = {ROLLING: "rolling", SLIPPING: "slipping", FLIGHT: "flight"}
 N_STATE = 19
@@ -61,12 +64,19 @@ REBOUND_MIN = 1e-7
 #: Slip speeds below this (m/s) count as zero: the slip direction is then the onset
 #: direction, the one along which the slip accelerates.
 SLIP_ZERO = 1e-13
-#: The slip stops when its speed falls below this (m/s): the contact point then sticks if
-#: friction can hold it (the approach to zero slip is singular for a body whose contact
-#: mobility is anisotropic, so the last 1e-9 m/s are not integrated; that changes the stick
-#: time by about STICK_SPEED / (mu g), 1e-10 s). Also: a touching body slower than this may
-#: stick (after an impact whose impulse stopped the slip).
-STICK_SPEED = 1e-9
+#: Slip speeds below this (m/s) are the ends of a slip, where the exact equation of the slip
+#: direction is stiff: the direction of the slip velocity relaxes at a rate of order
+#: $\mu N |W| / |v_t|$, which diverges at zero slip, so no explicit step could follow a slip
+#: that starts from rest (every rolling-to-slipping transition) or one that comes to rest.
+#: Below this speed a slip that friction cannot stop runs along the onset direction
+#: (`_onset_direction`, the direction along which the slip accelerates parallel to itself,
+#: where the exact direction relaxes to, within $O(\Omega |v_t| / (\mu N |W|))$ for a drift
+#: of that direction at a rate $\Omega$), and one that friction can stop sticks: the
+#: contact point is put at rest by a friction impulse of at most $M$ `STICK_SPEED`, booked as
+#: friction work, which moves the stick time by about `STICK_SPEED` / ($\mu g$), 1e-9 s.
+#: Also: a touching body slower than this may stick (after an impact whose impulse stopped
+#: the slip).
+STICK_SPEED = 1e-8
 
 
 def _skew(a):
@@ -218,13 +228,14 @@ def _slip_direction(loc: _Local, mu):
 
 
 def contact_force(loc: _Local, mode, mu):
-    """Contact force (N, body axes) and its normal component in `mode`."""
+    """Contact force (N, body axes) in `mode`."""
     return jax.lax.switch(
-        jnp.clip(mode, 0, 2),
+        jnp.clip(mode, 0, 3),
         [
             lambda: _rolling_force(loc),
             lambda: _slip_force(loc, _slip_direction(loc, mu), mu)[0],
             lambda: jnp.zeros(3),
+            lambda: _slip_force(loc, _onset_direction(loc, mu), mu)[0],
         ],
     )
 
@@ -264,7 +275,9 @@ def events(t, y, model, mode, s_ref):
 
     rolling: the normal force, and $\\mu N - |F_t|$ (friction no longer suffices);
     slipping: the normal force, and the slip velocity along its direction at the step's
-    start (the slip stops); flight: the gap under the body (touchdown), and a constant.
+    start (the slip stops); flight: the gap under the body (touchdown), and a constant;
+    the slip's onset (`_ONSET`): the normal force, and $|F_t| - \\mu N$ of the rolling force
+    (friction can hold the contact again).
     """
     mu = model.contact.mu
     loc = _local(t, y, model)
@@ -283,7 +296,13 @@ def events(t, y, model, mode, s_ref):
         approaching = jnp.dot(loc.vc, loc.u) < 0
         return jnp.stack([jnp.where(approaching, loc.gap, jnp.abs(loc.gap) + 1e-300), jnp.ones(())])
 
-    return jax.lax.switch(jnp.clip(mode, 0, 2), [rolling, slipping, flight])
+    def onset():
+        # the slip, along the onset direction, ends when friction can hold the contact again
+        _, N_s = _slip_force(loc, _onset_direction(loc, mu), mu)
+        N_r, Ft_r, _ = _normal_tangential(_rolling_force(loc), loc.u)
+        return jnp.stack([N_s, Ft_r - mu * N_r])
+
+    return jax.lax.switch(jnp.clip(mode, 0, 3), [rolling, slipping, flight, onset])
 
 
 def energy(y, model):
@@ -312,7 +331,7 @@ def decide(t, y, model, stick):
     N_r, Ft_r, _ = _normal_tangential(_rolling_force(loc), loc.u)
     s = jnp.where(stick, _onset_direction(loc, mu), _slip_direction(loc, mu))
     _, N_s = _slip_force(loc, s, mu)
-    roll = stick & (N_r > 0) & (Ft_r < mu * N_r)
+    roll = stick & (N_r > 0) & (Ft_r <= mu * N_r)  # friction holds up to its limit
     return jnp.where(roll, ROLLING, jnp.where(N_s > 0, SLIPPING, FLIGHT)).astype(jnp.int32)
 
 
@@ -530,7 +549,15 @@ def run(model, y0, t0, t1, ts, rtol, atol, dtmax, max_steps: int, n_transitions:
 
     def step(c):
         t, y, mode = c["t"], c["y"], c["mode"]
-        args = (model, mode)
+        mu = model.contact.mu
+        loc0 = _local(t, y, model)
+        # a slip slower than STICK_SPEED runs along its onset direction, or sticks
+        N_r0, Ft_r0, _ = _normal_tangential(_rolling_force(loc0), loc0.u)
+        slow = (mode == SLIPPING) & (jnp.sqrt(jnp.dot(loc0.vt, loc0.vt)) < STICK_SPEED)
+        onset = slow & (Ft_r0 > mu * N_r0)
+        stick_now = slow & ~onset  # friction can stop a slip this slow: it sticks here
+        emode = jnp.where(onset, _ONSET, mode).astype(jnp.int32)
+        args = (model, emode)
         h_prop = jax.lax.stop_gradient(c["h"])
         t_next_save = ts[jnp.minimum(c["idx"], n - 1)]
         t_target = jnp.where(c["idx"] < n, jnp.minimum(t_next_save, t1), t1)
@@ -543,19 +570,25 @@ def run(model, y0, t0, t1, ts, rtol, atol, dtmax, max_steps: int, n_transitions:
         accept = en <= 1.0
         factor = jnp.clip(0.9 * jnp.where(en > 0, en, 1e-10) ** (-1.0 / 8.0), 0.2, 5.0)
         h_new = jnp.where(accept & clipped, jnp.maximum(h_prop, h * factor), h * factor)
-        h_new = jax.lax.stop_gradient(jnp.minimum(h_new, dtmax))
+        h_new = jax.lax.stop_gradient(jnp.minimum(jnp.where(stick_now, h_prop, h_new), dtmax))
+        # a slip to stop here: the step is not taken, the transition happens at t
+        accept = accept & ~stick_now
 
         # events of the current mode on the accepted step
-        s_ref = jax.lax.stop_gradient(_slip_direction(_local(t, y, model), model.contact.mu))
-        g0 = events(t, y, model, mode, s_ref)
+        s_ref = jax.lax.stop_gradient(_slip_direction(loc0, mu))
+        g0 = events(t, y, model, emode, s_ref)
         # a flight starts on the platform (gap 0, separating): its touchdown is the next zero
         g0 = jnp.where((mode == FLIGHT) & (jnp.arange(2) == 0), jnp.maximum(g0, 1e-300), g0)
-        gs = [events(t + c * h, interp.evaluate(t + c * h), model, mode, s_ref) for c in _CHECKS]
-        G = jnp.stack([g0, *gs, events(t + h, y1, model, mode, s_ref)])  # (checks + 2, 2)
+        gs = [events(t + c * h, interp.evaluate(t + c * h), model, emode, s_ref) for c in _CHECKS]
+        G = jnp.stack([g0, *gs, events(t + h, y1, model, emode, s_ref)])  # (checks + 2, 2)
         thetas = jnp.array([0.0, *_CHECKS, 1.0])
         below = G[1:] <= 0
-        fired = (g0 > 0) & jnp.any(below, axis=0)
-        any_event = accept & jnp.any(fired)
+        # an event is armed where its function is positive; rolling's friction margin
+        # also at zero (friction holds up to its limit, as `decide` says)
+        armed = (g0 > 0) | ((emode == ROLLING) & (jnp.arange(2) == 1) & (g0 == 0))
+        fired = armed & jnp.any(below, axis=0)
+        located_event = accept & jnp.any(fired)
+        any_event = located_event | stick_now
         j = jnp.argmax(jnp.any(below & fired, axis=1))  # first checked point past the event
 
         def with_event(_):
@@ -563,21 +596,26 @@ def run(model, y0, t0, t1, ts, rtol, atol, dtmax, max_steps: int, n_transitions:
             theta = jax.lax.stop_gradient(located)
             he = theta * h
             ye, _ = _rk(y, t, he, args)
-            ge = events(t + he, ye, model, mode, s_ref)
+            ge = events(t + he, ye, model, emode, s_ref)
             slot = jnp.argmin(jnp.where(fired, ge, jnp.inf)).astype(jnp.int32)
             # implicit-function correction: exact value unchanged, derivative of the event time
-            gfun = lambda tt, yy: events(tt, yy, model, mode, s_ref)[slot]  # noqa: E731
+            gfun = lambda tt, yy: events(tt, yy, model, emode, s_ref)[slot]  # noqa: E731
             f_e = field(t + he, ye, args)
             _, gdot = jax.jvp(gfun, (t + he, ye), (jnp.ones(()), f_e))
             gv = gfun(t + he, ye)
             gdot = jnp.where(gdot == 0, 1.0, gdot)
             dt = -(gv - jax.lax.stop_gradient(gv)) / gdot
+            # a slip stopped at STICK_SPEED: its last STICK_SPEED of slip, taken at the
+            # deceleration of the stop (so the stick time is right to first order)
+            last = (emode == SLIPPING) & (slot == 1) & (gdot < 0)
+            dt = dt + jnp.where(last, jnp.minimum(STICK_SPEED / -gdot, 1e-6), 0.0)
             return t + he + dt, ye + f_e * dt, slot
 
         def without(_):
             return t + h, y1, jnp.zeros((), jnp.int32)
 
-        t_e, y_e, slot = jax.lax.cond(any_event, with_event, without, None)
+        t_e, y_e, slot = jax.lax.cond(located_event, with_event, without, None)
+        slot = jnp.where(stick_now, 1, slot).astype(jnp.int32)
         t_new = jnp.where(accept, t_e, t)
         y_new = jnp.where(accept, y_e, y)
         t_new = jnp.where(accept & ~any_event & clipped, t_target, t_new)
@@ -639,7 +677,7 @@ def run(model, y0, t0, t1, ts, rtol, atol, dtmax, max_steps: int, n_transitions:
         out["mode"] = mode_after
         out["h"] = h_new
         out["steps"] = c["steps"] + 1
-        out["rejected"] = c["rejected"] + (~accept)
+        out["rejected"] = c["rejected"] + (~accept & ~stick_now)
         finite = jnp.all(jnp.isfinite(y_after))
         # steps that collapse to round-off of t: the motion has no regular continuation here
         # (e.g. the Painleve paradox of a large mu: the slipping contact's normal force
@@ -855,7 +893,7 @@ def simulate_contact(model, y0, t0, t1, ts, rtol, atol, dtmax, max_steps, max_tr
                     "with this mu the rigid contact has no consistent normal force); lower mu"
                 )
         raise RuntimeError(
-            f"simulate with CoulombContact failed at t = {float(np.nanmax(np.where(np.isfinite(sol.ts), sol.ts, np.nan))):.6g} s: "
+            f"simulate with CoulombContact stopped at t = {float(tr.t_end):.6g} s of [{float(t0):.6g}, {float(t1):.6g}]: "
             f"{STATUS_MEANINGS[int(sol.result)]} (max_steps = {max_steps}){why}"
         )
     return sol

@@ -219,6 +219,24 @@ def test_a_hopping_rattleback_closes_its_energy_balance(paper_model):
     assert np.all(np.asarray(sol.normal_force)[~np.asarray(fl)] > 0)
 
 
+def test_slips_that_start_from_rest_and_come_to_rest_do_not_stall(paper_model):
+    """1.2 g, 18 Hz, mu = 1: about seventy slips over 2 s start from rolling or end in it.
+    At zero slip the equation of the slip direction is stiff (its relaxation rate grows as
+    1 / slip speed), which an explicit step cannot follow: the run ends at t1 in a few
+    thousand steps all the same (it stopped at its step limit, 200,000 steps, at 1.46 s when
+    the slip direction followed the slip velocity down to 1e-13 m/s), and it agrees with a
+    run at a 100 times tighter tolerance."""
+    model = paper_model(1.2 * G, 18.0, 1.0)
+    kw = dict(n_save=N_SAVE, max_steps=20_000)
+    sol = rj.simulate(model, rj.upright_state(), 2.0, rtol=1e-8, atol=1e-10, **kw)
+    ref = rj.simulate(model, rj.upright_state(), 2.0, rtol=1e-10, atol=1e-12, **kw)
+    assert int(sol.result) == 0 and int(ref.result) == 0
+    assert sol.stats["num_steps"] < 10_000
+    slips = sum(1 for _, a, b in sol.transitions if "slipping" in (a, b))
+    assert slips > 40
+    np.testing.assert_allclose(np.asarray(sol.spin)[-1], np.asarray(ref.spin)[-1], rtol=1e-3)
+
+
 def test_bad_contact_input_names_the_parameter():
     body = rj.PRESETS["paper-I"]
     y0 = rj.upright_state()
@@ -239,9 +257,10 @@ def test_bad_contact_input_names_the_parameter():
 
 
 def test_a_slip_into_the_painleve_paradox_is_reported(paper_model):
-    """mu = 10 at 1.5 g: a slip reaches the Painleve paradox (the slipping contact's normal
-    mobility u . W (u - mu s) goes to zero, its normal force diverges); the run stops there
-    with a message that says so instead of taking ever smaller steps to max_steps."""
-    model = paper_model(15.0, 18.0, 10.0)
+    """mu = 10 at 2 g, 22 Hz: a slip reaches the Painleve paradox at 0.16 s (the slipping
+    contact's normal mobility u . W (u - mu s) goes to zero, its normal force diverges); the
+    run stops there with a message that says so instead of taking ever smaller steps to
+    max_steps."""
+    model = paper_model(20.0, 22.0, 10.0)
     with pytest.raises(RuntimeError, match="step size fell below its minimum.*the slip reached the Painleve paradox"):
         rj.simulate(model, rj.upright_state(), 0.5, n_save=N_SAVE, dtmax=0.1 / 18, max_steps=100_000)
