@@ -15,8 +15,12 @@ $(STAMP): pyproject.toml
 run: $(STAMP)
 	$(BIN)/python -m rattlejax demo --out out
 
+# the test files run in PYTEST_WORKERS processes (pytest-xdist; each file whole in one of them,
+# so a file's shared fixtures and compiled programs serve all its tests); 1 runs in this one
+PYTEST_WORKERS ?= 2
+
 test: $(STAMP)
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q $(if $(filter 1,$(PYTEST_WORKERS)),,-n $(PYTEST_WORKERS) --dist loadfile)
 
 # ruff (lint + format) and pyright over the package, tests, scripts and benchmarks
 lint: $(STAMP)
