@@ -237,6 +237,29 @@ def test_slips_that_start_from_rest_and_come_to_rest_do_not_stall(paper_model):
     np.testing.assert_allclose(np.asarray(sol.spin)[-1], np.asarray(ref.spin)[-1], rtol=1e-3)
 
 
+def test_random_bodies_hop_to_the_end_and_close_their_energy_balance(rng):
+    """Three random admissible bodies (not presets: mass 0.1 g - 100 g, semi-axes 1-8 cm,
+    random skew and centre-of-mass offset) at 1.5 g and 18 Hz, mu = 0.5, e = 0.3: each run
+    reaches t1, goes through all three modes, and its energy change equals the work of
+    friction, drag, platform and impacts to round-off; the normal force is zero in flight
+    and positive in contact. The same program as the paper-I runs (the body's numbers are
+    traced)."""
+    from conftest import random_body
+
+    for _ in range(3):
+        body = random_body(rng)
+        model = rj.Model(body, rj.Sinusoid(15.0, 18.0), rj.paper_drag(), contact=rj.CoulombContact(0.5, 0.3))
+        sol = rj.simulate(model, rj.upright_state(), 0.3, n_save=N_SAVE, throw=False)
+        assert int(sol.result) == 0, (body, sol.stats)
+        seen = {m for _, a, b in sol.transitions for m in (a, b)}
+        assert seen == {"rolling", "slipping", "flight"}, (body, seen)
+        scale = float(jnp.max(jnp.abs(sol.work["platform"])))
+        assert float(jnp.max(jnp.abs(sol.energy_balance))) < 1e-9 * scale
+        fl = np.asarray(sol.mode == C.FLIGHT)
+        assert np.all(np.asarray(sol.normal_force)[fl] == 0)
+        assert np.all(np.asarray(sol.normal_force)[~fl] > 0)
+
+
 def test_bad_contact_input_names_the_parameter():
     body = rj.PRESETS["paper-I"]
     y0 = rj.upright_state()
