@@ -497,6 +497,9 @@ def _locate(y, t, h, args, s_ref, lo, hi, glo, ghi, fired):
     return hi
 
 
+_BETA, _FAC_MIN, _FAC_MAX = 0.04, 1.0 / 3.0, 6.0
+
+
 def run(model, y0, t0, t1, ts, rtol, atol, dtmax, max_steps: int, n_transitions: int) -> Trace:
     """Integrate the hybrid model from the full state `y0` over [t0, t1], saving at `ts`."""
     y0 = jnp.asarray(y0, jnp.float64)
@@ -542,6 +545,7 @@ def run(model, y0, t0, t1, ts, rtol, atol, dtmax, max_steps: int, n_transitions:
         steps=jnp.zeros((), jnp.int32),
         rejected=jnp.zeros((), jnp.int32),
         status=jnp.zeros((), jnp.int32),
+        err_old=jnp.asarray(1e-4),
     )
 
     def cond(c):
@@ -568,7 +572,15 @@ def run(model, y0, t0, t1, ts, rtol, atol, dtmax, max_steps: int, n_transitions:
         en = jnp.sqrt(jnp.mean((jax.lax.stop_gradient(err) / scale) ** 2))
         en = jnp.where(jnp.isfinite(en), en, jnp.inf)
         accept = en <= 1.0
-        factor = jnp.clip(0.9 * jnp.where(en > 0, en, 1e-10) ** (-1.0 / 8.0), 0.2, 5.0)
+        # step-size control: a PI controller (Hairer's DOP853, with Lund stabilisation), which
+        # damps the alternation of accepted and rejected steps where stability limits the step
+        en_c = jnp.maximum(jax.lax.stop_gradient(en), 1e-10)
+        err_old = jax.lax.stop_gradient(c["err_old"])
+        factor = jnp.where(
+            en <= 1.0,
+            jnp.clip(0.9 * en_c ** -(1.0 / 8.0 - 0.75 * _BETA) * err_old**_BETA, _FAC_MIN, _FAC_MAX),
+            jnp.clip(0.9 * en_c ** -(1.0 / 8.0 - 0.75 * _BETA), _FAC_MIN, 1.0),
+        )
         h_new = jnp.where(accept & clipped, jnp.maximum(h_prop, h * factor), h * factor)
         h_new = jax.lax.stop_gradient(jnp.minimum(jnp.where(stick_now, h_prop, h_new), dtmax))
         # a slip to stop here: the step is not taken, the transition happens at t
@@ -676,6 +688,7 @@ def run(model, y0, t0, t1, ts, rtol, atol, dtmax, max_steps: int, n_transitions:
         out["y"] = y_after
         out["mode"] = mode_after
         out["h"] = h_new
+        out["err_old"] = jnp.where(accept, jnp.maximum(en_c, 1e-4), c["err_old"])
         out["steps"] = c["steps"] + 1
         out["rejected"] = c["rejected"] + (~accept & ~stick_now)
         finite = jnp.all(jnp.isfinite(y_after))
