@@ -41,16 +41,27 @@ Measurements:
   touchdowns: steps where the force turns on), against `rattlejax.simulate` with
   `CoulombContact(mu, 0)` (a plastic impact, the nearest to MuJoCo's damped contact; MuJoCo's
   own restitution is measured by a flat drop, `restitution`), rtol 1e-8, atol 1e-10, at most
-  `--hop-max-steps` steps. A rattlejax run that stops early (at that step limit, or where its
-  steps collapse to round-off) is compared over the part it ran.
+  `--hop-max-steps` steps. Each case runs again in rattlejax at a 100x tighter tolerance (rtol
+  1e-10, atol 1e-12, at most `--hop-tight-max-steps` steps) over the same window: where the
+  spin at t1 agrees between the two to `CONVERGED_SPIN_REL` (1 %), the case counts as
+  converged; where it does not, the run's spin depends on the tolerance (many impacts, each one
+  amplifying the difference), and only its statistics over the window compare with MuJoCo. A
+  rattlejax run that stops early (at its step limit, or where its steps collapse to round-off)
+  is compared over the part it ran.
 - (c) **MuJoCo's contact phases** in one hopping case (1.5 g, 18 Hz, mu 0.3) at other time
   steps and time constants: the lengths of its contact phases and flights, the highest hop,
   the normal force while touching (`contact_resolution`).
 
 Writes `mujoco_contact.json` (into `--out`, default this folder) and prints Markdown tables.
 `--quick`: a smoke run of 1-1.5 minutes (2 frequencies, short horizons, 64 lanes, no numba).
+`--only roll` runs (a) alone, `--only hop` runs (b), (c) and the restitution alone; either
+updates only those entries of the existing `mujoco_contact.json` and keeps the others. The
+file's `parts` says, for each part, the command, machine and source commit (`machine.source`,
+`machine.versions.rattlejax`) that produced it; its top-level `command`, `machine` and
+`wall_s` are those of the command that wrote it last.
 
-Usage: `python benchmarks/mujoco_contact.py [--quick] [--out DIR] [--hop-max-steps N]`.
+Usage: `python benchmarks/mujoco_contact.py [--quick] [--only {roll,hop}] [--out DIR]
+[--hop-max-steps N] [--hop-tight-max-steps N]`.
 Needs the `bench` extra (`pip install -e ".[bench]"`: mujoco, numba).
 """
 
@@ -88,6 +99,12 @@ HOP_MUS = (0.3, 1.0)
 #: rattlejax's contact integrator tolerances in the hopping runs (its defaults, 1e-10 / 1e-12,
 #: stop sooner at the step limit)
 HOP_RTOL, HOP_ATOL = 1e-8, 1e-10
+#: the 100x tighter check of each hopping case (rattlejax's default tolerances)
+HOP_TIGHT_RTOL, HOP_TIGHT_ATOL = 1e-10, 1e-12
+#: a case is converged where its spin at t1 agrees between the two tolerances to this fraction
+CONVERGED_SPIN_REL = 1e-2
+#: part of the benchmark (`--only`) -> the entries of mujoco_contact.json it writes
+PARTS = {"roll": ("rolling",), "hop": ("restitution", "hopping", "contact_resolution")}
 #: (time constant, time step) of MuJoCo's contact in `contact_resolution`, damping ratio 1
 RESOLUTION = ((5e-4, 2.5e-4), (5e-4, 1.25e-4), (5e-4, 6.25e-5), (2.5e-4, 1.25e-4), (2e-3, 2.5e-4))
 
@@ -97,7 +114,19 @@ def parse_args(argv=None):
     p.add_argument("--quick", action="store_true", help="smoke run (1-1.5 minutes; numbers not meaningful)")
     p.add_argument("--out", default=HERE, help="folder for mujoco_contact.json (default benchmarks/)")
     p.add_argument(
+        "--only",
+        choices=tuple(PARTS),
+        default=None,
+        help="run one part (roll: (a); hop: (b), (c), restitution) and update only its entries of the existing JSON",
+    )
+    p.add_argument(
         "--hop-max-steps", type=int, default=None, help="rattlejax step limit per hopping run (default 25000)"
+    )
+    p.add_argument(
+        "--hop-tight-max-steps",
+        type=int,
+        default=None,
+        help="rattlejax step limit per hopping run at rtol 1e-10 (default 100000)",
     )
     a = p.parse_args(argv)
     if a.quick:
@@ -112,6 +141,7 @@ def parse_args(argv=None):
         )
         a.hop_cases, a.hop_mus, a.t1_hop, a.numba = HOP_CASES, HOP_MUS, 3.0, True
     a.hop_max_steps = a.hop_max_steps or (5000 if a.quick else 25000)
+    a.hop_tight_max_steps = a.hop_tight_max_steps or (20000 if a.quick else 100000)
     return a
 
 
@@ -312,12 +342,12 @@ def mode_time_between(sol, t_end, ta, tb):
     return out
 
 
-def rj_hop(body, A, f, mu, t1, drag, max_steps, n_save):
+def rj_hop(body, A, f, mu, t1, drag, max_steps, n_save, rtol=HOP_RTOL, atol=HOP_ATOL):
     import rattlejax as rj
 
     model = rj.Model(body, rj.Sinusoid(A, f), drag, contact=rj.CoulombContact(mu, 0.0))
     t = time.perf_counter()
-    sol = rj.simulate(model, rj.upright_state(), t1, n_save=n_save, rtol=HOP_RTOL, atol=HOP_ATOL, throw=False,
+    sol = rj.simulate(model, rj.upright_state(), t1, n_save=n_save, rtol=rtol, atol=atol, throw=False,
                       max_steps=max_steps)  # fmt: skip
     spin = np.asarray(sol.spin)
     wall = time.perf_counter() - t
@@ -326,7 +356,15 @@ def rj_hop(body, A, f, mu, t1, drag, max_steps, n_save):
     reached = float(ts[ok][-1])
     gap = np.asarray(sol.gap)
     normal = np.asarray(sol.normal_force)
-    stop = {0: "completed", 1: "max steps", 2: "steps collapsed"}.get(int(sol.result), f"status {int(sol.result)}")
+    stop = {0: "completed", 1: "max steps", 2: "steps collapsed", 4: "non-finite state"}.get(
+        int(sol.result), f"status {int(sol.result)}"
+    )
+    message = ""
+    if int(sol.result) != 0:  # the same run again, for simulate's diagnosis of the stop (its error message)
+        try:
+            rj.simulate(model, rj.upright_state(), t1, n_save=n_save, rtol=rtol, atol=atol, max_steps=max_steps)
+        except RuntimeError as e:
+            message = str(e)
     return dict(
         sol=sol,
         ts=ts,
@@ -338,6 +376,7 @@ def rj_hop(body, A, f, mu, t1, drag, max_steps, n_save):
         wall_s=wall,
         stats=dict(sol.stats),
         stop=stop,
+        stop_message=message,
     )
 
 
@@ -437,15 +476,19 @@ def hopping(a, body, y0, drag, log):
     ta = t1 / 2
     n_save = int(round(400 * t1)) + 1
     rows = []
-    # compile the contact integrator once (same shapes, a rolling run below g), timed apart
+    # compile the contact integrator once per step limit (same shapes, a rolling run below g), timed apart
     warm = rj_hop(body, A_ROLL, 18.0, a.hop_mus[0], t1, drag, a.hop_max_steps, n_save)
     log(f"rattlejax contact run compiled and warm-up run in {warm['wall_s']:.1f} s")
+    tight = dict(rtol=HOP_TIGHT_RTOL, atol=HOP_TIGHT_ATOL)
+    warm_tight = rj_hop(body, A_ROLL, 18.0, a.hop_mus[0], t1, drag, a.hop_tight_max_steps, n_save, **tight)
+    log(f"rattlejax contact run at rtol {HOP_TIGHT_RTOL:g}: compiled and warm-up run in {warm_tight['wall_s']:.1f} s")
     Mg = float(body.mass) * G
     for mu in a.hop_mus:
         models = {name: build(body, name, mu) for name in HOP_CONTACTS}
         for Ag, f in a.hop_cases:
             A = Ag * G
             rj = rj_hop(body, A, f, mu, t1, drag, a.hop_max_steps, n_save)
+            rt = rj_hop(body, A, f, mu, t1, drag, a.hop_tight_max_steps, n_save, **tight)
             done = rj["reached"] >= t1 - 1e-9
             lo, hi = (ta, t1) if done else (rj["reached"] / 2, rj["reached"])
             sol = rj["sol"]
@@ -456,6 +499,7 @@ def hopping(a, body, y0, drag, log):
                 accel_g=Ag, accel_amplitude=A, freq_hz=f, mu=mu, t1_s=t1, window_s=[lo, hi],
                 rattlejax=dict(
                     restitution=0.0, reached_s=rj["reached"], completed=bool(done), stop=rj["stop"],
+                    stop_message=rj["stop_message"],
                     spin_window_mean=float(np.mean(rj["spin"][win])), spin_end=float(rj["spin"][rj["ok"]][-1]),
                     flight_fraction_window=mt["flight"] / (hi - lo),
                     slipping_fraction_window=mt["slipping"] / (hi - lo),
@@ -465,9 +509,24 @@ def hopping(a, body, y0, drag, log):
                     flights_window=sum(1 for t, _, to in sol.transitions if to == "flight" and lo <= t < hi),
                     normal_force_min_over_Mg_window=float(np.min(rj["normal"][win]) / Mg),
                     normal_below_tenth_Mg_fraction_window=float(np.mean(rj["normal"][win] < 0.1 * Mg)),
+                    rtol=HOP_RTOL, atol=HOP_ATOL, max_steps=a.hop_max_steps,
                 ),
+                rattlejax_tight=_tight_row(rt, t1, lo, hi, a.hop_tight_max_steps),
+                load_average=list(os.getloadavg()),
                 mujoco={},
             )  # fmt: skip
+            r, r2 = row["rattlejax"], row["rattlejax_tight"]
+            d_end = r2["spin_end"] - r["spin_end"]
+            row["tolerance_check"] = dict(
+                spin_end_difference=d_end,
+                spin_end_relative_difference=abs(d_end) / max(abs(r2["spin_end"]), 1e-12),
+                spin_window_mean_difference=r2["spin_window_mean"] - r["spin_window_mean"],
+                flight_fraction_window_difference=r2["flight_fraction_window"] - r["flight_fraction_window"],
+                converged=bool(
+                    r["completed"] and r2["completed"] and abs(d_end) <= CONVERGED_SPIN_REL * abs(r2["spin_end"])
+                ),
+                criterion=f"both runs reach t1 and their spins at t1 agree to {CONVERGED_SPIN_REL:g} (relative)",
+            )
             for name, m in models.items():
                 spin, touch, gap, _, wall = drag_run(m, body, y0, f, A, t1, drag)
                 tt = np.arange(spin.size) * m.opt.timestep
@@ -484,14 +543,38 @@ def hopping(a, body, y0, drag, log):
                     wall_s=wall, steps=int(spin.size),
                 )  # fmt: skip
             rows.append(row)
-            r, mj = row["rattlejax"], row["mujoco"]["tuned"]
+            mj = row["mujoco"]["tuned"]
             log(
                 f"hop {Ag:g} g {f:g} Hz mu {mu:g}: rattlejax to {r['reached_s']:.3g} s, spin {r['spin_window_mean']:.3g}, "
-                f"flight {r['flight_fraction_window']:.3f}, {r['wall_s']:.1f} s | mujoco spin {mj['spin_window_mean']:.3g}, "
+                f"flight {r['flight_fraction_window']:.3f}, {r['wall_s']:.1f} s; at rtol {HOP_TIGHT_RTOL:g} to "
+                f"{r2['reached_s']:.3g} s, spin {r2['spin_window_mean']:.3g}, at t1 {r['spin_end']:.5g} / "
+                f"{r2['spin_end']:.5g}, {r2['wall_s']:.1f} s | mujoco spin {mj['spin_window_mean']:.3g}, "
                 f"flight {mj['flight_fraction_window']:.3f}, {mj['wall_s']:.2f} s"
             )
     return dict(t1_s=t1, window="last half of [0, t1], or of the part rattlejax ran", rows=rows,
-                rattlejax_max_steps=a.hop_max_steps, rattlejax_first_call_s=warm["wall_s"])  # fmt: skip
+                rattlejax_max_steps=a.hop_max_steps, rattlejax_first_call_s=warm["wall_s"],
+                rattlejax_tight=dict(rtol=HOP_TIGHT_RTOL, atol=HOP_TIGHT_ATOL, max_steps=a.hop_tight_max_steps,
+                                     first_call_s=warm_tight["wall_s"]))  # fmt: skip
+
+
+def _tight_row(rt, t1, lo, hi, max_steps):
+    """The tighter-tolerance run of a hopping case over the window [lo, hi] of the first."""
+    sol = rt["sol"]
+    end = min(hi, rt["reached"])
+    win = (rt["ts"] >= lo - 1e-12) & (rt["ts"] <= end + 1e-12) & rt["ok"]
+    mt = mode_time_between(sol, rt["reached"], lo, end)
+    span = max(end - lo, 1e-300)
+    return dict(
+        rtol=HOP_TIGHT_RTOL, atol=HOP_TIGHT_ATOL, max_steps=max_steps, reached_s=rt["reached"],
+        completed=bool(rt["reached"] >= t1 - 1e-9), stop=rt["stop"], stop_message=rt["stop_message"],
+        window_s=[lo, end],
+        spin_window_mean=float(np.mean(rt["spin"][win])) if win.any() else float("nan"),
+        spin_end=float(rt["spin"][rt["ok"]][-1]), flight_fraction_window=mt["flight"] / span,
+        slipping_fraction_window=mt["slipping"] / span, impacts=int(sol.impacts), transitions=len(sol.transitions),
+        flights_window=sum(1 for t, _, to in sol.transitions if to == "flight" and lo <= t < end),
+        max_gap_window_m=float(np.max(rt["gap"][win])) if win.any() else float("nan"),
+        wall_s=rt["wall_s"], stats=rt["stats"],
+    )  # fmt: skip
 
 
 def contact_resolution(a, body, y0, drag, log):
@@ -559,32 +642,63 @@ def render(R):
         )
     L.append("")
     ho = R["hopping"]
+    tol = ho.get("rattlejax_tight")
+    pair = lambda x, y, fmt: f"{x:{fmt}}" + ("" if y is None else f" / {y:{fmt}}")  # noqa: E731
     L.append(
         f"**Hopping** (drag, t1 = {ho['t1_s']:g} s; spin averaged over the window, rad/s; flight fraction of the "
-        "window; spin and flight of MuJoCo tuned / stiffer / damped; flights, their mean length and the highest "
-        "hop (the lowest point's height) in the window, MuJoCo tuned)\n"
+        "window; rattlejax at rtol 1e-8"
+        + (f" / {tol['rtol']:g}" if tol else "")
+        + "; spin and flight of MuJoCo tuned / stiffer / damped; flights, their mean length and the highest "
+        "hop (the lowest point's height) in the window, rattlejax at rtol 1e-8 and MuJoCo tuned)\n"
     )
     L.append(
-        "| A | f (Hz) | mu | rattlejax ran to (s) | window (s) | spin rattlejax | spin MuJoCo | flight rattlejax | "
+        "| A | f (Hz) | mu | window (s) | spin rattlejax | spin MuJoCo | flight rattlejax | "
         "flight MuJoCo | flights rattlejax / MuJoCo | mean flight rattlejax / MuJoCo (ms) | "
-        "highest hop rattlejax / MuJoCo (um) | wall rattlejax / MuJoCo (s) |"
+        "highest hop rattlejax / MuJoCo (um) |"
     )
-    L.append("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    L.append("|---|---|---|---|---|---|---|---|---|---|---|")
     for r in ho["rows"]:
-        rj, mj = r["rattlejax"], r["mujoco"]
+        rj, mj, r2 = r["rattlejax"], r["mujoco"], r.get("rattlejax_tight")
         mt = mj["tuned"]
         span = r["window_s"][1] - r["window_s"][0]
         ms = lambda frac, k: f"{1e3 * frac * span / k:.2g}" if k else "-"  # noqa: E731
         sp = " / ".join(f"{mj[n]['spin_window_mean']:.2f}" for n in mj)
         fl = " / ".join(f"{mj[n]['flight_fraction_window']:.2f}" for n in mj)
         L.append(
-            f"| {r['accel_g']:g} g | {r['freq_hz']:g} | {r['mu']:g} | {rj['reached_s']:.3g}{'' if rj['completed'] else ' (' + rj['stop'] + ')'} | "
-            f"{r['window_s'][0]:.3g}-{r['window_s'][1]:.3g} | {rj['spin_window_mean']:.2f} | {sp} | "
-            f"{rj['flight_fraction_window']:.3f} | {fl} | "
+            f"| {r['accel_g']:g} g | {r['freq_hz']:g} | {r['mu']:g} | {r['window_s'][0]:.3g}-{r['window_s'][1]:.3g} | "
+            f"{pair(rj['spin_window_mean'], r2 and r2['spin_window_mean'], '.2f')} | {sp} | "
+            f"{pair(rj['flight_fraction_window'], r2 and r2['flight_fraction_window'], '.3f')} | {fl} | "
             f"{rj['flights_window']} / {mt['lift_offs_window']} | {ms(rj['flight_fraction_window'], rj['flights_window'])} / "
             f"{ms(mt['flight_fraction_window'], mt['lift_offs_window'])} | "
-            f"{1e6 * rj['max_gap_window_m']:.0f} / {1e6 * mt['max_gap_window_m']:.0f} | "
-            f"{rj['wall_s']:.1f} / {mt['wall_s']:.2f} |"
+            f"{1e6 * rj['max_gap_window_m']:.0f} / {1e6 * mt['max_gap_window_m']:.0f} |"
+        )
+    L.append("")
+    L.append(
+        "**rattlejax's hopping runs**: spin at t1 (rad/s; a run that stopped early: where it stopped) at each "
+        "tolerance, converged where both reach t1 and agree to "
+        f"{CONVERGED_SPIN_REL:g}; steps (the rejected fraction of them); impacts; wall time (s), MuJoCo "
+        "tuned's beside it (one lane, Python step loop)\n"
+    )
+    L.append(
+        "| A | f (Hz) | mu | spin at t1, rtol 1e-8 | spin at t1, tighter | difference | converged | "
+        "steps rtol 1e-8 | steps tighter | impacts | wall rattlejax / tighter / MuJoCo (s) |"
+    )
+    L.append("|---|---|---|---|---|---|---|---|---|---|---|")
+    stp = lambda x: (  # noqa: E731
+        f"{x['stats']['num_steps']:,} ({x['stats']['num_rejected_steps'] / max(x['stats']['num_steps'], 1):.0%})"
+        + ("" if x["completed"] else f", stopped at {x['reached_s']:.3g} s ({x['stop']})")
+    )
+    at = lambda x: "" if x["completed"] else f" (at {x['reached_s']:.3g} s)"  # noqa: E731
+    for r in ho["rows"]:
+        rj, r2, c = r["rattlejax"], r.get("rattlejax_tight"), r.get("tolerance_check")
+        if r2 is None or c is None:
+            continue
+        L.append(
+            f"| {r['accel_g']:g} g | {r['freq_hz']:g} | {r['mu']:g} | {rj['spin_end']:.5g}{at(rj)} | "
+            f"{r2['spin_end']:.5g}{at(r2)} | "
+            f"{c['spin_end_difference']:+.2g} | {'yes' if c['converged'] else 'no'} | {stp(rj)} | {stp(r2)} | "
+            f"{rj['impacts']} / {r2['impacts']} | {rj['wall_s']:.1f} / {r2['wall_s']:.1f} / "
+            f"{r['mujoco']['tuned']['wall_s']:.2f} |"
         )
     L.append("")
     cr = R["contact_resolution"]
@@ -612,6 +726,15 @@ def render(R):
     return "\n".join(L)
 
 
+def _parts_of_old_file(R):
+    """`parts` of a mujoco_contact.json written before it had one: every part by its one command."""
+    return {
+        part: dict(entries=list(keys), command=R.get("command"), machine=R.get("machine"), wall_s=R.get("wall_s"),
+                   note="written by one command with every part; wall_s is that command's")
+        for part, keys in PARTS.items()
+    }  # fmt: skip
+
+
 def main(argv=None):
     a = parse_args(argv)
     t_start = time.perf_counter()
@@ -626,26 +749,47 @@ def main(argv=None):
     drag = rj.paper_drag("cgs")
     machine = bench_run.machine_info()
     machine["versions"]["mujoco"] = mujoco.__version__
-    R = dict(
-        command="python benchmarks/mujoco_contact.py" + (" --quick" if a.quick else ""),
+    command = "python benchmarks/mujoco_contact.py" + (" --quick" if a.quick else "")
+    command += f" --only {a.only}" if a.only else ""
+    path = os.path.join(a.out, "mujoco_contact.json")
+    if a.only:
+        if not os.path.exists(path):
+            sys.exit(f"--only {a.only} updates {path}, which does not exist: run every part first")
+        with open(path) as fh:  # the other part's entries stay as they are
+            R = json.load(fh)
+        R.setdefault("parts", _parts_of_old_file(R))
+    else:
+        R = dict(parts={})
+    R.update(
+        command=command,
         machine=machine,
         body="paper-I",
         drag="rattlejax.paper_drag('cgs'): quadratic force and torque on body-axis components (MuJoCo: xfrc_applied)",
         contacts={k: CONTACTS[k] for k in dict.fromkeys(ROLL_CONTACTS + HOP_CONTACTS)},
         platform="platform frame: fixed plane, gravity, and -M A cos(2 pi f t) (step mean) at the centre of mass",
+        parts_note="parts: for each part, the entries it wrote and the command, machine and source commit "
+        "(machine.source, machine.versions.rattlejax) that produced them; command, machine and wall_s at the "
+        "top level are those of the command that wrote this file last",
     )
-    R["restitution"] = {
-        n: {f"{v:g}": flat_drop_restitution(body, n, v) for v in (0.01, 0.05, 0.2)}
-        for n in ("tuned", "stiffer", "damped")
-    }
-    log(f"MuJoCo flat-drop restitution: {R['restitution']}")
-    R["rolling"] = rolling(a, body, y0, drag, log)
-    R["hopping"] = hopping(a, body, y0, drag, log)
-    R["contact_resolution"] = contact_resolution(a, body, y0, drag, log)
+    for part in (a.only,) if a.only else tuple(PARTS):
+        t_part = time.perf_counter()
+        if part == "roll":
+            R["rolling"] = rolling(a, body, y0, drag, log)
+        else:
+            R["restitution"] = {
+                n: {f"{v:g}": flat_drop_restitution(body, n, v) for v in (0.01, 0.05, 0.2)}
+                for n in ("tuned", "stiffer", "damped")
+            }
+            log(f"MuJoCo flat-drop restitution: {R['restitution']}")
+            R["hopping"] = hopping(a, body, y0, drag, log)
+            R["contact_resolution"] = contact_resolution(a, body, y0, drag, log)
+        R["parts"][part] = dict(
+            entries=list(PARTS[part]), command=command, machine=machine, wall_s=time.perf_counter() - t_part
+        )
     R["wall_s"] = time.perf_counter() - t_start
     R["machine"]["load_average_end"] = list(os.getloadavg())
     os.makedirs(a.out, exist_ok=True)
-    with open(os.path.join(a.out, "mujoco_contact.json"), "w") as fh:
+    with open(path, "w") as fh:
         json.dump(R, fh, indent=1, default=lambda o: o.tolist() if hasattr(o, "tolist") else str(o))
     print(render(R))
     log("done")
