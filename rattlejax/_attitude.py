@@ -340,6 +340,15 @@ def simulate_attitude(
     - `RuntimeError` if the solver fails and `throw`.
     """
     check_model(model)
+    from ._contact_law import is_coulomb
+
+    if is_coulomb(model.contact):
+        raise ValueError(
+            f"simulate_attitude integrates the rolling model only, got model.contact = "
+            f"{type(model.contact).__name__}(mu={np.asarray(getattr(model.contact, 'mu', np.nan))}): "
+            "use rattlejax.simulate, whose ContactSolution has the heading, centre-of-mass position and "
+            "velocity of a body that slips and flies"
+        )
     check_state(y0)
     check_solver_options(rtol, atol, max_steps)
     if error_control not in ("core", "all"):

@@ -193,6 +193,10 @@ def test_bad_input(paper1):
         rj.simulate_attitude(model, y0, 1.0, n_save=1)
     with pytest.raises(ValueError, match="b1"):
         rj.attitude_state(jnp.array([0.0, 0, 0, -1.0, 0, 0]), paper1)
+    # the rolling model's attitude: a contact law that slips and flies is refused, not ignored
+    hopping = rj.Model(paper1, rj.Sinusoid(15.0, 18.0), contact=rj.CoulombContact(0.5))
+    with pytest.raises(ValueError, match="rolling model only.*CoulombContact.*use rattlejax.simulate"):
+        rj.simulate_attitude(hopping, y0, 1.0)
 
 
 def test_footprint_radius_brute_force():
