@@ -158,6 +158,14 @@ def _normal_tangential(F, u):
     return N, jnp.sqrt(jnp.dot(Ft, Ft)), Ft
 
 
+def _friction_margin(loc: _Local, mu):
+    r"""The rolling force's normal component $N_r$ and friction margin $\mu N_r - |F_{r,t}|$:
+    friction holds the contact point where the margin is >= 0 (the one test of rolling's
+    event, the slip onset's event, `decide` and the integrator's slow-slip step)."""
+    N_r, Ft_r, _ = _normal_tangential(_rolling_force(loc), loc.u)
+    return N_r, mu * N_r - Ft_r
+
+
 def _slip_force(loc: _Local, s, mu):
     """Contact force while slipping along the unit horizontal `s`: $F = N(\\hat u - \\mu\\hat s)$
     with $N$ such that the contact point keeps its height."""
@@ -283,8 +291,7 @@ def events(t, y, model, mode, s_ref):
     loc = _local(t, y, model)
 
     def rolling():
-        N_r, Ft_r, _ = _normal_tangential(_rolling_force(loc), loc.u)
-        return jnp.stack([N_r, mu * N_r - Ft_r])
+        return jnp.stack(_friction_margin(loc, mu))
 
     def slipping():
         _, N_s = _slip_force(loc, _slip_direction(loc, mu), mu)
@@ -299,8 +306,7 @@ def events(t, y, model, mode, s_ref):
     def onset():
         # the slip, along the onset direction, ends when friction can hold the contact again
         _, N_s = _slip_force(loc, _onset_direction(loc, mu), mu)
-        N_r, Ft_r, _ = _normal_tangential(_rolling_force(loc), loc.u)
-        return jnp.stack([N_s, Ft_r - mu * N_r])
+        return jnp.stack([N_s, -_friction_margin(loc, mu)[1]])
 
     return jax.lax.switch(jnp.clip(mode, 0, 3), [rolling, slipping, flight, onset])
 
@@ -328,10 +334,10 @@ def decide(t, y, model, stick):
     of slipping is positive, else flight."""
     mu = model.contact.mu
     loc = _local(t, y, model)
-    N_r, Ft_r, _ = _normal_tangential(_rolling_force(loc), loc.u)
+    N_r, margin = _friction_margin(loc, mu)
     s = jnp.where(stick, _onset_direction(loc, mu), _slip_direction(loc, mu))
     _, N_s = _slip_force(loc, s, mu)
-    roll = stick & (N_r > 0) & (Ft_r <= mu * N_r)  # friction holds up to its limit
+    roll = stick & (N_r > 0) & (margin >= 0)  # friction holds up to its limit
     return jnp.where(roll, ROLLING, jnp.where(N_s > 0, SLIPPING, FLIGHT)).astype(jnp.int32)
 
 
@@ -556,9 +562,8 @@ def run(model, y0, t0, t1, ts, rtol, atol, dtmax, max_steps: int, n_transitions:
         mu = model.contact.mu
         loc0 = _local(t, y, model)
         # a slip slower than STICK_SPEED runs along its onset direction, or sticks
-        N_r0, Ft_r0, _ = _normal_tangential(_rolling_force(loc0), loc0.u)
         slow = (mode == SLIPPING) & (jnp.sqrt(jnp.dot(loc0.vt, loc0.vt)) < STICK_SPEED)
-        onset = slow & (Ft_r0 > mu * N_r0)
+        onset = slow & (_friction_margin(loc0, mu)[1] < 0)
         stick_now = slow & ~onset  # friction can stop a slip this slow: it sticks here
         emode = jnp.where(onset, _ONSET, mode).astype(jnp.int32)
         args = (model, emode)
@@ -577,7 +582,7 @@ def run(model, y0, t0, t1, ts, rtol, atol, dtmax, max_steps: int, n_transitions:
         en_c = jnp.maximum(jax.lax.stop_gradient(en), 1e-10)
         err_old = jax.lax.stop_gradient(c["err_old"])
         factor = jnp.where(
-            en <= 1.0,
+            accept,
             jnp.clip(0.9 * en_c ** -(1.0 / 8.0 - 0.75 * _BETA) * err_old**_BETA, _FAC_MIN, _FAC_MAX),
             jnp.clip(0.9 * en_c ** -(1.0 / 8.0 - 0.75 * _BETA), _FAC_MIN, 1.0),
         )
