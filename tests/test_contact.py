@@ -220,7 +220,8 @@ def test_a_hopping_rattleback_closes_its_energy_balance(paper_model):
 
 
 def test_slips_that_start_from_rest_and_come_to_rest_do_not_stall(paper_model):
-    """1.2 g, 18 Hz, mu = 1: about seventy slips over 2 s start from rolling or end in it.
+    """1.2 g, 18 Hz, mu = 1: over 2 s, 33 slips start from rolling and end in it or in flight
+    (65 mode changes into or out of slipping).
     At zero slip the equation of the slip direction is stiff (its relaxation rate grows as
     1 / slip speed), which an explicit step cannot follow: the run ends at t1 in a few
     thousand steps all the same (it stopped at its step limit, 200,000 steps, at 1.46 s when
@@ -232,8 +233,8 @@ def test_slips_that_start_from_rest_and_come_to_rest_do_not_stall(paper_model):
     ref = rj.simulate(model, rj.upright_state(), 2.0, rtol=1e-10, atol=1e-12, **kw)
     assert int(sol.result) == 0 and int(ref.result) == 0
     assert sol.stats["num_steps"] < 10_000
-    slips = sum(1 for _, a, b in sol.transitions if "slipping" in (a, b))
-    assert slips > 40
+    changes = sum(1 for _, a, b in sol.transitions if "slipping" in (a, b))
+    assert changes > 40
     np.testing.assert_allclose(np.asarray(sol.spin)[-1], np.asarray(ref.spin)[-1], rtol=1e-3)
 
 
