@@ -200,7 +200,8 @@ _EXPORTS: dict[str, str] = {
     "run_lanes": "_runner",
     "LaneFailure": "_runner",
     "sweep": "_sweep",
-    "method_for_tol": "_sweep",
+    "method_for_tol": "_stepping",
+    "STEPPING_DEFAULTS": "_stepping",
     "Accuracy": "_accuracy",
     "ACCURACY_MEANINGS": "_accuracy",
     # --- design: inverse design of a body for a target resonance ---
@@ -402,7 +403,8 @@ if _typing.TYPE_CHECKING:
     from ._spectrum import amplitude_spectrum as amplitude_spectrum
     from ._spectrum import find_peaks as find_peaks
     from ._spectrum import rate_spectra as rate_spectra
-    from ._sweep import method_for_tol as method_for_tol
+    from ._stepping import STEPPING_DEFAULTS as STEPPING_DEFAULTS
+    from ._stepping import method_for_tol as method_for_tol
     from ._sweep import sweep as sweep
     from ._timeseries import plot_run as plot_solution_table
     from ._timeseries import solution_table as solution_table

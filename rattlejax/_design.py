@@ -56,6 +56,7 @@ from ._integrate import SUCCESSFUL, Adaptive, integrate
 from ._linear import mode_frequencies, predicted_resonance_hz, rest_eigenvalues
 from ._presets import PRESETS
 from ._simulate import upright_state
+from ._stepping import plan_stepping
 from ._sweep import sweep
 from ._validate import check_body, check_model
 
@@ -1397,12 +1398,19 @@ def verification_sweep(
     accel_amplitude: float = 3.0,
     t1: float | None = None,
     drag=None,
-    rtol: float = 1e-9,
     width_level: float = 0.5,
+    method: str = "auto",
+    tol: float | None = None,
+    rtol: float = 1e-8,
+    atol: float = 1e-10,
+    dtmax_periods: float = 0.1,
+    max_steps: int | None = None,
+    steps_per_period: float | None = None,
+    dt_max: float | None = None,
 ) -> Verification:
     """Spin at `t1` against forcing frequency, by an independent route (`rattlejax.sweep`, Dopri8).
 
-    Uses `rattlejax.sweep` (Dopri8, adaptive, `rtol`): a different solver, tolerance and
+    Uses `rattlejax.sweep` (an adaptive method, Dopri8 by default): a different solver, tolerance and
     observable (spin at `t1`, not a window mean) from the design sweep of
     `refine_simulated_peak`. Failed lanes are kept, with `ok=False` and NaN spin.
 
@@ -1415,7 +1423,10 @@ def verification_sweep(
         `t1 * max(freqs_hz)` and the grid size the same lets `rattlejax.sweep` reuse
         its compiled program across targets).
     - `drag`: `AbstractDissipation` or `None`.
-    - `rtol`: solver tolerance.
+    - `method`, `tol`, `rtol`, `atol`, `dtmax_periods`, `max_steps`, `steps_per_period`,
+        `dt_max`: the stepping options every batch function takes; here `"auto"` is
+        adaptive Dopri8 and only adaptive methods run (a check by another solver than the
+        design's fixed steps); `tol` is refused.
     - `width_level`: `width_hz` is the width at this fraction of the peak (`resonance_width`).
 
     **Returns:**
@@ -1432,6 +1443,17 @@ def verification_sweep(
     if t1 is None:
         t1 = 100.0 / float(f.max())
     check_model(Model(body, base=Sinusoid(accel_amplitude, float(f.max())), drag=drag))
+    plan = plan_stepping(
+        "verification_sweep",
+        method=method,
+        tol=tol,
+        rtol=rtol,
+        atol=atol,
+        dtmax_periods=dtmax_periods,
+        max_steps=max_steps,
+        steps_per_period=steps_per_period,
+        dt_max=dt_max,
+    )
     # drag=None as a zero QuadraticDrag: the same vector field, and one compiled sweep for
     # the conservative and the paper-drag verifications.
     drag = QuadraticDrag(0.0, 0.0) if drag is None else drag
@@ -1441,9 +1463,12 @@ def verification_sweep(
         accel_amplitude=accel_amplitude,
         t1=float(t1),
         drag=drag,
-        method="dopri8",
-        rtol=rtol,
-        atol=rtol * 1e-2,
+        method=plan.method,
+        rtol=plan.rtol,
+        atol=plan.atol,
+        dtmax_periods=plan.dtmax_periods,
+        max_steps=plan.max_steps,
+        dt_max=plan.dt_max,
         chunk_size=int(f.size),
         progress=False,
     )

@@ -31,10 +31,11 @@ from ._dissipation import AbstractDissipation, Dissipations, SpinLoad
 from ._dynamics import Model, dissipated_power, energy, injected_power, spin_rate, vector_field
 from ._excitation import AbstractExcitation, Sinusoid
 from ._integrate import ADAPTIVE_SOLVERS, SUCCESSFUL, UNROLL, Adaptive, Fixed, integrate, lane_dtmax
-from ._runner import run_lanes
+from ._runner import choose_executor, run_lanes
 from ._simulate import upright_state
-from ._sweep import body_mode_hz, lane_step_estimate, parse_method
-from ._validate import check_below_g, check_body, check_excitation, check_finite, check_int, check_state, is_traced
+from ._stepping import BODY_FIELDS as _BODY_FIELDS
+from ._stepping import UNKNOWN_HORIZON_STEPS, body_mode_hz, lane_step_estimate, plan_stepping
+from ._validate import check_below_g, check_body, check_excitation, check_finite, check_state, is_traced
 
 
 def _harvest_field(t, z, args):
@@ -223,13 +224,15 @@ def harvest(
     load_fraction: Float[ArrayLike, "*batch"] = 1.0,
     drag: AbstractDissipation | None = None,
     y0: Float[ArrayLike, 6] | None = None,
+    batched_base: bool = False,
+    method: str = "auto",
+    tol: float | None = None,
     rtol: float = 1e-8,
     atol: float = 1e-10,
-    dtmax: float | None = None,
-    max_steps: int = 200_000,
-    batched_base: bool = False,
-    method: str = "dopri8",
+    dtmax_periods: float = 0.1,
+    max_steps: int | None = None,
     steps_per_period: float | None = None,
+    dt_max: float | None = None,
     g: float = G,
 ) -> HarvestResult:
     r"""Run a harvester: the body on `base`, with load $c_e$, and its energy budget.
@@ -246,17 +249,15 @@ def harvest(
         electrical load (in [0, 1], default 1).
     - `drag`: other dissipation (e.g. `paper_drag()`), default none (conservative body).
     - `y0`: initial state, default `upright_state()` (the paper's).
-    - `rtol`, `atol`: solver tolerances (Dopri8 + PID). The works are integrated in
-        units of $M g a_3$, so `atol` is relative to that energy scale for them.
-    - `dtmax`: largest step (s); default a tenth of the shortest period of `base`
-        (`max_freq_hz` or `freq_hz`), per lane.
-    - `max_steps`: step limit per lane.
     - `batched_base`: whether `base` carries a batch axis.
-    - `method`: `"dopri8"` (default, adaptive), `"tsit5"`, `"dopri5"`, or a fixed-step
-        method `"fixed-dopri8"`, `"fixed-tsit5"`, `"fixed-dopri5"`, `"rk4"` as in `sweep`
-        (the window then starts at the first step at or after $t_1 - t_{avg}$ and the
-        means are over the window actually covered).
-    - `steps_per_period`: fixed-step density, as in `sweep`.
+    - `method`, `tol`, `rtol`, `atol`, `dtmax_periods`, `max_steps`, `steps_per_period`,
+        `dt_max`: the stepping options every batch function takes (`STEPPING_DEFAULTS`,
+        docs/sweeps.md). `"auto"` is adaptive Dopri8 here; the fixed-step methods
+        (`"fixed-dopri8"`, ...) start the window at the first step at or after
+        $t_1 - t_{avg}$ and average over the window actually covered. `dtmax_periods` is
+        per lane, of the shortest period of `base` (`max_freq_hz` or `freq_hz`). `tol` is
+        refused (no refinement here: set `rtol`/`atol`). The works are integrated in units
+        of $M g a_3$, so `atol` is relative to that energy scale for them.
     - `g`: gravity (m/s^2).
 
     **Returns:**
@@ -272,13 +273,23 @@ def harvest(
     if y0 is None:
         y0 = upright_state()
     traced = _is_traced(body, base, load, load_fraction, y0, t1, t_avg)
-    core, adaptive, spp = parse_method(method, steps_per_period)
+    plan = plan_stepping(
+        "harvest",
+        method=method,
+        tol=tol,
+        rtol=rtol,
+        atol=atol,
+        dtmax_periods=dtmax_periods,
+        max_steps=max_steps,
+        steps_per_period=steps_per_period,
+        dt_max=dt_max,
+    )
+    core, adaptive, spp = plan.core, plan.adaptive, plan.steps_per_period
     if not traced:
         check_body(body)
         check_state(y0)
         _check_times(t1, t_avg)
         _check_load(load, load_fraction)
-        check_int("max_steps", max_steps, minimum=1)
         check_excitation(base, g=None)
         check_below_g("base.peak_accel()", base.peak_accel(), g)
     load = jnp.asarray(load, jnp.float64)
@@ -295,26 +306,34 @@ def harvest(
     n = int(np.prod(shape)) if shape else 1
     if not batched_base:
         bases = jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, (n,) + jnp.shape(x)), base)
-    dt = lane_dtmax(bases, n) if dtmax is None else jnp.full((n,), dtmax, dtype=jnp.float64)
+    dt = lane_dtmax(bases, n, plan.dtmax_periods)
     if adaptive:
         n_steps = jnp.zeros(n, jnp.int64)
+        f_max = (
+            np.inf
+            if traced
+            else float(np.max(np.where(np.isfinite(np.asarray(dt)), plan.dtmax_periods / np.asarray(dt), 0.0)))
+        )
+        max_steps = plan.step_limit(t1, f_max, "harvest")
     else:
         if traced:
             raise ValueError("the fixed-step harvester needs concrete inputs (its step counts are chosen on the host)")
-        f_lane = np.where(np.isfinite(np.asarray(dt)), 0.1 / np.asarray(dt), 0.0)
+        f_lane = np.where(np.isfinite(np.asarray(dt)), plan.dtmax_periods / np.asarray(dt), 0.0)
         f_body = body_mode_hz({k: np.asarray(getattr(body, k))[None] for k in _BODY_FIELDS}, float(g))
         n_steps = jnp.asarray(
-            lane_step_estimate(f_lane, f_body, t1=float(t1), steps_per_period=spp, dt_max=None, multiple=UNROLL[core])
+            lane_step_estimate(
+                f_lane, f_body, t1=float(t1), steps_per_period=spp, dt_max=plan.dt_max, multiple=UNROLL[core]
+            )
         )
+        max_steps = plan.max_steps or UNKNOWN_HORIZON_STEPS  # unused by the fixed-step loop
+    if plan.dt_max is not None:
+        dt = jnp.minimum(dt, plan.dt_max)
     lanes = _Lane(
         bases, jnp.broadcast_to(load, shape).reshape(n), jnp.broadcast_to(load_fraction, shape).reshape(n), dt, n_steps
     )
     cfg = _Cfg(core if adaptive else f"fixed-{core}", max_steps, drag is not None)
-    out = _run_batch(cfg, lanes, _shared(body, drag, y0, t1, t_avg, rtol, atol, g), jnp.max(n_steps))
+    out = _run_batch(cfg, lanes, _shared(body, drag, y0, t1, t_avg, plan.rtol, plan.atol, g), jnp.max(n_steps))
     return jax.tree_util.tree_map(lambda x: x.reshape(shape), HarvestResult(**out))
-
-
-_BODY_FIELDS = ("mass", "semi_axes", "principal_inertia", "delta", "com_offset")
 
 
 def _shared(body, drag, y0, t1, t_avg, rtol, atol, g) -> _Shared:
@@ -332,10 +351,14 @@ def harvested_power(
     t_avg: float,
     load_fraction: Float[ArrayLike, "*batch"] = 1.0,
     drag: AbstractDissipation | None = None,
+    method: str = "auto",
+    tol: float | None = None,
     rtol: float = 1e-8,
     atol: float = 1e-10,
-    max_steps: int = 200_000,
-    method: str = "dopri8",
+    dtmax_periods: float = 0.1,
+    max_steps: int | None = None,
+    steps_per_period: float | None = None,
+    dt_max: float | None = None,
     g: float = G,
 ) -> Float[Array, "*batch"]:
     r"""Mean electrical power of a rattleback harvester on a sinusoidally vibrating platform (W).
@@ -358,7 +381,8 @@ def harvested_power(
     - `t_avg`: averaging window (s), $0 < t_{avg} \le t_1$.
     - `load_fraction`: $\phi = R_L/(R_L+R_c)$, in [0, 1] (default 1).
     - `drag`: other dissipation, default none.
-    - `rtol`, `atol`, `max_steps`, `method`: solver settings (as in `harvest`).
+    - `method`, `tol`, `rtol`, `atol`, `dtmax_periods`, `max_steps`, `steps_per_period`,
+        `dt_max`: the stepping options, as in `harvest`.
     - `g`: gravity (m/s^2).
 
     **Returns:**
@@ -390,11 +414,15 @@ def harvested_power(
         t1=t1,
         t_avg=t_avg,
         drag=drag,
+        method=method,
+        tol=tol,
         rtol=rtol,
         atol=atol,
+        dtmax_periods=dtmax_periods,
         max_steps=max_steps,
+        steps_per_period=steps_per_period,
+        dt_max=dt_max,
         batched_base=True,
-        method=method,
         g=g,
     )
     return res.power.reshape(shape)
@@ -460,8 +488,14 @@ def optimal_load(
     n_refine: int = 2,
     load_fraction: float = 1.0,
     drag: AbstractDissipation | None = None,
+    method: str = "auto",
+    tol: float | None = None,
     rtol: float = 1e-8,
     atol: float = 1e-10,
+    dtmax_periods: float = 0.1,
+    max_steps: int | None = None,
+    steps_per_period: float | None = None,
+    dt_max: float | None = None,
 ) -> OptimalLoad:
     r"""Load $c_e$ maximising the mean harvested power at one base frequency and amplitude.
 
@@ -474,7 +508,9 @@ def optimal_load(
     **Arguments:**
 
     - `body`, `freq_hz` (Hz), `accel_amplitude` (m/s^2), `t1`, `t_avg` (s),
-        `load_fraction`, `drag`, `rtol`, `atol`: as in `harvested_power`.
+        `load_fraction`, `drag`: as in `harvested_power`.
+    - `method`, `tol`, `rtol`, `atol`, `dtmax_periods`, `max_steps`, `steps_per_period`,
+        `dt_max`: the stepping options, as in `harvest`.
     - `bounds`: `(lo, hi)` search bracket for $c_e$ (N m s), 0 < lo < hi.
     - `n_grid`: loads per round (>= 3).
     - `n_refine`: refinement rounds (>= 0).
@@ -514,8 +550,14 @@ def optimal_load(
                 t_avg=t_avg,
                 load_fraction=load_fraction,
                 drag=drag,
+                method=method,
+                tol=tol,
                 rtol=rtol,
                 atol=atol,
+                dtmax_periods=dtmax_periods,
+                max_steps=max_steps,
+                steps_per_period=steps_per_period,
+                dt_max=dt_max,
             )
         )
         loads_all.append(grid)
@@ -549,15 +591,18 @@ def harvest_dataset(
     load_fraction: float = 1.0,
     drag: AbstractDissipation | None = None,
     y0: ArrayLike | None = None,
+    method: str = "auto",
+    tol: float | None = None,
     rtol: float = 1e-8,
     atol: float = 1e-10,
-    max_steps: int = 200_000,
-    method: str = "dopri8",
+    dtmax_periods: float = 0.1,
+    max_steps: int | None = None,
     steps_per_period: float | None = None,
+    dt_max: float | None = None,
     g: float = G,
     chunk_size: int = 64,
     devices: int | None = None,
-    executor=None,
+    executor="auto",
     progress: bool = False,
 ):
     """Harvester outcomes over the grid frequency x amplitude x load, as an `xarray.Dataset`.
@@ -572,9 +617,11 @@ def harvest_dataset(
     - `freq_hz`: base frequencies (Hz), 1-D.
     - `accel_amplitude`: base amplitudes (m/s^2), 1-D.
     - `load`: load coefficients $c_e$ (N m s), 1-D.
-    - `t1`, `t_avg`, `load_fraction`, `drag`, `y0`, `rtol`, `atol`, `max_steps`, `method`,
-        `steps_per_period`, `g`: as in `harvest`.
-    - `chunk_size`, `devices`, `executor`, `progress`: as in `sweep`.
+    - `t1`, `t_avg`, `load_fraction`, `drag`, `y0`, `g`: as in `harvest`.
+    - `method`, `tol`, `rtol`, `atol`, `dtmax_periods`, `max_steps`, `steps_per_period`,
+        `dt_max`: the stepping options, as in `harvest` (`"auto"`: adaptive Dopri8).
+    - `chunk_size`, `devices`, `executor`, `progress`: as in `sweep` (`executor="auto"`:
+        local worker processes for a map of two or more chunks on a multi-core CPU).
 
     **Returns:**
 
@@ -605,26 +652,42 @@ def harvest_dataset(
     check_body(body)
     y0 = upright_state() if y0 is None else y0
     check_state(y0)
-    check_int("max_steps", max_steps, minimum=1)
     check_below_g("accel_amplitude", A, g)
-    core, adaptive, spp = parse_method(method, steps_per_period)
+    plan = plan_stepping(
+        "harvest_dataset",
+        method=method,
+        tol=tol,
+        rtol=rtol,
+        atol=atol,
+        dtmax_periods=dtmax_periods,
+        max_steps=max_steps,
+        steps_per_period=steps_per_period,
+        dt_max=dt_max,
+    )
+    core, adaptive, spp, method = plan.core, plan.adaptive, plan.steps_per_period, plan.method
     F, AA, C = np.meshgrid(f, A, c, indexing="ij")
     ff, aa, cc = F.ravel(), AA.ravel(), C.ravel()
     n = ff.size
+    dt = plan.dtmax_periods / ff
+    if plan.dt_max is not None:
+        dt = np.minimum(dt, plan.dt_max)
     if adaptive:
         n_steps = np.zeros(n, np.int64)
+        max_steps = plan.step_limit(t1, float(ff.max()), "harvest map")
     else:
         f_body = body_mode_hz({k: np.asarray(getattr(body, k))[None] for k in _BODY_FIELDS}, float(g))
         n_steps = lane_step_estimate(
-            ff, f_body, t1=float(t1), steps_per_period=spp, dt_max=None, multiple=COARSE_RATIO * UNROLL[core]
+            ff, f_body, t1=float(t1), steps_per_period=spp, dt_max=plan.dt_max, multiple=COARSE_RATIO * UNROLL[core]
         )
-    lanes = _Lane(Sinusoid(aa, ff, np.zeros(n)), cc, np.full(n, float(load_fraction)), 0.1 / ff, n_steps)
+        max_steps = plan.max_steps or UNKNOWN_HORIZON_STEPS  # unused by the fixed-step loop
+    lanes = _Lane(Sinusoid(aa, ff, np.zeros(n)), cc, np.full(n, float(load_fraction)), dt, n_steps)
     cfg = _Cfg(core if adaptive else f"fixed-{core}", max_steps, drag is not None, True)
+    executor = choose_executor(executor, n, chunk_size, devices, None if adaptive else float(n_steps.sum()))
     flat, computed = run_lanes(
         _lane,
         cfg,
         lanes,
-        _shared(body, drag, y0, t1, t_avg, rtol, atol, g),
+        _shared(body, drag, y0, t1, t_avg, plan.rtol, plan.atol, g),
         n_lanes=n,
         cost=ff if adaptive else n_steps,
         per_chunk=lambda idx: np.asarray(n_steps[idx].max()),
@@ -651,8 +714,13 @@ def harvest_dataset(
             "load_fraction": float(load_fraction),
             "g": float(g),
             "method": method,
+            "requested_method": plan.requested,
             "rtol": float(rtol),
             "atol": float(atol),
+            "dtmax_periods": plan.dtmax_periods,
+            "max_steps": int(max_steps),
+            "steps_per_period": float(spp),
+            "dt_max": "none" if plan.dt_max is None else plan.dt_max,
             "initial_state": json.dumps(np.asarray(y0, float).tolist()),
             "drag": _io.describe(drag),
             "body": json.dumps({k: np.asarray(getattr(body, k), float).tolist() for k in _BODY_FIELDS}),

@@ -79,7 +79,7 @@ from ._presets import PAPER_DELTA, PRESETS
 from ._runner import run_lanes
 from ._simulate import upright_state
 from ._spectrum import amplitude_spectrum, find_peaks
-from ._sweep import lane_step_estimate, parse_method
+from ._stepping import lane_step_estimate, plan_stepping
 from ._validate import check_excitation, check_state
 from ._waveforms import RecordedAccel
 
@@ -435,19 +435,20 @@ class _Settings:
     drag: object
     g: float
     f_forcing: float  # Hz, as `harvest` derives its fixed-step counts
+    dt_max: float | None = None  # largest fixed step (s)
 
 
 def _steps(s: _Settings, xs, inertia) -> np.ndarray:
     """Fixed-step counts, per parameter vector, exactly as `rattlejax.harvest` chooses them."""
     f_body = np.asarray(_body_mode_hz(jnp.asarray(xs), jnp.asarray(s.g), inertia))
     return lane_step_estimate(
-        np.full(len(f_body), s.f_forcing), f_body, t1=s.t1, steps_per_period=s.spp, dt_max=None, multiple=UNROLL[s.core]
+        np.full(len(f_body), s.f_forcing),
+        f_body,
+        t1=s.t1,
+        steps_per_period=s.spp,
+        dt_max=s.dt_max,
+        multiple=UNROLL[s.core],
     ).astype(np.int64)
-
-
-def _dtmax(s: _Settings) -> float:
-    """The largest adaptive step (s) of `harvest`'s default, passed explicitly (it also sets the fixed-step count)."""
-    return 0.1 / s.f_forcing if s.f_forcing > 0 else math.inf
 
 
 def _grid_powers(s: _Settings, body, loads, offset=None) -> np.ndarray:
@@ -463,8 +464,8 @@ def _grid_powers(s: _Settings, body, loads, offset=None) -> np.ndarray:
         drag=s.drag,
         method=s.method,
         steps_per_period=s.spp,
+        dt_max=s.dt_max,
         g=s.g,
-        dtmax=_dtmax(s),
     )
     return np.asarray(res.power, np.float64)
 
@@ -504,7 +505,7 @@ def _remeasure(s: _Settings, body, load, rm: dict) -> PowerCheck:
             rtol=rm["rtol"] * loosen,
             atol=rm["rtol"] * 1e-2 * loosen,
             g=s.g,
-            dtmax=_dtmax(s) * (COARSE_RATIO if loosen > 1 else 1),
+            dtmax_periods=0.1 * (COARSE_RATIO if loosen > 1 else 1),
         )
 
     power = float(run(1.0).power)
@@ -571,8 +572,14 @@ def design_harvester(
     max_grad_norm: float = 10.0,
     polish_rounds: int = 3,
     n_grid: int = 11,
-    method: str = "fixed-dopri8",
+    method: str = "auto",
+    tol: float | None = None,
+    rtol: float = 1e-8,
+    atol: float = 1e-10,
+    dtmax_periods: float = 0.1,
+    max_steps: int | None = None,
     steps_per_period: float | None = None,
+    dt_max: float | None = None,
     tolerances: Mapping[str, float] | None = None,
     n_samples: int = 8,
     segments: Sequence[float] | None = None,
@@ -620,8 +627,12 @@ def design_harvester(
         $\partial P/\partial\log c_e$ changes sign); 0 for none.
     - `n_grid`: loads of the log grid that gives every start (and every comparison) its
         load (>= 3; the comparisons refine it twice, as `optimal_load`).
-    - `method`, `steps_per_period`: the design's fixed-step method (`"fixed-dopri8"`,
-        `"fixed-tsit5"`, `"fixed-dopri5"`, `"rk4"`) and step density, as in `harvest`.
+    - `method`, `tol`, `rtol`, `atol`, `dtmax_periods`, `max_steps`, `steps_per_period`,
+        `dt_max`: the stepping options every batch function takes (as in `harvest`). The
+        design runs a fixed-step method (`"auto"` = `"fixed-dopri8"`, or `"fixed-tsit5"`,
+        `"fixed-dopri5"`, `"rk4"`: its gradients go through the fixed-step loop), at
+        `steps_per_period` and under `dt_max`; the adaptive options do not apply to it
+        (the re-measurement's tolerance is `remeasure["rtol"]`), and `tol` is refused.
     - `tolerances`: robustness to manufacturing: `{name: half-width}` of free parameters
         (SI units, e.g. `{"a2": 1e-4, "delta": math.radians(0.5)}`); the objective is the
         mean power over `n_samples` bodies (the nominal one and `n_samples - 1` drawn
@@ -686,12 +697,18 @@ def design_harvester(
     for name, v in (("learning_rate", learning_rate), ("max_grad_norm", max_grad_norm)):
         if not (math.isfinite(v) and v > 0):
             raise ValueError(f"{name} must be > 0, got {v!r}")
-    core, adaptive, spp = parse_method(method, steps_per_period)
-    if adaptive:
-        raise ValueError(
-            f"method must be a fixed-step method for the design (its gradients go through the fixed-step loop in "
-            f"forward mode): 'fixed-dopri8', 'fixed-tsit5', 'fixed-dopri5' or 'rk4', got {method!r}"
-        )
+    plan = plan_stepping(
+        "design_harvester",
+        method=method,
+        tol=tol,
+        rtol=rtol,
+        atol=atol,
+        dtmax_periods=dtmax_periods,
+        max_steps=max_steps,
+        steps_per_period=steps_per_period,
+        dt_max=dt_max,
+    )
+    core, spp, method = plan.core, plan.steps_per_period, plan.method
     if segments is not None:
         seg = np.atleast_1d(np.asarray(segments, np.float64))
         if seg.ndim != 1 or seg.size == 0 or not np.all(np.isfinite(seg) & (seg >= 0)):
@@ -704,7 +721,7 @@ def design_harvester(
         offset = float(offset)
     for o in [offset] if seg is None else seg:
         _check_segment(base, float(o), t1, "the optimised segment")
-    tol = {}
+    tol_dx = {}
     if tolerances is not None:
         for k, v in dict(tolerances).items():
             n = {"com_offset": "h"}.get(k, k)
@@ -712,7 +729,7 @@ def design_harvester(
                 raise ValueError(f"tolerances names {k!r}, which is not free (free: {', '.join(free)})")
             if not (math.isfinite(float(v)) and float(v) >= 0):
                 raise ValueError(f"tolerances[{k!r}] must be >= 0 (a half-width in SI units), got {v!r}")
-            tol[n] = float(v)
+            tol_dx[n] = float(v)
     rm = dict(t1=max(5 * t1, 60.0), t_avg=2 * max(5 * t1, 60.0) / 3, offset=offset, rtol=1e-8)
     if remeasure is not None:
         unknown = set(remeasure) - set(rm)
@@ -743,13 +760,14 @@ def design_harvester(
         drag,
         float(g),
         f_forcing,
+        plan.dt_max,
     )
     ca = cons.arrays()
     gj = jnp.asarray(float(g))
     rng = np.random.default_rng(seed)
-    if tol:
+    if tol_dx:
         dx = np.zeros((n_samples, 9))
-        for n, v in tol.items():
+        for n, v in tol_dx.items():
             dx[1:, _IDX[n]] = rng.uniform(-v, v, n_samples - 1)
     else:
         dx = np.zeros((1, 9))
@@ -1012,11 +1030,11 @@ def design_harvester(
     # ---- robustness spread (same samples for the design and the comparisons)
     robustness = None
     if K > 1:
-        kind = " and ".join(k for k, on in (("tolerances", bool(tol)), ("segments", seg is not None)) if on)
-        samples = [dict(offset=float(ofs[i]), dx={n: float(dxs[i, _IDX[n]]) for n in tol}) for i in range(K)]
+        kind = " and ".join(k for k, on in (("tolerances", bool(tol_dx)), ("segments", seg is not None)) if on)
+        samples = [dict(offset=float(ofs[i]), dx={n: float(dxs[i, _IDX[n]]) for n in tol_dx}) for i in range(K)]
         robustness = dict(
             kind=kind,
-            tolerances=dict(tol),
+            tolerances=dict(tol_dx),
             segments=None if seg is None else seg.tolist(),
             n_samples=K,
             samples=samples,

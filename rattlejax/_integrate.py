@@ -530,12 +530,17 @@ def default_dtmax(base) -> float:
     return float("inf") if f == 0 or not np.isfinite(f) else 0.1 / f
 
 
-def lane_dtmax(base, n: int):
-    """Per-lane largest step (s), shape (n,), of a base whose leaves carry a leading lane axis."""
+def lane_dtmax(base, n: int, periods=0.1):
+    """Per-lane largest step (s), shape (n,), of a base whose leaves carry a leading lane axis:
+    `periods` of its shortest forcing period (inf for a base with no frequency)."""
     f = getattr(base, "max_freq_hz", None)
     if f is None:
         f = getattr(base, "freq_hz", None)
     if f is None:
         return jnp.full((n,), jnp.inf)
-    f = jnp.abs(jnp.asarray(f)).reshape(n, -1).max(axis=1)
-    return jnp.where(f > 0, 0.1 / jnp.where(f > 0, f, 1.0), jnp.inf)
+    f = jnp.abs(jnp.asarray(f))
+    if f.ndim == 0 or f.shape[0] != n:  # one frequency for all lanes (e.g. a property over every leaf)
+        f = jnp.broadcast_to(jnp.max(f), (n,))
+    else:
+        f = f.reshape(n, -1).max(axis=1)
+    return jnp.where(f > 0, periods / jnp.where(f > 0, f, 1.0), jnp.inf)

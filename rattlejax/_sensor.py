@@ -30,11 +30,12 @@ from ._constants import PAPER_TILT, G
 from ._dissipation import AbstractDissipation
 from ._dynamics import Model, spin_rate
 from ._excitation import AbstractExcitation, Sinusoid
-from ._integrate import SUCCESSFUL, Adaptive, default_dtmax, integrate
+from ._integrate import ADAPTIVE_SOLVERS, SUCCESSFUL, Adaptive, default_dtmax, integrate
 from ._linear import predicted_resonance_hz
 from ._presets import PRESETS
 from ._runner import run_lanes
 from ._simulate import upright_state
+from ._stepping import plan_stepping
 from ._validate import as_real, check_below_g, check_body, check_excitation, check_finite
 
 
@@ -172,6 +173,7 @@ def from_bodies(bodies, *, g: float = G) -> SensorArray:
 class _Cfg(typing.NamedTuple):
     max_steps: int
     has_drag: bool
+    method: str = "dopri8"  # an adaptive solver (`ADAPTIVE_SOLVERS`)
 
 
 class _Lane(eqx.Module):
@@ -210,7 +212,7 @@ def _lane(cfg: _Cfg, lane: _Lane, shared: _Shared, _=None) -> dict:
             max_steps=cfg.max_steps,
         )
 
-    stepping = Adaptive(shared.rtol, shared.atol, lane.dtmax)
+    stepping = Adaptive(shared.rtol, shared.atol, lane.dtmax, ADAPTIVE_SOLVERS[cfg.method]())
     out = run(stepping)
     companion = run(companion_stepping(stepping))
     ok = out.status == SUCCESSFUL
@@ -219,8 +221,19 @@ def _lane(cfg: _Cfg, lane: _Lane, shared: _Shared, _=None) -> dict:
     )
 
 
-def _run(array, bodies, bases, dtmax, dims, coords, *, drag, tilt, ts, rtol, atol, max_steps):
-    """Every (base, body) lane on the lane runner, as a Dataset on `dims` + (t_read,)."""
+def _plan(**stepping):
+    """The checked stepping options of a bank's solve (adaptive only)."""
+    return plan_stepping("sensor", **stepping)
+
+
+def _run(array, bodies, bases, dtmax, dims, coords, *, drag, tilt, ts, plan, fmax):
+    """Every (base, body) lane on the lane runner, as a Dataset on `dims` + (t_read,).
+    `dtmax`: each lane's largest step from `plan.dtmax_periods` (s), capped here by
+    `plan.dt_max`; `fmax`: the highest forcing frequency (Hz) for the default step limit."""
+    rtol, atol = plan.rtol, plan.atol
+    if plan.dt_max is not None:
+        dtmax = np.minimum(dtmax, plan.dt_max)
+    max_steps = plan.step_limit(float(np.max(ts)), fmax, "sensor bank")
     import xarray as xr
 
     from . import _io
@@ -230,7 +243,7 @@ def _run(array, bodies, bases, dtmax, dims, coords, *, drag, tilt, ts, rtol, ato
     shared = _Shared(drag, upright_state(tilt), f(ts), f(rtol), f(atol), f(array.g))
     flat, _ = run_lanes(
         _lane,
-        _Cfg(int(max_steps), drag is not None),
+        _Cfg(int(max_steps), drag is not None, plan.method),
         _Lane(bodies, bases, np.asarray(dtmax)),
         shared,
         n_lanes=n,
@@ -271,8 +284,12 @@ def _run(array, bodies, bases, dtmax, dims, coords, *, drag, tilt, ts, rtol, ato
         attrs={
             "g": float(array.g),
             "tilt": list(map(float, tilt)),
+            "method": plan.method,
             "rtol": float(rtol),
             "atol": float(atol),
+            "dtmax_periods": plan.dtmax_periods,
+            "max_steps": int(max_steps),
+            "dt_max": "none" if plan.dt_max is None else plan.dt_max,
             "drag": "none" if drag is None else repr(drag),
             "computed_with": _io.provenance(None),
         },
@@ -305,9 +322,14 @@ def array_response(
     t_read: ArrayLike,
     drag: AbstractDissipation | None = None,
     tilt=PAPER_TILT,
+    method: str = "auto",
+    tol: float | None = None,
     rtol: float = 1e-8,
     atol: float = 1e-10,
-    max_steps: int = 200_000,
+    dtmax_periods: float = 0.1,
+    max_steps: int | None = None,
+    steps_per_period: float | None = None,
+    dt_max: float | None = None,
 ) -> xr.Dataset:
     """Spin of every rattleback of the bank under sinusoidal bases, at the read-out times.
 
@@ -324,7 +346,9 @@ def array_response(
     - `drag`: dissipation (default none, the conservative model).
     - `tilt`: initial tilt $(u_1, u_2)$ of `upright_state` (default the paper's
         (0.02, 0.02); `DETECTION_TILT` for detection studies).
-    - `rtol`, `atol`, `max_steps`: solver settings.
+    - `method`, `tol`, `rtol`, `atol`, `dtmax_periods`, `max_steps`, `steps_per_period`,
+        `dt_max`: the stepping options every batch function takes (docs/sweeps.md); a
+        bank runs an adaptive method (`"auto"` = `"dopri8"`), `tol` is refused.
 
     **Returns:**
 
@@ -337,6 +361,16 @@ def array_response(
     `ValueError` for bad frequencies, amplitude or times.
     """
     _check_array(array)
+    plan = _plan(
+        method=method,
+        tol=tol,
+        rtol=rtol,
+        atol=atol,
+        dtmax_periods=dtmax_periods,
+        max_steps=max_steps,
+        steps_per_period=steps_per_period,
+        dt_max=dt_max,
+    )
     f = np.atleast_1d(np.asarray(freq_hz, dtype=np.float64))
     if f.ndim != 1 or not np.all(np.isfinite(f) & (f > 0)):
         raise ValueError(f"freq_hz must be > 0 Hz, got {freq_hz!r}")
@@ -353,15 +387,14 @@ def array_response(
         array,
         bodies,
         bases,
-        0.1 / ff,
+        plan.dtmax_periods / ff,
         ("freq", "body"),
         {"freq": f, "body": np.arange(K)},
         drag=drag,
         tilt=tilt,
         ts=ts,
-        rtol=rtol,
-        atol=atol,
-        max_steps=max_steps,
+        plan=plan,
+        fmax=float(f.max()),
     )
 
 
@@ -371,11 +404,15 @@ def read_array(
     *,
     t_read: ArrayLike,
     drag: AbstractDissipation | None = None,
-    dtmax: float | None = None,
     tilt=PAPER_TILT,
+    method: str = "auto",
+    tol: float | None = None,
     rtol: float = 1e-8,
     atol: float = 1e-10,
-    max_steps: int = 200_000,
+    dtmax_periods: float = 0.1,
+    max_steps: int | None = None,
+    steps_per_period: float | None = None,
+    dt_max: float | None = None,
 ) -> xr.Dataset:
     """Spin of every rattleback of the bank under one base excitation (any waveform).
 
@@ -383,9 +420,9 @@ def read_array(
 
     - `array`: a `SensorArray`; `base`: any `AbstractExcitation` (peak below g).
     - `t_read`: read-out time(s) (s).
-    - `dtmax`: largest step (s), default a tenth of the base's shortest period.
     - `tilt`: initial tilt (default the paper's (0.02, 0.02)).
-    - others as in `array_response`.
+    - the stepping options as in `array_response`: the largest step is `dtmax_periods` of
+        the base's shortest period (and at most `dt_max` s).
 
     **Returns:**
 
@@ -396,8 +433,17 @@ def read_array(
     ts = _check_times(t_read)
     check_excitation(base, g=None)
     check_below_g("base.peak_accel()", base.peak_accel(), array.g)
-    if dtmax is None:
-        dtmax = default_dtmax(base)
+    plan = _plan(
+        method=method,
+        tol=tol,
+        rtol=rtol,
+        atol=atol,
+        dtmax_periods=dtmax_periods,
+        max_steps=max_steps,
+        steps_per_period=steps_per_period,
+        dt_max=dt_max,
+    )
+    dtmax = default_dtmax(base) * (plan.dtmax_periods / 0.1)
     K = array.size
     bases = jax.tree_util.tree_map(lambda x: np.broadcast_to(np.asarray(x), (K,) + np.shape(x)), base)
     bodies = jax.tree_util.tree_map(np.asarray, array.bodies)
@@ -411,9 +457,8 @@ def read_array(
         drag=drag,
         tilt=tilt,
         ts=ts,
-        rtol=rtol,
-        atol=atol,
-        max_steps=max_steps,
+        plan=plan,
+        fmax=plan.dtmax_periods / dtmax if np.isfinite(dtmax) and dtmax > 0 else 0.0,
     )
 
 
@@ -506,9 +551,14 @@ def baseline_spins(
     t_read: ArrayLike,
     tilt=PAPER_TILT,
     drag: AbstractDissipation | None = None,
+    method: str = "auto",
+    tol: float | None = None,
     rtol: float = 1e-8,
     atol: float = 1e-10,
-    max_steps: int = 200_000,
+    dtmax_periods: float = 0.1,
+    max_steps: int | None = None,
+    steps_per_period: float | None = None,
+    dt_max: float | None = None,
 ) -> np.ndarray:
     """Spin of every rattleback of the bank with the platform at rest (the detection baseline).
 
@@ -524,7 +574,19 @@ def baseline_spins(
     """
     fmax = float(np.max(np.asarray(array.resonances_hz)))
     ds = read_array(
-        array, Sinusoid(0.0, fmax), t_read=t_read, drag=drag, tilt=tilt, rtol=rtol, atol=atol, max_steps=max_steps
+        array,
+        Sinusoid(0.0, fmax),
+        t_read=t_read,
+        drag=drag,
+        tilt=tilt,
+        method=method,
+        tol=tol,
+        rtol=rtol,
+        atol=atol,
+        dtmax_periods=dtmax_periods,
+        max_steps=max_steps,
+        steps_per_period=steps_per_period,
+        dt_max=dt_max,
     )
     return ds["spin"].values
 
@@ -589,14 +651,21 @@ def characterise(
     reference: Rattleback | None = None,
     drag: AbstractDissipation | None = None,
     tilt=PAPER_TILT,
+    method: str = "auto",
+    tol: float | None = None,
     rtol: float = 1e-8,
+    atol: float = 1e-10,
+    dtmax_periods: float = 0.1,
+    max_steps: int | None = None,
+    steps_per_period: float | None = None,
+    dt_max: float | None = None,
     bias: float = 1.0,
-    method: str = "scaled",
+    array_method: str = "scaled",
     design_options: dict | None = None,
 ):
     r"""Estimation error and smallest detected amplitude of designed banks, vs K, amplitude and read-out time.
 
-    For each K a bank is designed over [f_lo, f_hi] (`design_array`, `method`), shaken at
+    For each K a bank is designed over [f_lo, f_hi] (`design_array`, `array_method`), shaken at
     `n_test` frequencies spread over the band (log-uniform, offset by half a cell from
     the band edges, so they fall between resonances), and read at every `t_read`.
     Detection is relative to the zero-amplitude baseline from the same initial state
@@ -609,8 +678,11 @@ def characterise(
         resolve the smallest detected amplitude.
     - `t_read`: read-out times (s); `n_test`: test frequencies.
     - `threshold`: detection threshold on $|n - n^0|$ (rad/s).
-    - `reference`, `method`, `design_options`: as in `design_array`.
-    - `drag`, `tilt`, `rtol`: as in `array_response`; `bias`: as in `estimate_frequency`.
+    - `reference`, `design_options`: as in `design_array`; `array_method`: its `method`
+        (`"scaled"` or `"design"`).
+    - `drag`, `tilt`, and the stepping options (`method`, `tol`, `rtol`, `atol`,
+        `dtmax_periods`, `max_steps`, `steps_per_period`, `dt_max`): as in
+        `array_response`; `bias`: as in `estimate_frequency`.
 
     **Returns:**
 
@@ -638,6 +710,22 @@ def characterise(
     ts = _check_times(t_read)
     if not (isinstance(n_test, int) and n_test >= 1):
         raise ValueError(f"n_test must be an int >= 1, got {n_test!r}")
+    if method in ("scaled", "design"):
+        raise ValueError(
+            f"method = {method!r} is the solver (a stepping option, as in every batch function); the bank's "
+            f"design method is array_method={method!r}"
+        )
+    stepping = dict(
+        method=method,
+        tol=tol,
+        rtol=rtol,
+        atol=atol,
+        dtmax_periods=dtmax_periods,
+        max_steps=max_steps,
+        steps_per_period=steps_per_period,
+        dt_max=dt_max,
+    )
+    _plan(**stepping)  # checked before any solve
     u = (np.arange(n_test) + 0.5) / n_test
     ftest = f_lo * (f_hi / f_lo) ** u
     shape = (len(Ks), amps.size, ts.size, n_test)
@@ -645,11 +733,13 @@ def characterise(
     det = np.zeros(shape, bool)
     base_max = np.full((len(Ks), ts.size), np.nan)
     for i, K in enumerate(Ks):
-        arr = design_array(f_lo, f_hi, K, reference=reference, method=method, design_options=design_options)
-        n0 = baseline_spins(arr, t_read=ts, drag=drag, tilt=tilt, rtol=rtol)
+        arr = design_array(f_lo, f_hi, K, reference=reference, method=array_method, design_options=design_options)
+        n0 = baseline_spins(arr, t_read=ts, drag=drag, tilt=tilt, **stepping)
         base_max[i] = np.nanmax(np.abs(n0), axis=0)
         for j, A in enumerate(amps):
-            n = array_response(arr, ftest, accel_amplitude=A, t_read=ts, drag=drag, tilt=tilt, rtol=rtol)["spin"].values
+            n = array_response(arr, ftest, accel_amplitude=A, t_read=ts, drag=drag, tilt=tilt, **stepping)[
+                "spin"
+            ].values
             for it in range(ts.size):
                 for q in range(n_test):
                     e = estimate_frequency(arr, n[q, :, it], threshold=threshold, bias=bias, baseline=n0[:, it])
@@ -682,6 +772,7 @@ def characterise(
             "f_hi_hz": float(f_hi),
             "threshold_rad_s": float(threshold),
             "tilt": list(map(float, tilt)),
+            "array_method": array_method,
             "method": method,
             "detection": "|n - n0| > threshold, n0 the zero-amplitude spin from the same initial state",
         },

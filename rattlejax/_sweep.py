@@ -32,7 +32,6 @@ from ._accuracy import (
     NOT_MET,
     SENSITIVE,
     UNCHECKED,
-    auto_steps_per_period,
     companion_stepping,
     ensemble_summary,
     estimate,
@@ -41,13 +40,12 @@ from ._accuracy import (
     refine_factor,
 )
 from ._body import Rattleback
-from ._cache import DiskCached
 from ._constants import G
 from ._dynamics import Model, contact_force, spin_rate
 from ._excitation import Sinusoid
 from ._integrate import ADAPTIVE_SOLVERS as ADAPTIVE_METHODS
+from ._integrate import STATUS_MEANINGS as STATUS_MEANINGS
 from ._integrate import (
-    FIXED_METHODS,
     SUCCESSFUL,
     UNROLL,
     Adaptive,
@@ -56,9 +54,15 @@ from ._integrate import (
     WindowMean,
     integrate,
 )
-from ._integrate import STATUS_MEANINGS as STATUS_MEANINGS
 from ._runner import choose_executor, run_lanes
 from ._simulate import upright_state
+from ._stepping import BODY_FIELDS as _BODY_FIELDS
+from ._stepping import (
+    MAX_LANE_STEPS,
+    body_mode_hz,
+    lane_step_estimate,
+    plan_stepping,
+)
 from ._validate import (
     as_real,
     check_below_g,
@@ -74,14 +78,6 @@ from ._validate import (
     is_traced,
 )
 
-#: Default fixed-step density (steps per period of max(base frequency, fastest body mode)),
-#: chosen for a spin error at t = 10 s of about 1e-4 (rk4), 6e-5 (tsit5), 1e-7 (dopri8)
-#: rad/s on the paper-I sweep (BENCHMARKS.md).
-DEFAULT_STEPS_PER_PERIOD = {"rk4": 40.0, "tsit5": 16.0, "dopri5": 16.0, "dopri8": 10.0}
-
-#: Most steps a lane may take (fixed-step count or adaptive step limit), checked before a run.
-MAX_LANE_STEPS = 1e8
-
 #: Highest base frequency a sweep accepts (Hz).
 MAX_FREQ_HZ = 1e6
 
@@ -89,33 +85,6 @@ MAX_FREQ_HZ = 1e6
 _RESERVED_DIMS = frozenset(
     {"freq", "spin", "spin_t1", "status", "failed", "num_steps", "accel_amplitude", "spin_error", "accuracy"}
 )
-
-#: Default target spin error of `sweep(method="auto")` (rad/s).
-DEFAULT_TOL = 1e-6
-
-
-def method_for_tol(tol: float) -> tuple[str, float | None, float | None]:
-    r"""`(method, steps_per_period, rtol)` of the first guess of `sweep(method="auto", tol=tol)`.
-
-    Always fixed-step Dopri8 at `rattlejax._accuracy.auto_steps_per_period(tol)` steps per
-    period ($8\,(1.35\times10^{-5}/\mathrm{tol})^{1/8}$, between 4.6 and 128; `rtol` None);
-    each lane's error estimate then decides, and refines the lanes that miss `tol`.
-
-    **Raises:**
-
-    `ValueError` unless `tol` is a finite scalar in [1e-12, 1] rad/s.
-    """
-    check_tol(tol)
-    return "fixed-dopri8", auto_steps_per_period(float(tol)), None
-
-
-def check_tol(tol) -> None:
-    """`tol`: a target spin error in rad/s, a real scalar in [1e-12, 1] (float64 gives no better)."""
-    check_scalar("tol", tol, "rad/s")
-    check_in_range("tol", tol, 1e-12, 1.0, "rad/s")
-
-
-_BODY_FIELDS = ("mass", "semi_axes", "principal_inertia", "delta", "com_offset")
 
 
 class _Cfg(typing.NamedTuple):
@@ -152,6 +121,7 @@ class _Shared(eqx.Module):
     atol: jax.Array
     dtmax_periods: jax.Array
     body: Rattleback | None = None  # the one body of a single-body sweep
+    dt_max: typing.Any = None  # largest step (s) of the adaptive path too (inf: none)
 
 
 def _contact_stats(t, y, model, ydot):
@@ -180,7 +150,10 @@ def _lane(cfg: _Cfg, lane: _Lanes, shared: _Shared, n_loop):
     body = lane.body if lane.body is not None else shared.body  # a single-body sweep shares it
     model = Model(body, Sinusoid(lane.amp, lane.freq), shared.drag if cfg.has_drag else None, shared.g)
     if cfg.adaptive:
-        stepping = Adaptive(shared.rtol, shared.atol, shared.dtmax_periods / lane.freq, ADAPTIVE_METHODS[cfg.method]())
+        dtmax = shared.dtmax_periods / lane.freq
+        if shared.dt_max is not None:
+            dtmax = jnp.minimum(dtmax, shared.dt_max)
+        stepping = Adaptive(shared.rtol, shared.atol, dtmax, ADAPTIVE_METHODS[cfg.method]())
     else:
         stepping = Fixed(lane.n_steps, cfg.method, n_loop)
 
@@ -237,22 +210,6 @@ def _lane(cfg: _Cfg, lane: _Lanes, shared: _Shared, n_loop):
     return res
 
 
-def parse_method(method: str, steps_per_period: float | None = None) -> tuple[str, bool, float]:
-    """`(tableau, adaptive, steps_per_period)` of a batch `method=` name.
-
-    **Raises:**
-
-    `ValueError` naming the valid methods.
-    """
-    if method in ADAPTIVE_METHODS:
-        return method, True, DEFAULT_STEPS_PER_PERIOD["rk4"] if steps_per_period is None else steps_per_period
-    core = str(method).removeprefix("fixed-")
-    if method == "rk4" or (str(method).startswith("fixed-") and core in FIXED_METHODS and core != "rk4"):
-        return core, False, DEFAULT_STEPS_PER_PERIOD[core] if steps_per_period is None else steps_per_period
-    valid = list(ADAPTIVE_METHODS) + ["rk4"] + [f"fixed-{m}" for m in FIXED_METHODS if m != "rk4"]
-    raise ValueError(f"method must be one of {valid}, got {method!r}")
-
-
 def _as_body_batch(body):
     if not isinstance(body, Rattleback):
         raise TypeError(f"body must be a rattlejax.Rattleback, got {type(body).__name__}")
@@ -271,54 +228,6 @@ def _as_body_batch(body):
         for name, tail in shapes.items()
     }
     return (nd == 1), B, leaves
-
-
-@jax.jit
-def _rest_eigenvalues_batch(bodies, g):
-    """`rest_eigenvalues` of a batch of bodies (one jitted program: op by op, the vmap ran
-    some forty small programs on every call)."""
-    from ._linear import rest_eigenvalues
-
-    return jax.vmap(lambda b: rest_eigenvalues(b, g))(bodies)
-
-
-# kept in the command line's compile cache too (tracing it took ~0.6 s of every run)
-_rest_eigenvalues_program = DiskCached(_rest_eigenvalues_batch, "rattlejax._sweep.body_mode_hz", "body_modes")
-
-
-def body_mode_hz(leaves: dict, g: float) -> np.ndarray:
-    """Fastest small-oscillation frequency (Hz) of each body at upright rest (`rest_eigenvalues`)."""
-    bodies = Rattleback(*(jnp.asarray(leaves[k]) for k in _BODY_FIELDS))
-    lam = np.asarray(_rest_eigenvalues_program(bodies, jnp.asarray(g, jnp.float64)))
-    f = np.max(np.abs(lam), axis=-1) / (2 * np.pi)
-    return np.where(np.isfinite(f), f, 0.0)
-
-
-def lane_step_estimate(freqs_hz, body_hz, *, t1: float, steps_per_period, dt_max: float | None, multiple: int = 1):
-    """Number of fixed steps of a lane: `ceil(t1 / dt)` with
-    `dt = 1 / (steps_per_period * max(f, f_body))` (and `<= dt_max` when given), where `f`
-    is the base frequency and `f_body` the body's fastest rest mode, both in Hz, rounded up
-    to a multiple of `multiple`.
-
-    **Raises:**
-
-    `ValueError` naming the count when a lane would take more than `MAX_LANE_STEPS` steps
-    (before anything runs: such a count overflows, or runs for hours)."""
-    f = np.maximum(np.asarray(freqs_hz, np.float64), np.asarray(body_hz, np.float64))
-    with np.errstate(over="ignore", divide="ignore"):
-        dt = 1.0 / (np.asarray(steps_per_period, np.float64) * f)
-        if dt_max is not None:
-            dt = np.minimum(dt, dt_max)
-        n_float = np.ceil(t1 / dt - 1e-9)
-    worst = float(np.max(n_float)) if np.size(n_float) else 0.0
-    if not worst <= MAX_LANE_STEPS:
-        raise ValueError(
-            f"a lane would take {worst:.3g} fixed steps (t1 x steps_per_period x max(f, fastest body mode), or "
-            f"t1 / dt_max), above the {MAX_LANE_STEPS:.0e} a lane can take in reasonable time: lower "
-            "steps_per_period, t1 or the highest frequency, or raise dt_max"
-        )
-    n = n_float.astype(np.int64)
-    return -(-n // multiple) * multiple
 
 
 class _LaneAccuracy(typing.NamedTuple):
@@ -604,10 +513,15 @@ def sweep(
     - `tol`: target spin error at `t1` (rad/s) of `method="auto"`, default 1e-6.
     - `rtol`, `atol`: adaptive tolerances.
     - `dtmax_periods`: adaptive largest step as a fraction of the forcing period.
-    - `max_steps`: adaptive step limit (default from the horizon and frequencies).
+    - `max_steps`: adaptive step limit (default from the horizon and frequencies:
+        `max(16 t1 f_max / dtmax_periods, 20000)`).
     - `steps_per_period`, `dt_max`: fixed-step size rule: `dt = 1/(steps_per_period *
         max(f, f_body))`, with `f_body` the body's fastest rest mode (Hz), and `dt <=
-        dt_max` (s) when given. Default steps per period: `DEFAULT_STEPS_PER_PERIOD`.
+        dt_max` (s) when given (on the adaptive path too). Default steps per period:
+        `DEFAULT_STEPS_PER_PERIOD`.
+
+        These eight (`method` to `dt_max`) are the stepping options every batch function
+        takes with the same names, units and defaults (`rattlejax.STEPPING_DEFAULTS`).
     - `stats_rate_hz`: adaptive path: the peak rates and contact force are sampled at
         this rate (samples per second, default 400: 10 per period at 40 Hz) on one grid
         from 0 to `t1`, and the window mean likewise over the window; the grid depends on
@@ -690,26 +604,23 @@ def sweep(
         i = int(np.argmax(bad))
         what = "accel_amplitude" if displacement_amplitude is None else "displacement_amplitude * (2 pi f)^2"
         check_below_g(what, amp[i], g, f" at {float(freqs[i])!r} Hz")
-    requested = method
-    if method == "auto":
-        tol = DEFAULT_TOL if tol is None else tol
-        method, spp_auto, _ = method_for_tol(tol)
-        steps_per_period = spp_auto if steps_per_period is None else steps_per_period
-    elif tol is not None:
-        check_tol(tol)
+    plan = plan_stepping(
+        "sweep",
+        method=method,
+        tol=tol,
+        rtol=rtol,
+        atol=atol,
+        dtmax_periods=dtmax_periods,
+        max_steps=max_steps,
+        steps_per_period=steps_per_period,
+        dt_max=dt_max,
+    )
+    requested, method, tol, steps_per_period = plan.requested, plan.method, plan.tol, plan.steps_per_period
+    core, adaptive = plan.core, plan.adaptive
     check_bool("refine", refine)
     check_bool("lyapunov", lyapunov)
-    core, adaptive, steps_per_period = parse_method(method, steps_per_period)
-    for name, val in (
-        ("rtol", rtol),
-        ("atol", atol),
-        ("dtmax_periods", dtmax_periods),
-        ("steps_per_period", steps_per_period),
-        ("dt_max", 1.0 if dt_max is None else dt_max),
-        ("stats_rate_hz", stats_rate_hz),
-    ):
-        if not (np.ndim(val) == 0 and np.isfinite(val) and val > 0):
-            raise ValueError(f"{name} must be a finite scalar > 0, got {val!r}")
+    if not (np.ndim(stats_rate_hz) == 0 and np.isfinite(stats_rate_hz) and stats_rate_hz > 0):
+        raise ValueError(f"stats_rate_hz must be a finite scalar > 0, got {stats_rate_hz!r}")
     if window is not None:
         w = as_real("window", window, "s")
         assert w is not None
@@ -769,15 +680,7 @@ def sweep(
     if adaptive:
         cost = lane_freq
         n_steps_lane = np.zeros(L, np.int64)
-        if max_steps is None:
-            est = max(16 * t1 * fmax / dtmax_periods, 20000)
-            if est > MAX_LANE_STEPS:
-                raise ValueError(
-                    f"the adaptive step limit of this sweep would be {est:.3g} steps a lane (16 t1 fmax / "
-                    f"dtmax_periods), above the {MAX_LANE_STEPS:.0e} a lane can take in reasonable time: "
-                    "lower t1 or the highest frequency, or raise dtmax_periods"
-                )
-            max_steps = int(est)
+        max_steps = plan.step_limit(t1, fmax, "sweep")
         n_stats = int(np.ceil(stats_rate_hz * t1 - 1e-9)) + 1
         if window is not None:
             n_window = int(np.ceil(stats_rate_hz * (window_arr[1] - window_arr[0]) - 1e-9)) + 2
@@ -815,6 +718,7 @@ def sweep(
         atol=jnp.asarray(float(atol)),
         dtmax_periods=jnp.asarray(float(dtmax_periods)),
         body=Rattleback(*(jnp.asarray(leaves[k][0]) for k in _BODY_FIELDS)) if shared_body else None,
+        dt_max=jnp.asarray(np.inf if dt_max is None else float(dt_max)),
     )
     y0_flat = np.asarray(y0_lanes, np.float64).reshape(L, 6)
 

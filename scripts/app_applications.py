@@ -169,7 +169,9 @@ def sensor_section(res):
         "baseline_max_spin": cht.baseline_max_spin.isel(K=0).values.tolist(),
     }
     # 5 bodies of paper-I's mass and height by design_for_resonance (a1, a2, delta free) instead of scaling
-    chd = rj.characterise_sensor(f_lo, f_hi, [5], accel_amplitudes=[3.0], t_read=[5.0], n_test=nt, method="design")
+    chd = rj.characterise_sensor(
+        f_lo, f_hi, [5], accel_amplitudes=[3.0], t_read=[5.0], n_test=nt, array_method="design"
+    )
     ed = chd.rel_error.isel(K=0, accel_amplitude=0, t_read=0)
     arrd = rj.design_sensor_array(f_lo, f_hi, 5, method="design")
     res["sensor"]["design_K5_A3_t5"] = {

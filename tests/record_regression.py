@@ -63,7 +63,7 @@ def cases() -> dict:
     out["design_linear_params"] = np.array(
         [float(res.body.semi_axes[1]), float(res.body.semi_axes[2]), float(res.body.delta)]
     )
-    v = rj.verification_sweep(p1, np.linspace(15.0, 25.0, 5), t1=2.0)
+    v = rj.verification_sweep(p1, np.linspace(15.0, 25.0, 5), t1=2.0, rtol=1e-9, atol=1e-11)
     out["verification_spins"] = np.asarray(v.spin)
     return out
 

@@ -46,8 +46,7 @@ def _fixed_step_power(body, base, loads, load_fraction=1.0):
         load_fraction=load_fraction,
         t1=T1,
         t_avg=T_AVG,
-        method="fixed-dopri8",
-        dtmax=0.1 / 24.0,
+        method="fixed-dopri8",  # the default dtmax_periods: 0.1 / 24 Hz, as the design's
     )
     return np.asarray(res.power)
 
