@@ -713,24 +713,18 @@ def harvest_dataset(
             "t_avg": float(t_avg),
             "load_fraction": float(load_fraction),
             "g": float(g),
-            "method": method,
-            "requested_method": plan.requested,
-            "rtol": float(rtol),
-            "atol": float(atol),
-            "dtmax_periods": plan.dtmax_periods,
-            "max_steps": int(max_steps),
-            "steps_per_period": float(spp),
-            "dt_max": "none" if plan.dt_max is None else plan.dt_max,
             "initial_state": json.dumps(np.asarray(y0, float).tolist()),
-            "drag": _io.describe(drag),
             "body": json.dumps({k: np.asarray(getattr(body, k), float).tolist() for k in _BODY_FIELDS}),
-            "computed_with": _io.provenance(executor, devices),
-            **_io.software_attrs(),
         },
     )
     describe_variables(ds)
-    _io.describe_file(
+    _io.finish_batch_dataset(
         ds,
+        plan=plan,
+        max_steps=max_steps,
+        drag=drag,
+        executor=executor,
+        devices=devices,
         title="rattlejax harvester map: mean electrical power of a rattleback harvester over frequency, "
         "amplitude and load",
         source="rattlejax.harvest_dataset",

@@ -178,6 +178,35 @@ def provenance(executor, devices: int | None = None) -> str:
     return json.dumps(info, sort_keys=True)
 
 
+def stepping_attrs(plan, max_steps: int) -> dict:
+    """The stepping options a batch ran with (a `rattlejax._stepping.StepPlan`, and the step
+    limit it used), as file attributes: the same keys in every batch file."""
+    return dict(
+        method=plan.method,
+        requested_method=plan.requested,
+        tol="none" if plan.tol is None else float(plan.tol),
+        rtol=float(plan.rtol),
+        atol=float(plan.atol),
+        dtmax_periods=float(plan.dtmax_periods),
+        steps_per_period=float(plan.steps_per_period),
+        dt_max="none" if plan.dt_max is None else float(plan.dt_max),
+        max_steps=int(max_steps),
+    )
+
+
+def finish_batch_dataset(ds: xr.Dataset, *, plan, max_steps: int, drag, executor, devices, title: str, source: str):
+    """The conventions every batch result (sweep, harvester map, sensor bank) shares, in
+    place: its stepping options (`stepping_attrs`), the drag law as text (`describe`), how it
+    was computed (`provenance`), `status` as CF flags, and the CF/software attributes of
+    `describe_file`."""
+    ds.attrs.update(stepping_attrs(plan, max_steps))
+    ds.attrs["drag"] = describe(drag)
+    ds.attrs["computed_with"] = provenance(executor, devices)
+    if "status" in ds.variables:
+        ds["status"].attrs.update(status_attrs())
+    return describe_file(ds, title=title, source=source)
+
+
 def sweep_key(meta: dict, leaves: dict, freqs, amp, y0, drag) -> str:
     """A hash of everything that determines a sweep's result and chunk layout."""
     h = hashlib.sha256()

@@ -253,7 +253,7 @@ def _run(array, bodies, bases, dtmax, dims, coords, *, drag, tilt, ts, plan, fma
     )
     shape = tuple(len(coords[d]) for d in dims)
     status = flat["status"].reshape(shape)
-    spin_error = estimate(flat["spin"], flat["spin_companion"], "dopri8").reshape(shape + (ts.size,))
+    spin_error = estimate(flat["spin"], flat["spin_companion"], plan.core).reshape(shape + (ts.size,))
     ds = xr.Dataset(
         {
             "spin": (
@@ -281,18 +281,17 @@ def _run(array, bodies, bases, dtmax, dims, coords, *, drag, tilt, ts, plan, fma
                 {"units": "Hz", "long_name": "predicted spin resonance of the body"},
             ),
         },
-        attrs={
-            "g": float(array.g),
-            "tilt": list(map(float, tilt)),
-            "method": plan.method,
-            "rtol": float(rtol),
-            "atol": float(atol),
-            "dtmax_periods": plan.dtmax_periods,
-            "max_steps": int(max_steps),
-            "dt_max": "none" if plan.dt_max is None else plan.dt_max,
-            "drag": "none" if drag is None else repr(drag),
-            "computed_with": _io.provenance(None),
-        },
+        attrs={"g": float(array.g), "tilt": list(map(float, tilt))},
+    )
+    _io.finish_batch_dataset(
+        ds,
+        plan=plan,
+        max_steps=max_steps,
+        drag=drag,
+        executor=None,
+        devices=None,
+        title="rattlejax sensor bank: spin of every rattleback of a bank at its read-out times",
+        source="rattlejax sensor bank (array_response / read_sensor_array)",
     )
     if "freq" in ds.coords:
         ds["freq"].attrs.update(units="Hz", long_name="base frequency")

@@ -615,7 +615,7 @@ def sweep(
         steps_per_period=steps_per_period,
         dt_max=dt_max,
     )
-    requested, method, tol, steps_per_period = plan.requested, plan.method, plan.tol, plan.steps_per_period
+    method, tol, steps_per_period = plan.method, plan.tol, plan.steps_per_period
     core, adaptive = plan.core, plan.adaptive
     check_bool("refine", refine)
     check_bool("lyapunov", lyapunov)
@@ -723,20 +723,12 @@ def sweep(
     y0_flat = np.asarray(y0_lanes, np.float64).reshape(L, 6)
 
     meta = dict(
-        method=method,
-        requested_method=requested,
-        tol="none" if tol is None else float(tol),
-        rtol=float(rtol),
-        atol=float(atol),
+        **_io.stepping_attrs(plan, max_steps),
         t1=t1,
         g=g,
         window=list(map(float, window_arr)) if window is not None else "none",
         friction_limit=float(friction_limit) if friction_limit is not None else "none",
-        dtmax_periods=float(dtmax_periods),
-        steps_per_period=float(steps_per_period),
-        dt_max="none" if dt_max is None else float(dt_max),
         stats_rate_hz=float(stats_rate_hz),
-        max_steps=int(max_steps),
         refine=int(bool(refine)),
         lyapunov=int(bool(lyapunov)),
         error_estimate=f"companion at 1/{COARSE_RATIO} of the steps, effective order {ESTIMATE_ORDER[core]}",

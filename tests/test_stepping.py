@@ -100,3 +100,26 @@ def test_dt_max_caps_the_adaptive_step_of_sweep_and_harvest(paper1):
     h_free = rj.harvest(paper1, base, load=1e-7, t1=t1, t_avg=0.25)
     h_cap = rj.harvest(paper1, base, load=1e-7, t1=t1, t_avg=0.25, dt_max=cap)
     assert int(h_cap.num_steps) >= t1 / cap > int(h_free.num_steps)
+
+
+def test_every_batch_result_records_its_stepping_the_same_way(paper1):
+    """Sweep, harvester map and sensor bank: one set of output conventions (the stepping
+    options under the same attribute names, the drag law as the same text, CF attributes,
+    `status` as CF flags)."""
+    drag = rj.paper_drag("cgs")
+    results = {
+        "sweep": rj.sweep(paper1, [15.0, 19.0], t1=0.5, drag=drag, progress=False),
+        "harvest_dataset": rj.harvest_dataset(paper1, [19.0], [3.0], [1e-7], t1=0.5, t_avg=0.25, drag=drag),
+        "sensor": rj.array_response(
+            rj.sensor_array_from_bodies([paper1]), [19.0], accel_amplitude=3.0, t_read=[0.5], drag=drag
+        ),
+    }
+    keys = set(STEPPING_DEFAULTS) - {"method"} | {"method", "requested_method"}
+    for name, ds in results.items():
+        assert keys <= set(ds.attrs), (name, keys - set(ds.attrs))
+        assert ds.attrs["requested_method"] == "auto", name
+        assert ds.attrs["drag"] == results["sweep"].attrs["drag"], name
+        assert ds.attrs["Conventions"] == "CF-1.8" and "Nanda" in ds.attrs["references"], name
+        assert "flag_meanings" in ds["status"].attrs, name
+    assert results["sweep"].attrs["method"] == "fixed-dopri8"
+    assert results["harvest_dataset"].attrs["method"] == results["sensor"].attrs["method"] == "dopri8"
