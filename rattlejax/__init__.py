@@ -30,13 +30,8 @@ import os as _os
 import sys as _sys
 import typing as _typing
 import warnings as _warnings
-from importlib.metadata import PackageNotFoundError as _PNF
-from importlib.metadata import version as _version
 
-try:
-    __version__ = _version("rattlejax")
-except _PNF:  # pragma: no cover - running from a source tree without install
-    __version__ = "0.0.0"
+from ._version import __version__ as __version__
 
 
 def _enable_x64() -> None:

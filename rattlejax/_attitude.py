@@ -64,10 +64,11 @@ import optimistix as optx
 from jaxtyping import Array, ArrayLike, Float
 
 from ._body import Rattleback
+from ._checks import check_state
 from ._dynamics import Model, contact_vector, vector_field
 from ._integrate import Adaptive, default_dtmax
 from ._simulate import check_solver_options, prepare_times, raise_on_failure, solve_trajectory, solver_stats
-from ._validate import check_model, check_state
+from ._validate import check_model
 
 #: Number of components of the extended state.
 N_ATTITUDE_STATE = 15

@@ -7,7 +7,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
-from ._validate import as_real, check_finite, check_trailing_shape, is_traced, to_float64
+from ._checks import as_real, check_finite, check_trailing_shape, is_traced, to_float64
 
 _UNITS = {"mass": "kg", "semi_axes": "m", "principal_inertia": "kg m^2", "delta": "rad", "com_offset": "m"}
 

@@ -922,7 +922,7 @@ def check_contact_state(y0, name: str = "y0") -> None:
     unit, horizontal heading vector).
 
     **Raises:** `ValueError` naming the parameter and what is wrong."""
-    from ._validate import as_real, check_state
+    from ._checks import as_real, check_state
 
     a = as_real(name, y0)
     shape = tuple(np.shape(y0)) if a is None else a.shape

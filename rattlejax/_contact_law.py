@@ -17,7 +17,7 @@ import equinox as eqx
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
-from ._validate import as_real, to_float64, values_repr
+from ._checks import as_real, to_float64, values_repr
 
 
 class AbstractContact(eqx.Module):

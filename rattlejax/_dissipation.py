@@ -8,7 +8,7 @@ import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
-from ._validate import values_repr
+from ._checks import values_repr
 
 
 def _f64(x):

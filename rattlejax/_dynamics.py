@@ -11,11 +11,11 @@ import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
 from ._body import Rattleback
+from ._checks import values_repr
 from ._constants import G
 from ._contact_law import AbstractContact, RollingContact
 from ._dissipation import AbstractDissipation
 from ._excitation import AbstractExcitation, direct_stage
-from ._validate import values_repr
 
 
 class Model(eqx.Module):

@@ -8,7 +8,7 @@ import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
-from ._validate import to_float64, values_repr
+from ._checks import to_float64, values_repr
 
 
 def direct_stage(fn, *args):

@@ -26,6 +26,7 @@ from jaxtyping import Array, ArrayLike, Float
 
 from ._accuracy import COARSE_RATIO, companion_stepping, estimate
 from ._body import Rattleback
+from ._checks import check_below_g, check_finite, check_int, check_state, is_traced
 from ._constants import G
 from ._dissipation import AbstractDissipation, Dissipations, SpinLoad
 from ._dynamics import Model, dissipated_power, energy, injected_power, spin_rate, vector_field
@@ -34,7 +35,7 @@ from ._integrate import ADAPTIVE_SOLVERS, SUCCESSFUL, UNROLL, Adaptive, Fixed, i
 from ._runner import run_lanes
 from ._simulate import upright_state
 from ._sweep import body_mode_hz, lane_step_estimate, parse_method
-from ._validate import check_below_g, check_body, check_excitation, check_finite, check_int, check_state, is_traced
+from ._validate import check_body, check_excitation
 
 
 def _harvest_field(t, z, args):

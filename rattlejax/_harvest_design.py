@@ -53,6 +53,7 @@ import optax
 
 from ._accuracy import ADAPTIVE_COARSE_TOL, COARSE_RATIO, estimate
 from ._body import Rattleback
+from ._checks import check_state
 from ._constants import G
 from ._design import (
     _IDX,
@@ -80,7 +81,7 @@ from ._runner import run_lanes
 from ._simulate import upright_state
 from ._spectrum import amplitude_spectrum, find_peaks
 from ._sweep import lane_step_estimate, parse_method
-from ._validate import check_excitation, check_state
+from ._validate import check_excitation
 from ._waveforms import RecordedAccel
 
 #: Ratios of predicted resonance to a record line tried as starts: the prediction itself,

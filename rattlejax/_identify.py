@@ -30,10 +30,11 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from ._body import Rattleback
+from ._checks import check_int, check_positive
 from ._constants import G
 from ._dynamics import Model
 from ._linear import jacobian, lambda_squared, spin_sensitivity, upright_spin_state
-from ._validate import check_body, check_int, check_positive
+from ._validate import check_body
 
 PARAMETER_NAMES = ("mass", "a1", "a2", "a3", "delta", "com_offset", "I11", "I22", "I33")
 INERTIA_MODELS = ("solid_ellipsoid", "semi_ellipsoid", "principal")

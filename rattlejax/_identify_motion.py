@@ -37,6 +37,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._body import Rattleback
+from ._checks import check_choice, check_int, check_positive, check_state
 from ._constants import G
 from ._dissipation import AbstractDissipation
 from ._dynamics import Model
@@ -45,7 +46,7 @@ from ._identify import _UNITS as _BODY_UNITS
 from ._identify import INERTIA_MODELS, _model_parameters, body_from_parameters
 from ._integrate import Adaptive, LaneStatus, default_dtmax, integrate
 from ._motion_record import MOTION_UNITS, MOTION_VARIABLES, read_motion_record
-from ._validate import check_body, check_choice, check_excitation, check_int, check_positive, check_state
+from ._validate import check_body, check_excitation
 
 if typing.TYPE_CHECKING:
     import xarray as xr

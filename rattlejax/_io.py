@@ -16,6 +16,7 @@ import numpy as np
 import xarray as xr
 
 from ._integrate import NOT_COMPUTED, STATUS_CODES
+from ._version import __version__
 
 _UNITS = {
     "spin": "rad/s",
@@ -73,8 +74,6 @@ def software_attrs() -> dict:
     """Versions of the software that produced a file (attributes)."""
     from importlib.metadata import version
 
-    from . import __version__
-
     return {
         "rattlejax_version": __version__,
         "jax_version": jax.__version__,
@@ -94,8 +93,6 @@ def describe_file(ds: xr.Dataset, *, title: str, source: str) -> xr.Dataset:
     `title`, `references` (the paper), `history` (UTC time, what wrote it, the versions), the
     software versions, and `flag_values`/`flag_meanings` on boolean variables. In place."""
     import datetime
-
-    from . import __version__
 
     ds.attrs.update(software_attrs())
     ds.attrs["Conventions"] = "CF-1.8"

@@ -22,17 +22,10 @@ import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Bool, Complex, Float
 
 from ._body import Rattleback
+from ._checks import check_finite, check_positive, check_scalar, check_state, check_trailing_shape
 from ._constants import G
 from ._dynamics import Model, vector_field
-from ._validate import (
-    check_body,
-    check_finite,
-    check_model,
-    check_positive,
-    check_scalar,
-    check_state,
-    check_trailing_shape,
-)
+from ._validate import check_body, check_model
 
 
 def _check_body_g(body, g):

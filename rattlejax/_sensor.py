@@ -26,6 +26,7 @@ from jaxtyping import Array, ArrayLike, Float
 
 from ._accuracy import companion_stepping, estimate
 from ._body import Rattleback
+from ._checks import as_real, check_below_g, check_finite
 from ._constants import PAPER_TILT, G
 from ._dissipation import AbstractDissipation
 from ._dynamics import Model, spin_rate
@@ -35,7 +36,7 @@ from ._linear import predicted_resonance_hz
 from ._presets import PRESETS
 from ._runner import run_lanes
 from ._simulate import upright_state
-from ._validate import as_real, check_below_g, check_body, check_excitation, check_finite
+from ._validate import check_body, check_excitation
 
 
 class SensorArray(eqx.Module):

@@ -17,11 +17,12 @@ if typing.TYPE_CHECKING:
     import diffrax
 else:
     diffrax = LazyModule("diffrax")
+from ._checks import check_int, check_scalar, check_state, check_times, is_traced
 from ._contact import ContactSolution, check_contact_state, simulate_contact
 from ._contact_law import is_coulomb
 from ._dynamics import Model, spin_rate, vector_field
 from ._integrate import STATUS_MEANINGS, SUCCESSFUL, Adaptive, Outcome, default_dtmax, integrate
-from ._validate import check_int, check_model, check_scalar, check_state, check_times, is_traced
+from ._validate import check_model
 
 
 def upright_state(

@@ -18,7 +18,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
-from ._validate import as_real, check_choice, check_finite, check_int, check_nonnegative
+from ._checks import as_real, check_choice, check_finite, check_int, check_nonnegative
 
 _WINDOWS = ("hann", "hamming", "blackman", "rect")
 

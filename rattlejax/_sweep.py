@@ -42,6 +42,19 @@ from ._accuracy import (
 )
 from ._body import Rattleback
 from ._cache import DiskCached
+from ._checks import (
+    as_real,
+    check_below_g,
+    check_bool,
+    check_finite,
+    check_in_range,
+    check_int,
+    check_nonnegative,
+    check_positive,
+    check_scalar,
+    check_state,
+    is_traced,
+)
 from ._constants import G
 from ._dynamics import Model, contact_force, spin_rate
 from ._excitation import Sinusoid
@@ -59,20 +72,7 @@ from ._integrate import (
 from ._integrate import STATUS_MEANINGS as STATUS_MEANINGS
 from ._runner import choose_executor, run_lanes
 from ._simulate import upright_state
-from ._validate import (
-    as_real,
-    check_below_g,
-    check_body,
-    check_bool,
-    check_finite,
-    check_in_range,
-    check_int,
-    check_nonnegative,
-    check_positive,
-    check_scalar,
-    check_state,
-    is_traced,
-)
+from ._validate import check_body
 
 #: Default fixed-step density (steps per period of max(base frequency, fastest body mode)),
 #: chosen for a spin error at t = 10 s of about 1e-4 (rk4), 6e-5 (tsit5), 1e-7 (dopri8)

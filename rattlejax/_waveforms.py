@@ -17,8 +17,8 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
+from ._checks import as_real, check_bool, check_int, check_positive
 from ._excitation import AbstractExcitation
-from ._validate import as_real, check_bool, check_int, check_positive
 
 #: Most tones a `RandomVibration` may hold (band width x period): a bound on memory and on
 #: the time its peak bound takes to compute.

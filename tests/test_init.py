@@ -35,9 +35,10 @@ def test_type_checking_imports_match_the_table():
                 seen[a.asname or a.name] = f"{node.module}:{a.name}"
     table = {k: v if ":" in v else f"{v}:{k}" for k, v in rj._EXPORTS.items()}
     assert seen == table
-    # and no eager import of a private module outside that block (it would load jax at import)
+    # and no eager import of a private module outside that block (it would load jax at import),
+    # but the stdlib-only version
     eager = [ast.unparse(n) for n in tree.body if isinstance(n, ast.ImportFrom) and n.level > 0]
-    assert eager == []
+    assert eager == ["from ._version import __version__ as __version__"]
 
 
 def test_version_from_metadata():

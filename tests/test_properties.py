@@ -23,6 +23,7 @@ from hypothesis import HealthCheck, assume, event, given, settings
 from hypothesis import strategies as st
 
 import rattlejax as rj
+from rattlejax import _checks as C
 from rattlejax import _validate as V
 from rattlejax._identify import Observation, body_from_parameters, printed
 
@@ -220,7 +221,7 @@ def test_solid_ellipsoid(mass, axes, delta):
 @given(y=states)
 def test_random_states(y):
     try:
-        V.check_state(y)
+        C.check_state(y)
     except DOCUMENTED as e:
         event(f"refused: {type(e).__name__}")
         if y is not None:  # state=None is modes' default (upright spin), not a state
@@ -238,7 +239,7 @@ _jac = jax.jit(lambda y: rj.jacobian(rj.Model(P1), y))
 @few(15)
 @given(y=unit_states())
 def test_jacobian_of_accepted_states_is_finite(y):
-    V.check_state(y)
+    C.check_state(y)
     J = np.asarray(_jac(jnp.asarray(y)))
     assert J.shape == (6, 6) and np.all(np.isfinite(J))
 
@@ -259,14 +260,14 @@ def test_random_times(t0, span, frac):
     except TypeError:
         ts = frac
     try:
-        V.check_times(t0, t1)
+        C.check_times(t0, t1)
     except DOCUMENTED as e:
         event(f"refused: {type(e).__name__}")
         return
     a, b = float(t0), float(t1)
     assert np.isfinite(a) and np.isfinite(b) and b > a
     try:
-        V.check_save_times(ts, t0, t1)
+        C.check_save_times(ts, t0, t1)
     except DOCUMENTED as e:
         event(f"refused: {type(e).__name__}")
         return

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 import rattlejax as rj
+from rattlejax import _checks as C
 from rattlejax import _validate as V
 
 P1 = rj.PRESETS["paper-I"]
@@ -294,27 +295,27 @@ def test_simulate_refuses_non_finite_save_times(paper1):
 
 
 def test_check_save_times():
-    V.check_save_times(np.linspace(0, 1, 5), 0.0, 1.0)
+    C.check_save_times(np.linspace(0, 1, 5), 0.0, 1.0)
     with pytest.raises(ValueError, match="ts must be finite, got nan s"):
-        V.check_save_times([0.0, np.nan, 1.0], 0.0, 1.0)
+        C.check_save_times([0.0, np.nan, 1.0], 0.0, 1.0)
     with pytest.raises(ValueError, match="non-empty 1-D"):
-        V.check_save_times([], 0.0, 1.0)
+        C.check_save_times([], 0.0, 1.0)
     with pytest.raises(ValueError, match=r"non-decreasing, got ts\[1\] = 0.5 s followed by ts\[2\] = 0.2 s"):
-        V.check_save_times([0.0, 0.5, 0.2], 0.0, 1.0)
+        C.check_save_times([0.0, 0.5, 0.2], 0.0, 1.0)
     with pytest.raises(ValueError, match=r"inside \[t0, t1\]"):
-        V.check_save_times([0.0, 2.0], 0.0, 1.0)
+        C.check_save_times([0.0, 2.0], 0.0, 1.0)
     with pytest.raises(TypeError, match="ts must be"):
-        V.check_save_times(["0", "1"], 0.0, 1.0)
+        C.check_save_times(["0", "1"], 0.0, 1.0)
 
 
 def test_check_state_batched():
     y = jnp.stack([rj.upright_state()] * 3)
-    V.check_state(y, batched=True)
+    C.check_state(y, batched=True)
     with pytest.raises(ValueError, match=r"y0 must have shape \(6,\)"):
-        V.check_state(y)
+        C.check_state(y)
     bad = y.at[1, 5].set(-2.0)
     with pytest.raises(ValueError, match=r"\|u\| = 2\.0.*at index \(1,\)"):
-        V.check_state(bad, batched=True)
+        C.check_state(bad, batched=True)
 
 
 def test_excitation_checks_of_other_waveforms(paper1):
@@ -332,25 +333,25 @@ def test_excitation_checks_of_other_waveforms(paper1):
 
 def test_helper_messages():
     with pytest.raises(ValueError, match=r"^x must be finite and > 0 kg, got -1\.0 kg \(valid range: \(0, inf\) kg\)$"):
-        V.check_positive("x", -1.0, "kg")
+        C.check_positive("x", -1.0, "kg")
     with pytest.raises(
         ValueError,
         match=r"^x must be finite and >= 0 m, got -1\.0 m \(at index \(1,\)\) \(valid range: \[0, inf\) m\)$",
     ):
-        V.check_nonnegative("x", [1.0, -1.0], "m")
+        C.check_nonnegative("x", [1.0, -1.0], "m")
     with pytest.raises(ValueError, match=r"x must lie in \(0, 1\]"):
-        V.check_in_range("x", 0.0, 0, 1, closed=(False, True))
-    V.check_in_range("x", 1.0, 0, 1, closed=(False, True))
+        C.check_in_range("x", 0.0, 0, 1, closed=(False, True))
+    C.check_in_range("x", 1.0, 0, 1, closed=(False, True))
     with pytest.raises(TypeError, match="n must be an int, got True"):
-        V.check_int("n", True)
+        C.check_int("n", True)
     with pytest.raises(ValueError, match="n must be an int >= 1, got 0"):
-        V.check_int("n", 0, 1)
+        C.check_int("n", 0, 1)
     with pytest.raises(TypeError, match="flag must be True or False"):
-        V.check_bool("flag", "yes")
+        C.check_bool("flag", "yes")
     with pytest.raises(ValueError, match="w must be one of 'a', 'b', got 'c'"):
-        V.check_choice("w", "c", ("a", "b"))
+        C.check_choice("w", "c", ("a", "b"))
     with pytest.raises(ValueError, match="w must be one of"):
-        V.check_choice("w", ["a"], ("a", "b"))
+        C.check_choice("w", ["a"], ("a", "b"))
 
 
 def test_helpers_skip_tracers():
@@ -360,19 +361,19 @@ def test_helpers_skip_tracers():
 
     @jax.jit
     def f(x):
-        seen.append(V.is_traced(x))
-        V.check_positive("x", x)
-        V.check_state(jnp.concatenate([x * jnp.zeros(5), x[None]]), name="y")
+        seen.append(C.is_traced(x))
+        C.check_positive("x", x)
+        C.check_state(jnp.concatenate([x * jnp.zeros(5), x[None]]), name="y")
         return x
 
     assert float(f(-1.0)) == -1.0 and seen == [True]
-    assert not V.is_traced(-1.0, jnp.zeros(3))
+    assert not C.is_traced(-1.0, jnp.zeros(3))
     with pytest.raises(ValueError, match="x must be finite and > 0"):
-        V.check_positive("x", -1.0)
+        C.check_positive("x", -1.0)
 
     @jax.jit
     def g(y):
-        V.check_state(y)
+        C.check_state(y)
         return y
 
     with pytest.raises(ValueError, match="shape"):
