@@ -192,8 +192,8 @@ _EXPORTS: dict[str, str] = {
     "write_motion_record": "_motion_record",
     # --- batch: frequency sweeps over many lanes ---
     "STATUS_MEANINGS": "_integrate",
-    "run_lanes": "_runner",
-    "LaneFailure": "_runner",
+    "run_lanes": "_batch.runner",
+    "LaneFailure": "_batch.runner",
     "sweep": "_sweep",
     "method_for_tol": "_sweep",
     "Accuracy": "_accuracy",
@@ -280,6 +280,8 @@ if _typing.TYPE_CHECKING:
     from ._attitude import ground_track_report as ground_track_report
     from ._attitude import heading_angle as heading_angle
     from ._attitude import simulate_attitude as simulate_attitude
+    from ._batch.runner import LaneFailure as LaneFailure
+    from ._batch.runner import run_lanes as run_lanes
     from ._body import Rattleback as Rattleback
     from ._bodyio import body_from_dict as body_from_dict
     from ._bodyio import body_to_dict as body_to_dict
@@ -376,8 +378,6 @@ if _typing.TYPE_CHECKING:
     from ._presets import PAPER_DELTA as PAPER_DELTA
     from ._presets import PRESETS as PRESETS
     from ._presets import get_preset as get_preset
-    from ._runner import LaneFailure as LaneFailure
-    from ._runner import run_lanes as run_lanes
     from ._sensor import FrequencyEstimate as FrequencyEstimate
     from ._sensor import SensorArray as SensorArray
     from ._sensor import array_response as array_response

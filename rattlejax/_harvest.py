@@ -25,6 +25,7 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
 from ._accuracy import COARSE_RATIO, companion_stepping, estimate
+from ._batch.runner import run_lanes
 from ._body import Rattleback
 from ._checks import check_below_g, check_finite, check_int, check_state, is_traced
 from ._constants import G
@@ -32,7 +33,6 @@ from ._dissipation import AbstractDissipation, Dissipations, SpinLoad
 from ._dynamics import Model, dissipated_power, energy, injected_power, spin_rate, vector_field
 from ._excitation import AbstractExcitation, Sinusoid
 from ._integrate import ADAPTIVE_SOLVERS, SUCCESSFUL, UNROLL, Adaptive, Fixed, integrate, lane_dtmax
-from ._runner import run_lanes
 from ._simulate import upright_state
 from ._sweep import body_mode_hz, lane_step_estimate, parse_method
 from ._validate import check_body, check_excitation

@@ -52,6 +52,7 @@ import numpy as np
 import optax
 
 from ._accuracy import ADAPTIVE_COARSE_TOL, COARSE_RATIO, estimate
+from ._batch.runner import run_lanes
 from ._body import Rattleback
 from ._checks import check_state
 from ._constants import G
@@ -77,7 +78,6 @@ from ._harvest import _Cfg, _check_load, _check_times, _Lane, _lane, _shared, ha
 from ._integrate import UNROLL, lane_dtmax
 from ._linear import rest_eigenvalues
 from ._presets import PAPER_DELTA, PRESETS
-from ._runner import run_lanes
 from ._simulate import upright_state
 from ._spectrum import amplitude_spectrum, find_peaks
 from ._sweep import lane_step_estimate, parse_method

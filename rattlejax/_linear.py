@@ -415,13 +415,13 @@ def modes(
 
 @eqx.filter_jit
 def _modes_impl(model, y, t):
-    J, Jn = _mode_jacobians(model, y, t)
-    return _modes_of_jacobians(J, Jn, y)
+    J, Jn = mode_jacobians(model, y, t)
+    return modes_of_jacobians(J, Jn, y)
 
 
-def _mode_jacobians(model, y, t):
+def mode_jacobians(model, y, t):
     """The Jacobian at `y` and its derivative with respect to the spin rate $n$ (no LAPACK
-    call: this part can be compiled once and kept, see `rattlejax.cli`)."""
+    call: this part can be compiled once and kept; `rattlejax modes` does, in `cli/_modes`)."""
     u = y[3:]
     n_dir = jnp.concatenate([-u / jnp.linalg.norm(u), jnp.zeros(3)])  # d omega for d n = 1
 
@@ -431,7 +431,7 @@ def _mode_jacobians(model, y, t):
     return J_of(0.0), jax.jacfwd(J_of)(jnp.float64(0.0))
 
 
-def _modes_of_jacobians(J, Jn, y):
+def modes_of_jacobians(J, Jn, y):
     """`Modes` from the Jacobian `J` at state `y` and its spin derivative `Jn`."""
     # Eigenvalues are differentiable; eigenvectors (and the sensitivities built from them)
     # are computed on stop_gradient(J): JAX has no eigenvector derivative for non-symmetric

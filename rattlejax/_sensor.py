@@ -25,6 +25,7 @@ import xarray as xr
 from jaxtyping import Array, ArrayLike, Float
 
 from ._accuracy import companion_stepping, estimate
+from ._batch.runner import run_lanes
 from ._body import Rattleback
 from ._checks import as_real, check_below_g, check_finite
 from ._constants import PAPER_TILT, G
@@ -34,7 +35,6 @@ from ._excitation import AbstractExcitation, Sinusoid
 from ._integrate import SUCCESSFUL, Adaptive, default_dtmax, integrate
 from ._linear import predicted_resonance_hz
 from ._presets import PRESETS
-from ._runner import run_lanes
 from ._simulate import upright_state
 from ._validate import check_body, check_excitation
 

@@ -40,8 +40,9 @@ from ._accuracy import (
     perturbed_states,
     refine_factor,
 )
+from ._batch.cache import DiskCached
+from ._batch.runner import choose_executor, run_lanes
 from ._body import Rattleback
-from ._cache import DiskCached
 from ._checks import (
     as_real,
     check_below_g,
@@ -70,7 +71,6 @@ from ._integrate import (
     integrate,
 )
 from ._integrate import STATUS_MEANINGS as STATUS_MEANINGS
-from ._runner import choose_executor, run_lanes
 from ._simulate import upright_state
 from ._validate import check_body
 

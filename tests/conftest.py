@@ -2,7 +2,7 @@ import os
 
 os.environ.setdefault("MPLBACKEND", "Agg")
 # No test writes compiled programs into the user's cache folder; the tests that check the
-# cache name their own folder (RATTLEJAX_CACHE_DIR, or rattlejax._cache.use).
+# cache name their own folder (RATTLEJAX_CACHE_DIR, or rattlejax._batch.cache.use).
 os.environ["RATTLEJAX_CACHE_DIR"] = "off"
 # Sweeps run in this process unless a test asks for worker processes (tests/test_pool.py):
 # a pool per test process would recompile every program in every worker.

@@ -1,4 +1,4 @@
-"""The disk cache of compiled programs (`rattlejax._cache`) beside JAX's persistent cache.
+"""The disk cache of compiled programs (`rattlejax._batch.cache`) beside JAX's persistent cache.
 
 What goes wrong only shows across processes: an executable that XLA:CPU loaded from JAX's
 persistent cache serialises without its kernels, and an entry written from it fails when a
@@ -14,7 +14,7 @@ import textwrap
 import numpy as np
 import pytest
 
-from rattlejax import _cache
+from rattlejax._batch import cache as _cache
 
 _STAGE = textwrap.dedent(
     """
@@ -25,7 +25,7 @@ _STAGE = textwrap.dedent(
     jax.config.update("jax_compilation_cache_dir", os.path.join(root, "xla"))
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0)
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", -1)
-    from rattlejax import _cache
+    from rattlejax._batch import cache as _cache
 
     if mode == "as-before":  # the cache as it was: compiled through JAX's persistent cache
         _cache._without_persistent_cache = contextlib.nullcontext
@@ -100,7 +100,7 @@ def test_programs_with_custom_calls_run_but_are_not_written(tmp_path, monkeypatc
     import jax.numpy as jnp
     import numpy as np
 
-    from rattlejax import _cache
+    from rattlejax._batch import cache as _cache
 
     monkeypatch.setenv("RATTLEJAX_CACHE_DIR", str(tmp_path))
     assert _cache.folder() == str(tmp_path / "programs")
@@ -139,7 +139,7 @@ def test_the_key_changes_with_each_version_the_device_kind_and_count(monkeypatch
 
     import jax
 
-    from rattlejax import _cache
+    from rattlejax._batch import cache as _cache
 
     real_version, real_devices = md.version, jax.devices()
 
@@ -175,7 +175,7 @@ _SCRIPT = textwrap.dedent(
     import json, os, sys
     import numpy as np
     import rattlejax as rj
-    from rattlejax import _cache
+    from rattlejax._batch import cache as _cache
 
     if sys.argv[1] == "load-only":
         def no_compiling(self, leaves, treedef):

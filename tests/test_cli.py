@@ -564,7 +564,7 @@ def test_modes_equals_the_library_and_loads_its_program_when_repeated(tmp_path, 
     """`rattlejax modes` splits the analysis into a cached Jacobian program and the
     eigenproblem: its numbers are those of `rj.modes` and `rj.mode_frequencies`, and a
     repeated run loads the program instead of compiling it."""
-    from rattlejax import _cache
+    from rattlejax._batch import cache as _cache
     from rattlejax.cli import _modes
 
     monkeypatch.setenv("RATTLEJAX_CACHE_DIR", str(tmp_path / "cache"))
@@ -613,7 +613,7 @@ def test_compile_cache_dir_is_on_by_default_and_overridable(monkeypatch, tmp_pat
 def test_a_repeated_sweep_loads_its_compiled_program(tmp_path, monkeypatch, capsys):
     """The second identical sweep loads the chunk program written by the first (compiling
     is made to fail), and its numbers are bit-identical; `off` writes nothing."""
-    from rattlejax import _cache
+    from rattlejax._batch import cache as _cache
 
     def run(name):
         _cache.chunk_program.cache_clear()  # as in a new process: only the disk remembers

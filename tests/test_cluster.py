@@ -87,7 +87,8 @@ def test_killed_worker_loses_nothing(paper1, client, local, tmp_path, monkeypatc
 
 def test_cluster_chunks_resumed_locally(paper1, client, local, tmp_path, monkeypatch):
     """Interrupt a cluster sweep after two stored chunks; the rerun here computes the rest."""
-    from rattlejax import _io, _runner
+    from rattlejax import _io
+    from rattlejax._batch import runner as _runner
 
     out = tmp_path / "r.nc"
     real = _io.ChunkStore.write

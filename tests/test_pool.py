@@ -1,4 +1,4 @@
-"""Local worker processes (`rattlejax._pool`): the sweep's default on a multi-core CPU."""
+"""Local worker processes (`rattlejax._batch.pool`): the sweep's default on a multi-core CPU."""
 
 import operator
 import os
@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 import rattlejax as rj
-from rattlejax import _pool, _runner
+from rattlejax._batch import pool as _pool
+from rattlejax._batch import runner as _runner
 
 FREQS = np.linspace(6.0, 30.0, 8)
 KW = dict(t1=0.2, method="rk4", chunk_size=2, progress=False)

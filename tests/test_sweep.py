@@ -21,7 +21,9 @@ from rattlejax import _sweep
 def _cheap_rk4_compiles():
     """Compile rk4 without its 8-step unroll here (same code path as fixed-tsit5's 2-step
     unroll, which the diffrax cross-check covers); keeps the suite's compile time down."""
-    from rattlejax import _cache, _integrate, _runner
+    from rattlejax import _integrate
+    from rattlejax._batch import cache as _cache
+    from rattlejax._batch import runner as _runner
 
     old = _integrate.UNROLL["rk4"]
     _integrate.UNROLL["rk4"] = 1
@@ -179,7 +181,7 @@ def test_resume_after_interruption(paper1, tmp_path, monkeypatch):
     kw = dict(t1=0.5, method="rk4", chunk_size=2, progress=False)
     full = rj.sweep(paper1, freqs, **kw)
     out = tmp_path / "s.nc"
-    from rattlejax import _runner
+    from rattlejax._batch import runner as _runner
 
     real = _runner.compute_chunk
     calls = []
@@ -233,7 +235,8 @@ def test_a_completed_run_writes_only_its_final_file(paper1, tmp_path, monkeypatc
 
 def test_chunks_are_written_at_each_checkpoint(paper1, tmp_path, monkeypatch):
     """With `checkpoint_s` 0 every finished chunk is on disk before the next one starts."""
-    from rattlejax import _io, _runner
+    from rattlejax import _io
+    from rattlejax._batch import runner as _runner
 
     monkeypatch.setattr(_io.ChunkStore, "checkpoint_s", 0.0)
     writes = _chunk_writes(monkeypatch)
@@ -252,7 +255,7 @@ def test_chunks_are_written_at_each_checkpoint(paper1, tmp_path, monkeypatch):
 
 def test_a_failed_chunk_keeps_the_finished_ones(paper1, tmp_path, monkeypatch):
     """A chunk that raises (not an interruption) still leaves the chunks finished before it on disk."""
-    from rattlejax import _runner
+    from rattlejax._batch import runner as _runner
 
     writes = _chunk_writes(monkeypatch)
     real, calls = _runner.compute_chunk, []

@@ -109,9 +109,9 @@ def _show_warning(message, category, filename, lineno, file=None, line=None):
 
 def cache_dir() -> str | None:
     """Where compiled programs are kept between runs (None: no cache), for the library and
-    the command line alike: `rattlejax._cache.cache_dir`. The command line also keeps JAX's
+    the command line alike: `rattlejax._batch.cache.cache_dir`. The command line also keeps JAX's
     persistent compilation cache there (`xla/`), for every other jitted function."""
-    from .._cache import cache_dir as where
+    from .._batch.cache import cache_dir as where
 
     return where()
 
@@ -286,9 +286,9 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return 2
     _use_compile_cache()
-    from .. import _pool
+    from .._batch import pool
 
-    start_work, _pool.start_work = _pool.start_work, _pool.CLI_START_WORK  # one batch: workers if large
+    start_work = pool.set_start_work(pool.CLI_START_WORK)  # one batch: workers if large
     hook = _after_import("xarray", lean_xarray) if getattr(args, "datasets", False) else None
     old_show = warnings.showwarning
     warnings.showwarning = _show_warning
@@ -321,7 +321,7 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         if hook in sys.meta_path:
             sys.meta_path.remove(hook)
-        _pool.start_work = start_work
+        pool.set_start_work(start_work)
         interrupts.seen = True
         interrupts.uninstall()
         warnings.showwarning = old_show

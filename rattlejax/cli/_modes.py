@@ -7,7 +7,7 @@ import math
 
 import rattlejax as rj
 
-from .. import _cache
+from .._batch.cache import DiskCached
 from . import _common as c
 
 
@@ -44,11 +44,11 @@ def _jacobians_and_frequencies(body, spin, g):
     from .. import _linear
 
     y = _linear.upright_spin_state(spin)
-    J, Jn = _linear._mode_jacobians(rj.Model(body, g=g), y, jnp.float64(0.0))
+    J, Jn = _linear.mode_jacobians(rj.Model(body, g=g), y, jnp.float64(0.0))
     return J, Jn, y, rj.mode_frequencies(body, g)
 
 
-_program = _cache.DiskCached(_jacobians_and_frequencies, "modes-cli", "modes")
+_program = DiskCached(_jacobians_and_frequencies, "modes-cli", "modes")
 
 
 def _analysis(body, spin, g):
@@ -61,7 +61,7 @@ def _analysis(body, spin, g):
     from .. import _linear
 
     J, Jn, y, freqs = _program(body, jnp.asarray(float(spin)), jnp.asarray(float(g)))
-    return jax.jit(_linear._modes_of_jacobians)(J, Jn, y), freqs
+    return jax.jit(_linear.modes_of_jacobians)(J, Jn, y), freqs
 
 
 def run(args) -> int:

@@ -95,7 +95,7 @@ def chunk_program(build: typing.Callable, lane_fn: typing.Callable, cfg: typing.
 @functools.cache
 def _source_digest() -> str:
     """A hash of every source file of the package: an edit makes every entry stale."""
-    root = os.path.dirname(os.path.abspath(__file__))
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))  # rattlejax/, above _batch/
     h = hashlib.sha256()
     for dirpath, dirnames, filenames in os.walk(root):
         dirnames.sort()

@@ -10,7 +10,7 @@ pool of such processes, one per core; a smaller batch, a GPU, several JAX proces
 explicit `devices=` stay in the calling process.
 
 The pool starts on first use and stays up for the session (its processes keep their
-compiled programs), and is stopped at exit. A worker is `python -m rattlejax._worker`
+compiled programs), and is stopped at exit. A worker is `python -m rattlejax._batch.worker`
 (a fresh interpreter: nothing of the caller's script is re-run in it) with one JAX CPU
 device, the caller's compile caches, and SIGINT ignored (Ctrl-C is the caller's to
 handle). A worker that dies fails its chunk (reported by the runner with the chunk's
@@ -39,13 +39,21 @@ _pool_key = None
 #: The least expected work (lane-steps) of a batch for which `executor="auto"` starts the
 #: pool; a pool already running takes any batch of two or more chunks. 0 in the library (a
 #: session's later batches reuse the workers); the command line, one batch per process,
-#: sets `CLI_START_WORK`.
+#: sets `CLI_START_WORK` through `set_start_work`.
 start_work: float = 0.0
 #: Where starting the workers pays off in a one-batch process (2-core Zen 3, warm caches:
 #: two workers start in about 2.5 s more than the calling process needs, and then run a
 #: fixed-step sweep about 0.3 us per lane-step faster): ~8e6 lane-steps, some five default
 #: 1024-lane sweeps. See BENCHMARKS.md.
 CLI_START_WORK = 1e7
+
+
+def set_start_work(work: float) -> float:
+    """Start the pool in this process only for a batch of at least `work` expected lane-steps
+    (`start_work`); returns the previous setting, to restore it."""
+    global start_work
+    previous, start_work = start_work, float(work)
+    return previous
 
 
 def cpu_cores() -> list[int]:
@@ -117,7 +125,7 @@ class _Worker:
         if self.core is not None:
             env["RATTLEJAX_WORKER_CORE"] = str(self.core)
         self.proc = subprocess.Popen(
-            [sys.executable, "-m", "rattlejax._worker", str(r_task), str(w_res)],
+            [sys.executable, "-m", "rattlejax._batch.worker", str(r_task), str(w_res)],
             env=env,
             pass_fds=(r_task, w_res),
             stdin=subprocess.DEVNULL,
@@ -244,9 +252,9 @@ def _worker_env() -> dict:
         env["JAX_COMPILATION_CACHE_DIR"] = str(d)
         env.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0")
         env.setdefault("TF_CPP_MIN_LOG_LEVEL", "3")
-    from . import _cache
+    from . import cache as program_cache
 
-    where = _cache.folder()
+    where = program_cache.folder()
     env["RATTLEJAX_PROGRAM_CACHE"] = "off" if where is None else where
     return env
 

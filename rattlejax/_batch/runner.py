@@ -29,8 +29,8 @@ import equinox as eqx
 import jax
 import numpy as np
 
-from . import _cache
-from ._integrate import NOT_COMPUTED
+from .._integrate import NOT_COMPUTED
+from . import cache
 
 
 class LaneFailure(RuntimeError):
@@ -58,8 +58,8 @@ def _jit_chunk(lane_fn: Callable, cfg: typing.Hashable, ndev: int):
 
 def chunk_program(lane_fn: Callable, cfg: typing.Hashable, ndev: int):
     """The program of one chunk: jitted once per process, and kept on disk between processes
-    while the program cache is on (`rattlejax._cache`)."""
-    return _cache.chunk_program(_jit_chunk, lane_fn, cfg, ndev)
+    while the program cache is on (`rattlejax._batch.cache`)."""
+    return cache.chunk_program(_jit_chunk, lane_fn, cfg, ndev)
 
 
 def compute_chunk(lane_fn, cfg, ndev, lanes, shared, per_chunk) -> dict:
@@ -71,12 +71,12 @@ def compute_chunk(lane_fn, cfg, ndev, lanes, shared, per_chunk) -> dict:
 
 
 def choose_executor(executor, n_lanes: int, chunk_size: int, devices: int | None = None, work: float | None = None):
-    """What `executor="auto"` means for a batch: the local worker pool (`rattlejax._pool`,
+    """What `executor="auto"` means for a batch: the local worker pool (`rattlejax._batch.pool`,
     one single-threaded process per core) when JAX runs on a multi-core CPU in one process,
     the batch has two or more chunks and `devices` is not given; else `None` (this process,
     on its local devices). A pool that is not running yet is started only if the batch's
-    expected `work` (lane-steps; None: unknown) reaches `_pool.start_work` (0 in the
-    library; the command line raises it, see `rattlejax._pool`). Any other value is
+    expected `work` (lane-steps; None: unknown) reaches `pool.start_work` (0 in the
+    library; the command line raises it, see `rattlejax._batch.pool`). Any other value is
     returned as it is."""
     if not (isinstance(executor, str) and executor == "auto"):
         if isinstance(executor, str):
@@ -86,14 +86,14 @@ def choose_executor(executor, n_lanes: int, chunk_size: int, devices: int | None
         return None
     if jax.default_backend() != "cpu" or jax.process_count() > 1:
         return None
-    from . import _pool
+    from . import pool
 
-    n = _pool.default_workers()
+    n = pool.default_workers()
     if n <= 1:
         return None
-    if work is not None and work < _pool.start_work and not _pool.running(n):
+    if work is not None and work < pool.start_work and not pool.running(n):
         return None  # starting the workers would cost more than they save
-    return _pool.worker_pool(n)
+    return pool.worker_pool(n)
 
 
 def _fit_devices(ndev: int, size: int) -> int:

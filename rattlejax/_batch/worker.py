@@ -1,4 +1,4 @@
-"""A worker process of `rattlejax._pool`: `python -m rattlejax._worker FD_IN FD_OUT`.
+"""A worker process of `rattlejax._batch.pool`: `python -m rattlejax._batch.worker FD_IN FD_OUT`.
 
 Pins itself to `RATTLEJAX_WORKER_CORE` (before jax starts, so that XLA's thread pool has
 one thread), turns on the caller's program cache, then runs `(fn, args)` messages from
@@ -22,19 +22,19 @@ def main(argv: list[str]) -> int:
             os.sched_setaffinity(0, {int(core)})
         except (OSError, ValueError):
             pass
-    from . import _pool
+    from . import pool
 
     cache = os.environ.get("RATTLEJAX_PROGRAM_CACHE")
     if cache:  # the caller's setting, where it overrode the environment's
-        from . import _cache
+        from . import cache as program_cache
 
-        _cache.use(None if cache == "off" else cache)
+        program_cache.use(None if cache == "off" else cache)
     import jax  # noqa: F401 - start the backend before the first task (in parallel with the caller)
 
     jax.devices()
     while True:
         try:
-            fn, args = _pool.recv(fd_in)
+            fn, args = pool.recv(fd_in)
         except EOFError:
             return 0
         try:
@@ -43,11 +43,11 @@ def main(argv: list[str]) -> int:
             reply = (False, e)
         try:
             try:
-                _pool.send(fd_out, reply)
+                pool.send(fd_out, reply)
             except OSError:
                 raise
             except Exception as e:  # noqa: BLE001 - an exception or result that does not pickle
-                _pool.send(fd_out, (False, RuntimeError(f"{type(reply[1]).__name__}: {reply[1]} ({e})")))
+                pool.send(fd_out, (False, RuntimeError(f"{type(reply[1]).__name__}: {reply[1]} ({e})")))
         except OSError:  # the caller has gone (stopped the pool, or was interrupted)
             return 0
 
