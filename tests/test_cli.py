@@ -39,13 +39,16 @@ def _subcommands():
 
 
 def test_help_and_argument_errors_import_no_jax():
+    """`--help` and argument errors stay at about 0.2 s: no jax, and no xarray either (a
+    dataset command runs `lean_xarray` only once xarray is imported: an eager call made
+    `sweep --n-freq 0` take 1.0 s instead of 0.28 s)."""
     code = (
         "import sys\n"
         "from rattlejax.cli import main\n"
         f"codes = [main([c, '--help']) for c in {COMMANDS!r}] + [main(['--help'])]\n"
         "codes += [main(['sweep', '--n-freq', '0']), main(['sweep', '--bogus']), main(['simulate', '--preset', 'x']),\n"
         "          main(['animate', '--out', 'x.avi']), main(['plot', 'x.png', '--out', 'x.txt'])]\n"
-        "print(codes, sorted(m for m in sys.modules if m.split('.')[0] in ('jax', 'jaxlib', 'diffrax', 'equinox')))\n"
+        "print(codes, sorted(m for m in sys.modules if m.split('.')[0] in ('jax', 'jaxlib', 'diffrax', 'equinox', 'xarray')))\n"
     )
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
@@ -676,6 +679,27 @@ def test_an_interrupt_python_drops_is_sent_again(monkeypatch):
         after = signal.getsignal(signal.SIGINT)
         signal.signal(signal.SIGINT, inherited)
     assert after is signal.default_int_handler
+
+
+def test_after_import_runs_once_right_after_the_first_import():
+    """The one-shot finder behind `lean_xarray`: `then` runs after the module's first import
+    (not before, and not for other modules), once, and the finder leaves `sys.meta_path`;
+    for a module already imported it runs at once."""
+    script = """
+import sys
+from rattlejax.cli import _after_import
+calls = []
+hook = _after_import("colorsys", lambda: calls.append("colorsys" in sys.modules and hasattr(sys.modules["colorsys"], "rgb_to_hsv")))
+print(calls, hook in sys.meta_path)
+import json, colorsys
+import colorsys
+print(calls, hook in sys.meta_path)
+_after_import("json", lambda: calls.append("json"))
+print(calls)
+"""
+    r = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert r.stdout.split("\n")[:3] == ["[] True", "[True] False", "[True, 'json']"], r.stdout
 
 
 def test_lean_xarray_keeps_dask_out_and_dask_arrays_working(tmp_path):
