@@ -312,3 +312,28 @@ def test_generic_checks_import_nothing_from_the_package(module):
     """The generic checks are the bottom of the stack: every model module imports them."""
     graph = import_graph()
     assert graph[module] == set()
+
+
+def _table_order() -> dict[str, int]:
+    """Module -> its row in the architecture page's table of modules."""
+    rows = re.findall(r"^\| `([\w/]+)` \|", ARCHITECTURE.read_text(), re.MULTILINE)
+    return {
+        ("rattlejax" if r == "__init__" else "rattlejax." + r.rstrip("/").replace("/", ".")): i
+        for i, r in enumerate(rows)
+    }
+
+
+def test_modules_import_only_modules_above_them_in_the_table():
+    """The page's table is a layering: each module imports (anywhere, deferred imports too)
+    only modules listed above it; the package `__init__` aside, whose typing-only imports
+    name every public module."""
+    order = _table_order()
+    graph = import_graph()
+    upward = [
+        f"{a} imports {b}"
+        for a, targets in sorted(graph.items())
+        if a != "rattlejax" and a in order
+        for b in sorted(targets)
+        if b in order and order[b] > order[a]
+    ]
+    assert upward == []
