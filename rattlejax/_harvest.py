@@ -25,17 +25,18 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
 from ._accuracy import COARSE_RATIO, companion_stepping, estimate
+from ._batch.runner import choose_executor, run_lanes
 from ._body import Rattleback
+from ._checks import check_below_g, check_finite, check_state, is_traced
 from ._constants import G
 from ._dissipation import AbstractDissipation, Dissipations, SpinLoad
 from ._dynamics import Model, dissipated_power, energy, injected_power, spin_rate, vector_field
 from ._excitation import AbstractExcitation, Sinusoid
 from ._integrate import ADAPTIVE_SOLVERS, SUCCESSFUL, UNROLL, Adaptive, Fixed, integrate, lane_dtmax
-from ._runner import choose_executor, run_lanes
 from ._simulate import upright_state
 from ._stepping import BODY_FIELDS as _BODY_FIELDS
 from ._stepping import UNKNOWN_HORIZON_STEPS, body_mode_hz, lane_step_estimate, plan_stepping
-from ._validate import check_below_g, check_body, check_excitation, check_finite, check_state, is_traced
+from ._validate import check_body, check_excitation
 
 
 def _harvest_field(t, z, args):

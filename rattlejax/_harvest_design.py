@@ -52,7 +52,9 @@ import numpy as np
 import optax
 
 from ._accuracy import ADAPTIVE_COARSE_TOL, COARSE_RATIO, estimate
+from ._batch.runner import run_lanes
 from ._body import Rattleback
+from ._checks import check_state
 from ._constants import G
 from ._design import (
     _IDX,
@@ -76,11 +78,10 @@ from ._harvest import _Cfg, _check_load, _check_times, _Lane, _lane, _shared, ha
 from ._integrate import UNROLL, lane_dtmax
 from ._linear import rest_eigenvalues
 from ._presets import PAPER_DELTA, PRESETS
-from ._runner import run_lanes
 from ._simulate import upright_state
 from ._spectrum import amplitude_spectrum, find_peaks
 from ._stepping import lane_step_estimate, plan_stepping
-from ._validate import check_excitation, check_state
+from ._validate import check_excitation
 from ._waveforms import RecordedAccel
 
 #: Ratios of predicted resonance to a record line tried as starts: the prediction itself,

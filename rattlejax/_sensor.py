@@ -25,7 +25,9 @@ import xarray as xr
 from jaxtyping import Array, ArrayLike, Float
 
 from ._accuracy import companion_stepping, estimate
+from ._batch.runner import run_lanes
 from ._body import Rattleback
+from ._checks import as_real, check_below_g, check_finite
 from ._constants import PAPER_TILT, G
 from ._dissipation import AbstractDissipation
 from ._dynamics import Model, spin_rate
@@ -33,10 +35,9 @@ from ._excitation import AbstractExcitation, Sinusoid
 from ._integrate import ADAPTIVE_SOLVERS, SUCCESSFUL, Adaptive, default_dtmax, integrate
 from ._linear import predicted_resonance_hz
 from ._presets import PRESETS
-from ._runner import run_lanes
 from ._simulate import upright_state
 from ._stepping import plan_stepping
-from ._validate import as_real, check_below_g, check_body, check_excitation, check_finite
+from ._validate import check_body, check_excitation
 
 
 class SensorArray(eqx.Module):

@@ -36,11 +36,11 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._accuracy import auto_steps_per_period
+from ._batch.cache import DiskCached
 from ._body import Rattleback
-from ._cache import DiskCached
+from ._checks import check_in_range, check_int, check_scalar, is_traced
 from ._integrate import ADAPTIVE_SOLVERS as ADAPTIVE_METHODS
 from ._integrate import FIXED_METHODS
-from ._validate import check_in_range, check_int, check_scalar, is_traced
 
 #: Default fixed-step density (steps per period of max(base frequency, fastest body mode)),
 #: chosen for a spin error at t = 10 s of about 1e-4 (rk4), 6e-5 (tsit5), 1e-7 (dopri8)

@@ -39,7 +39,21 @@ from ._accuracy import (
     perturbed_states,
     refine_factor,
 )
+from ._batch.runner import choose_executor, run_lanes
 from ._body import Rattleback
+from ._checks import (
+    as_real,
+    check_below_g,
+    check_bool,
+    check_finite,
+    check_in_range,
+    check_int,
+    check_nonnegative,
+    check_positive,
+    check_scalar,
+    check_state,
+    is_traced,
+)
 from ._constants import G
 from ._dynamics import Model, contact_force, spin_rate
 from ._excitation import Sinusoid
@@ -54,7 +68,6 @@ from ._integrate import (
     WindowMean,
     integrate,
 )
-from ._runner import choose_executor, run_lanes
 from ._simulate import upright_state
 from ._stepping import BODY_FIELDS as _BODY_FIELDS
 from ._stepping import (
@@ -63,20 +76,7 @@ from ._stepping import (
     lane_step_estimate,
     plan_stepping,
 )
-from ._validate import (
-    as_real,
-    check_below_g,
-    check_body,
-    check_bool,
-    check_finite,
-    check_in_range,
-    check_int,
-    check_nonnegative,
-    check_positive,
-    check_scalar,
-    check_state,
-    is_traced,
-)
+from ._validate import check_body
 
 #: Highest base frequency a sweep accepts (Hz).
 MAX_FREQ_HZ = 1e6
