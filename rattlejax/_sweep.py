@@ -39,6 +39,7 @@ from ._accuracy import (
     perturbed_states,
     refine_factor,
 )
+from ._batch import store as store_mod
 from ._batch.runner import choose_executor, run_lanes
 from ._body import Rattleback
 from ._checks import (
@@ -636,7 +637,7 @@ def sweep(
     if devices is not None:
         check_int("devices", devices, minimum=1)
     if output is not None:
-        _io.check_output(output)
+        store_mod.check_output(output)
     if y0 is None:
         y0 = np.asarray(upright_state())
     y0 = np.asarray(y0, np.float64)
@@ -739,7 +740,7 @@ def sweep(
         displacement_amplitude=None if displacement_amplitude is None else np.asarray(displacement_amplitude).tolist(),
     )
     key = _io.sweep_key({**meta, "labels": labels}, leaves, freqs, amp, y0_flat, drag)
-    store = _io.ChunkStore(output, key, resume=resume) if output is not None else None
+    store = store_mod.ChunkStore(output, key, resume=resume) if output is not None else None
     if store is not None and store.final_ready():
         return store.load_final()
 

@@ -59,7 +59,7 @@ def test_thread_pool_executor_equals_local(paper1, local):
 
 def test_killed_worker_loses_nothing(paper1, client, local, tmp_path, monkeypatch):
     """SIGKILL one worker process once the first chunk is stored: its chunk is recomputed."""
-    from rattlejax import _io
+    from rattlejax._batch import store as _io
 
     monkeypatch.setattr(_io.ChunkStore, "checkpoint_s", 0.0)  # each chunk on disk as it finishes
     out = tmp_path / "k.nc"
@@ -87,8 +87,8 @@ def test_killed_worker_loses_nothing(paper1, client, local, tmp_path, monkeypatc
 
 def test_cluster_chunks_resumed_locally(paper1, client, local, tmp_path, monkeypatch):
     """Interrupt a cluster sweep after two stored chunks; the rerun here computes the rest."""
-    from rattlejax import _io
     from rattlejax._batch import runner as _runner
+    from rattlejax._batch import store as _io
 
     out = tmp_path / "r.nc"
     real = _io.ChunkStore.write

@@ -212,7 +212,7 @@ def test_resume_after_interruption(paper1, tmp_path, monkeypatch):
 
 def _chunk_writes(monkeypatch):
     """Record the index of each chunk file the store writes."""
-    from rattlejax import _io
+    from rattlejax._batch import store as _io
 
     real, writes = _io.ChunkStore._write_chunk, []
 
@@ -235,8 +235,8 @@ def test_a_completed_run_writes_only_its_final_file(paper1, tmp_path, monkeypatc
 
 def test_chunks_are_written_at_each_checkpoint(paper1, tmp_path, monkeypatch):
     """With `checkpoint_s` 0 every finished chunk is on disk before the next one starts."""
-    from rattlejax import _io
     from rattlejax._batch import runner as _runner
+    from rattlejax._batch import store as _io
 
     monkeypatch.setattr(_io.ChunkStore, "checkpoint_s", 0.0)
     writes = _chunk_writes(monkeypatch)
