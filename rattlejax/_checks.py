@@ -318,6 +318,29 @@ def check_save_times(ts, t0, t1, *, name: str = "ts"):
         raise ValueError(f"{name} must lie inside [t0, t1] = [{float(lo)!r}, {float(hi)!r}] s, got {v!r} s")
 
 
+def check_window(t1, t_avg):
+    """A run of `t1` s averaged over its last `t_avg` s: scalars with `0 < t_avg <= t1`."""
+    t1n, tan = np.asarray(t1, dtype=np.float64), np.asarray(t_avg, dtype=np.float64)
+    if t1n.ndim or tan.ndim:
+        raise ValueError("t1 and t_avg must be scalars (s)")
+    if not (np.isfinite(t1n) and t1n > 0):
+        raise ValueError(f"t1 must be > 0 s, got {t1!r}")
+    if not (np.isfinite(tan) and 0 < tan <= t1n):
+        raise ValueError(f"t_avg must satisfy 0 < t_avg <= t1 = {float(t1n)} s, got {t_avg!r}")
+
+
+def check_read_times(t_read, *, name: str = "t_read") -> np.ndarray:
+    """Read-out times: one time or a non-decreasing 1-D array of finite times > 0 s (the save
+    times of `check_save_times` after t = 0). Returns them as a 1-D float64 array."""
+    t = as_real(name, t_read, "s")
+    assert t is not None
+    t = np.atleast_1d(t)
+    check_save_times(t, 0.0, np.inf, name=name)
+    if not t[0] > 0:
+        raise ValueError(f"{name} must be read-out time(s) > 0 s, got {float(t[0])!r} s")
+    return t
+
+
 def check_below_g(what: str, accel, g, where: str = "") -> None:
     """The platform's acceleration (`what`: the parameter, e.g. "accel_amplitude" or
     "base.peak_accel()"; m/s^2, any shape) must stay below `g`: the rolling model assumes the

@@ -27,7 +27,7 @@ from jaxtyping import Array, ArrayLike, Float
 from ._accuracy import COARSE_RATIO, companion_stepping, estimate
 from ._batch.runner import choose_executor, run_lanes
 from ._body import Rattleback
-from ._checks import check_below_g, check_finite, check_state, is_traced
+from ._checks import check_below_g, check_finite, check_state, check_window, is_traced
 from ._constants import G
 from ._dissipation import AbstractDissipation, Dissipations, SpinLoad
 from ._dynamics import Model, dissipated_power, energy, injected_power, spin_rate, vector_field
@@ -195,16 +195,6 @@ def _is_traced(*xs):
     return is_traced(*xs)
 
 
-def _check_times(t1, t_avg):
-    t1n, tan = np.asarray(t1, dtype=np.float64), np.asarray(t_avg, dtype=np.float64)
-    if t1n.ndim or tan.ndim:
-        raise ValueError("t1 and t_avg must be scalars (s)")
-    if not (np.isfinite(t1n) and t1n > 0):
-        raise ValueError(f"t1 must be > 0 s, got {t1!r}")
-    if not (np.isfinite(tan) and 0 < tan <= t1n):
-        raise ValueError(f"t_avg must satisfy 0 < t_avg <= t1 = {float(t1n)} s, got {t_avg!r}")
-
-
 def _check_load(load, load_fraction):
     check_finite("load", load)
     ln = np.asarray(load, dtype=np.float64)
@@ -289,7 +279,7 @@ def harvest(
     if not traced:
         check_body(body)
         check_state(y0)
-        _check_times(t1, t_avg)
+        check_window(t1, t_avg)
         _check_load(load, load_fraction)
         check_excitation(base, g=None)
         check_below_g("base.peak_accel()", base.peak_accel(), g)
@@ -649,7 +639,7 @@ def harvest_dataset(
     if not (isinstance(chunk_size, int) and chunk_size >= 1):
         raise ValueError(f"chunk_size must be an int >= 1, got {chunk_size!r}")
     _check_load(c, load_fraction)
-    _check_times(t1, t_avg)
+    check_window(t1, t_avg)
     check_body(body)
     y0 = upright_state() if y0 is None else y0
     check_state(y0)

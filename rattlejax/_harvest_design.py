@@ -54,7 +54,7 @@ import optax
 from ._accuracy import ADAPTIVE_COARSE_TOL, COARSE_RATIO, estimate
 from ._batch.runner import run_lanes
 from ._body import Rattleback
-from ._checks import check_state
+from ._checks import check_state, check_window
 from ._constants import G
 from ._design import (
     _IDX,
@@ -74,7 +74,7 @@ from ._design import (
     params_from_body,
 )
 from ._excitation import AbstractExcitation
-from ._harvest import _Cfg, _check_load, _check_times, _Lane, _lane, _shared, harvest
+from ._harvest import _Cfg, _check_load, _Lane, _lane, _shared, harvest
 from ._integrate import UNROLL, lane_dtmax
 from ._linear import rest_eigenvalues
 from ._presets import PAPER_DELTA, PRESETS
@@ -668,7 +668,7 @@ def design_harvester(
     """
     # ---- validation (nothing compiles before it passes)
     check_excitation(base, g=g)
-    _check_times(t1, t_avg)
+    check_window(t1, t_avg)
     t1, t_avg = float(t1), float(t_avg)
     _, cons, free, xbase = _prepare(1.0, init, free, fixed, constraints)
     init = PRESETS["paper-I"] if init is None else init
@@ -739,7 +739,7 @@ def design_harvester(
         rm.update({k: float(v) for k, v in remeasure.items()})
         if "t1" in remeasure and "t_avg" not in remeasure:
             rm["t_avg"] = 2 * rm["t1"] / 3
-    _check_times(rm["t1"], rm["t_avg"])
+    check_window(rm["t1"], rm["t_avg"])
     if not (rm["offset"] >= 0 and 0 < rm["rtol"] < 1):
         raise ValueError(f"remeasure offset must be >= 0 s and rtol in (0, 1), got {remeasure!r}")
     _check_segment(base, rm["offset"], rm["t1"], "the re-measured segment")

@@ -27,7 +27,7 @@ from jaxtyping import Array, ArrayLike, Float
 from ._accuracy import companion_stepping, estimate
 from ._batch.runner import run_lanes
 from ._body import Rattleback
-from ._checks import as_real, check_below_g, check_finite
+from ._checks import as_real, check_below_g, check_finite, check_read_times
 from ._constants import PAPER_TILT, G
 from ._dissipation import AbstractDissipation
 from ._dynamics import Model, spin_rate
@@ -307,13 +307,6 @@ def _check_array(array) -> None:
         )
 
 
-def _check_times(t_read):
-    t = np.atleast_1d(np.asarray(t_read, dtype=np.float64))
-    if t.ndim != 1 or not np.all(np.isfinite(t) & (t > 0)) or np.any(np.diff(t) < 0):
-        raise ValueError(f"t_read must be read-out time(s) > 0 s, non-decreasing, got {t_read!r}")
-    return t
-
-
 def array_response(
     array: SensorArray,
     freq_hz: ArrayLike,
@@ -377,7 +370,7 @@ def array_response(
     A = float(as_real("accel_amplitude", accel_amplitude, "m/s^2"))  # pyright: ignore[reportArgumentType]
     check_finite("accel_amplitude", A, "m/s^2")
     check_below_g("accel_amplitude", A, array.g)
-    ts = _check_times(t_read)
+    ts = check_read_times(t_read)
     K = array.size
     nf = f.size
     bodies = jax.tree_util.tree_map(lambda x: np.tile(np.asarray(x), (nf,) + (1,) * (np.ndim(x) - 1)), array.bodies)
@@ -430,7 +423,7 @@ def read_array(
     on `body`.
     """
     _check_array(array)
-    ts = _check_times(t_read)
+    ts = check_read_times(t_read)
     check_excitation(base, g=None)
     check_below_g("base.peak_accel()", base.peak_accel(), array.g)
     plan = _plan(
@@ -707,7 +700,7 @@ def characterise(
     amps = np.atleast_1d(np.asarray(accel_amplitudes, dtype=np.float64))
     if amps.ndim != 1 or not np.all(np.isfinite(amps) & (amps > 0) & (amps < G)):
         raise ValueError(f"accel_amplitudes must be in (0, {G}) m/s^2, got {accel_amplitudes!r}")
-    ts = _check_times(t_read)
+    ts = check_read_times(t_read)
     if not (isinstance(n_test, int) and n_test >= 1):
         raise ValueError(f"n_test must be an int >= 1, got {n_test!r}")
     if method in ("scaled", "design"):

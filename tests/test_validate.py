@@ -378,3 +378,15 @@ def test_helpers_skip_tracers():
 
     with pytest.raises(ValueError, match="shape"):
         g(jnp.zeros((2, 6)))
+
+
+def test_the_window_and_read_time_checks_are_shared():
+    """One definition each: the harvester's run and window, the sensor bank's read-out times."""
+    C.check_window(2.0, 1.0)
+    for t1, t_avg, match in ((0.0, 1.0, "t1 must be > 0 s"), (1.0, 2.0, "t_avg must satisfy"), ([1.0], 1.0, "scalars")):
+        with pytest.raises(ValueError, match=match):
+            C.check_window(t1, t_avg)
+    np.testing.assert_array_equal(C.check_read_times(0.5), [0.5])
+    for t, match in ((0.0, "> 0 s"), ([1.0, 0.5], "non-decreasing"), ([1.0, np.nan], "finite"), ("1", "t_read")):
+        with pytest.raises((ValueError, TypeError), match=match):
+            C.check_read_times(t)
