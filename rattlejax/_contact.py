@@ -24,8 +24,9 @@ round-off on the Runge-Kutta step (regula falsi on the step length), with the ev
 differentiated by the implicit function theorem. Equations: docs/model.md, "Beyond rolling".
 
 The integrator is an adaptive Dopri8 (diffrax's `Dopri8.step` and its error estimate,
-with an integral step-size controller) in one `lax.while_loop`: forward-mode derivatives
-(`jax.jvp`, `jax.jacfwd`) go through it, reverse mode does not.
+with the PI step-size controller of Hairer's DOP853, Lund-stabilised, beta 0.04) in one
+`lax.while_loop`: forward-mode derivatives (`jax.jvp`, `jax.jacfwd`) go through it,
+reverse mode does not.
 """
 
 from __future__ import annotations
@@ -437,6 +438,14 @@ class Trace(eqx.Module):
     y_end: Array
     mode_end: Array
     h_end: Array  # the step size it would take next (s)
+    kinds: Array  # (3, 3) number of mode changes from mode i to mode j (all, not only the first K)
+    window_integral: Array  # integral of the spin over the window (rad), on each step's dense output
+    min_event_rate: Array  # (3, 3) smallest normalised crossing rate (`_event_rate`) of the located events
+    # that changed the mode from i to j (inf if none)
+    min_decision_margin: Array  # smallest `_decision_margin` where a touching body may stick (inf if none)
+    peak_w: Array  # (2,) max |w1|, |w2| at the steps' ends (rad/s)
+    min_normal: Array  # min normal force over the contact phases at the event checks (N; 0 once it flew)
+    max_demand: Array  # max friction demand |F_t| / N at the event checks (at most mu: mu once it slipped)
 
 
 def _rk_dense(y, t, h, args):
@@ -461,10 +470,12 @@ def _rk(y, t, h, args):
 _CHECKS = (0.125, 0.25, 0.375, 0.5, 0.625, 0.75, 0.875)
 
 
-def _locate(y, t, h, args, s_ref, lo, hi, glo, ghi, fired):
+def _locate(y, t, h, args, s_ref, lo, hi, glo, ghi, fired, active=True):
     """Fraction theta of the step at which the first fired event function reaches zero,
     inside the bracket [lo, hi] (regula falsi, Illinois variant, on Runge-Kutta steps of
-    the fraction's length), taken on the side where it is <= 0."""
+    the fraction's length), taken on the side where it is <= 0. With `active` False it
+    returns `hi` without iterating (under `vmap`, where `lax.cond` runs both branches for
+    every lane, the lanes without an event then cost no iterations)."""
     model, mode = args
 
     def phi(theta):
@@ -477,7 +488,7 @@ def _locate(y, t, h, args, s_ref, lo, hi, glo, ghi, fired):
 
     def cond(c):
         lo, hi, flo, fhi, side, i = c
-        return (i < 80) & (hi - lo > 1e-15 * (1.0 + jnp.abs(t) / jnp.maximum(h, 1e-300)))
+        return active & (i < 80) & (hi - lo > 1e-15 * (1.0 + jnp.abs(t) / jnp.maximum(h, 1e-300)))
 
     def body(c):
         lo, hi, flo, fhi, side, i = c
@@ -505,13 +516,43 @@ def _locate(y, t, h, args, s_ref, lo, hi, glo, ghi, fired):
 
 _BETA, _FAC_MIN, _FAC_MAX = 0.04, 1.0 / 3.0, 6.0
 
+#: Gauss-Legendre nodes and weights on [0, 1] (4 points: exact for the degree-7 dense output
+#: of a Dopri8 step) of the window integral of the spin.
+_GL_X = tuple(0.5 + 0.5 * x for x in np.polynomial.legendre.leggauss(4)[0])
+_GL_W = tuple(0.5 * w for w in np.polynomial.legendre.leggauss(4)[1])
 
-def run(model, y0, t0, t1, ts, rtol, atol, dtmax, max_steps: int, n_transitions: int) -> Trace:
-    """Integrate the hybrid model from the full state `y0` over [t0, t1], saving at `ts`."""
+
+def _event_rate(gdot, h, G_slot):
+    r"""How transversally an event function crossed zero: $|g'(t_e)|\,h / (\max g - \min g)$
+    over the step's checks (1 for a function linear over the step; towards 0 where it only
+    grazes zero, so that a small change of the state adds or removes the event)."""
+    rng = jnp.max(G_slot) - jnp.min(G_slot)
+    return jnp.abs(gdot) * h / jnp.where(rng > 0, rng, jnp.inf)
+
+
+def _slip_speed(t, y, model):
+    loc = _local(t, y, model)
+    return jnp.sqrt(jnp.dot(loc.vt, loc.vt))
+
+
+def _decision_margin(t, y, model):
+    r"""How far a touching body's choice between rolling and slipping is from a tie:
+    $|\mu N_r - |F_{r,t}|| / (\mu N_r)$ (0: friction exactly at its limit, where a small
+    change of the state turns rolling into slipping or back; inf where $N_r \le 0$)."""
+    mu = model.contact.mu
+    N_r, margin = _friction_margin(_local(t, y, model), mu)
+    ok = (N_r > 0) & (mu > 0)
+    return jnp.where(ok, jnp.abs(margin) / jnp.where(ok, mu * N_r, 1.0), jnp.inf)
+
+
+def run(model, y0, t0, t1, ts, rtol, atol, dtmax, max_steps: int, n_transitions: int, window=None) -> Trace:
+    """Integrate the hybrid model from the full state `y0` over [t0, t1], saving at `ts`;
+    with `window = (t_a, t_b)` (s) the spin is also integrated over that window."""
     y0 = jnp.asarray(y0, jnp.float64)
     t0 = jnp.asarray(t0, jnp.float64)
     t1 = jnp.asarray(t1, jnp.float64)
     ts = jnp.asarray(ts, jnp.float64)
+    window = jnp.stack([t1, t1]) if window is None else jnp.asarray(window, jnp.float64)
     n = ts.shape[0]
     K = n_transitions
     mode0 = _initial_mode(t0, y0, model)
@@ -552,6 +593,13 @@ def run(model, y0, t0, t1, ts, rtol, atol, dtmax, max_steps: int, n_transitions:
         rejected=jnp.zeros((), jnp.int32),
         status=jnp.zeros((), jnp.int32),
         err_old=jnp.asarray(1e-4),
+        kinds=jnp.zeros((3, 3), jnp.int32),
+        window_integral=jnp.zeros(()),
+        min_event_rate=jnp.full((3, 3), jnp.inf),
+        min_decision_margin=inf,
+        peak_w=jnp.abs(y0[:2]),
+        min_normal=inf,
+        max_demand=jnp.zeros(()),
     )
 
     def cond(c):
@@ -609,7 +657,7 @@ def run(model, y0, t0, t1, ts, rtol, atol, dtmax, max_steps: int, n_transitions:
         j = jnp.argmax(jnp.any(below & fired, axis=1))  # first checked point past the event
 
         def with_event(_):
-            located = _locate(y, t, h, args, s_ref, thetas[j], thetas[j + 1], G[j], G[j + 1], fired)
+            located = _locate(y, t, h, args, s_ref, thetas[j], thetas[j + 1], G[j], G[j + 1], fired, located_event)
             theta = jax.lax.stop_gradient(located)
             he = theta * h
             ye, _ = _rk(y, t, he, args)
@@ -620,18 +668,19 @@ def run(model, y0, t0, t1, ts, rtol, atol, dtmax, max_steps: int, n_transitions:
             f_e = field(t + he, ye, args)
             _, gdot = jax.jvp(gfun, (t + he, ye), (jnp.ones(()), f_e))
             gv = gfun(t + he, ye)
+            rate = _event_rate(jax.lax.stop_gradient(gdot), h, jax.lax.stop_gradient(G[:, slot]))
             gdot = jnp.where(gdot == 0, 1.0, gdot)
             dt = -(gv - jax.lax.stop_gradient(gv)) / gdot
             # a slip stopped at STICK_SPEED: its last STICK_SPEED of slip, taken at the
             # deceleration of the stop (so the stick time is right to first order)
             last = (emode == SLIPPING) & (slot == 1) & (gdot < 0)
             dt = dt + jnp.where(last, jnp.minimum(STICK_SPEED / -gdot, 1e-6), 0.0)
-            return t + he + dt, ye + f_e * dt, slot
+            return t + he + dt, ye + f_e * dt, slot, rate
 
         def without(_):
-            return t + h, y1, jnp.zeros((), jnp.int32)
+            return t + h, y1, jnp.zeros((), jnp.int32), inf
 
-        t_e, y_e, slot = jax.lax.cond(located_event, with_event, without, None)
+        t_e, y_e, slot, rate = jax.lax.cond(located_event, with_event, without, None)
         slot = jnp.where(stick_now, 1, slot).astype(jnp.int32)
         t_new = jnp.where(accept, t_e, t)
         y_new = jnp.where(accept, y_e, y)
@@ -660,10 +709,16 @@ def run(model, y0, t0, t1, ts, rtol, atol, dtmax, max_steps: int, n_transitions:
             m_c = jnp.where(lift, FLIGHT, decide(t_new, y_c, model, stick))
             yo = jnp.where(mode == FLIGHT, y_land, y_c)
             mo = jnp.where(mode == FLIGHT, m_land, m_c).astype(jnp.int32)
-            return yo, mo, (mode == FLIGHT)
+            # how close the decision between rolling and slipping came to a tie, where it is
+            # not the event itself (friction at its limit is the root of rolling's event):
+            # at a landing that sticks or slides, and where a slip stops
+            landing = (mode == FLIGHT) & ~bounce & (_slip_speed(t_new, y_land, model) <= STICK_SPEED)
+            stop = (mode == SLIPPING) & (emode == SLIPPING) & (slot == 1)
+            tie = jnp.where(landing | stop, _decision_margin(t_new, yo, model), jnp.inf)
+            return yo, mo, (mode == FLIGHT), tie
 
-        y_after, mode_after, was_impact = jax.lax.cond(
-            any_event, transition, lambda _: (y_new, mode, jnp.zeros((), bool)), None
+        y_after, mode_after, was_impact, tie = jax.lax.cond(
+            any_event, transition, lambda _: (y_new, mode, jnp.zeros((), bool), inf), None
         )
         changed = any_event & (mode_after != mode)
         k = jnp.minimum(c["count"], K - 1)
@@ -673,6 +728,34 @@ def run(model, y0, t0, t1, ts, rtol, atol, dtmax, max_steps: int, n_transitions:
         out["frm"] = jnp.where(keep, c["frm"].at[k].set(mode), c["frm"])
         out["to"] = jnp.where(keep, c["to"].at[k].set(mode_after), c["to"])
         out["count"] = c["count"] + changed
+        out["kinds"] = c["kinds"].at[mode, jnp.clip(mode_after, 0, 2)].add(changed.astype(jnp.int32))
+        out["min_decision_margin"] = jnp.minimum(c["min_decision_margin"], tie)
+        out["min_event_rate"] = (
+            c["min_event_rate"].at[mode, jnp.clip(mode_after, 0, 2)].min(jnp.where(changed & located_event, rate, inf))
+        )
+        # the spin over the part of this step inside the window (the step's dense output,
+        # 4-point Gauss-Legendre: exact for its degree-7 polynomial)
+        wa = jnp.clip(t, window[0], window[1])
+        wb = jnp.clip(jnp.where(accept, t_new, t), window[0], window[1])
+
+        def window_part(_):
+            pts = [interp.evaluate(wa + x * (wb - wa)) for x in _GL_X]
+            return (wb - wa) * sum(w * -jnp.dot(p[_W], p[_U]) for w, p in zip(_GL_W, pts))
+
+        out["window_integral"] = c["window_integral"] + jax.lax.cond(
+            wb > wa, window_part, lambda _: jnp.zeros(()), None
+        )
+        # peak rates at the steps' ends; normal force and friction demand at the event checks
+        # of the accepted steps (points past a fired event clamped: 0 and mu are their limits)
+        out["peak_w"] = jnp.where(accept, jnp.maximum(c["peak_w"], jnp.abs(y_after[:2])), c["peak_w"])
+        touching = mode != FLIGHT
+        N_pts = G[:, 0]
+        n_min = jnp.where(touching, jnp.maximum(jnp.min(N_pts), 0.0), 0.0)
+        safe_N = jnp.where(N_pts > 0, N_pts, 1.0)
+        demand_roll = jnp.max(jnp.where(N_pts > 0, jnp.minimum(mu - G[:, 1] / safe_N, mu), mu))
+        demand = jnp.where(emode == ROLLING, demand_roll, jnp.where(touching, mu, 0.0))
+        out["min_normal"] = jnp.where(accept, jnp.minimum(c["min_normal"], n_min), c["min_normal"])
+        out["max_demand"] = jnp.where(accept, jnp.maximum(c["max_demand"], demand), c["max_demand"])
         hit = any_event & was_impact
         ki = jnp.minimum(c["impacts"], K - 1)
         out["impact_times"] = jnp.where(
@@ -727,6 +810,13 @@ def run(model, y0, t0, t1, ts, rtol, atol, dtmax, max_steps: int, n_transitions:
         c["y"],
         c["mode"],
         c["h"],
+        c["kinds"],
+        c["window_integral"],
+        c["min_event_rate"],
+        c["min_decision_margin"],
+        c["peak_w"],
+        c["min_normal"],
+        c["max_demand"],
     )
 
 

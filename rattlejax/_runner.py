@@ -15,6 +15,12 @@ scalars, where `cfg` is a hashable static configuration, `lane` one lane's input
 pytree), `shared` what all lanes share (a pytree of arrays), and `per_chunk` a small
 unbatched pytree computed on the host for each chunk (e.g. a loop length). It must be a
 module-level function (so that executors can send it by reference).
+
+A lane function with the attribute `sequential = True` runs its chunk's lanes one after
+the other (`lax.map`) instead of as one `vmap`: for lanes whose loops diverge and branch a
+lot (the event-driven contact lanes), a `vmap` steps every lane until the slowest ends and
+turns each `lax.cond` into a select that computes both branches, which cost more than the
+vectorisation saves (measured in docs/sweeps.md, "Sweeps past g").
 """
 
 from __future__ import annotations
@@ -46,6 +52,8 @@ def _jit_chunk(lane_fn: Callable, cfg: typing.Hashable, ndev: int):
     """The jitted program of one chunk for a static configuration (cached per process)."""
 
     def chunk(lanes, shared, per_chunk):
+        if getattr(lane_fn, "sequential", False):  # one lane after the other (see the module docstring)
+            return jax.lax.map(lambda ln: lane_fn(cfg, ln, shared, per_chunk), lanes)
         return jax.vmap(lambda ln: lane_fn(cfg, ln, shared, per_chunk))(lanes)
 
     if ndev > 1:
