@@ -213,6 +213,23 @@ def _check_load(load, load_fraction):
         raise ValueError(f"load_fraction must lie in [0, 1], got {load_fraction!r}")
 
 
+def check_no_coulomb(contact, name: str) -> None:
+    """The harvester functions run the rolling model only: `contact` must be `None` or
+    `RollingContact()`.
+
+    **Raises:** `TypeError` for an object that is not a contact law; `ValueError` for a
+    `CoulombContact`, naming the function."""
+    from ._contact_law import check_contact, is_coulomb
+
+    check_contact(contact)
+    if is_coulomb(contact):
+        raise ValueError(
+            f"{name} with contact=CoulombContact is not built yet: the harvester runs the rolling model only "
+            "(contact=None or RollingContact(), accelerations below g); for slip, flight and impacts use "
+            "rattlejax.sweep(..., contact=CoulombContact(mu, restitution)) or simulate"
+        )
+
+
 def harvest(
     body: Rattleback,
     base: AbstractExcitation,
@@ -231,6 +248,7 @@ def harvest(
     method: str = "dopri8",
     steps_per_period: float | None = None,
     g: float = G,
+    contact=None,
 ) -> HarvestResult:
     r"""Run a harvester: the body on `base`, with load $c_e$, and its energy budget.
 
@@ -258,6 +276,8 @@ def harvest(
         means are over the window actually covered).
     - `steps_per_period`: fixed-step density, as in `sweep`.
     - `g`: gravity (m/s^2).
+    - `contact`: `None` or `RollingContact()`; a `CoulombContact` is refused (not built
+        yet for the harvester).
 
     **Returns:**
 
@@ -269,6 +289,7 @@ def harvest(
     `ValueError` for a negative load, `load_fraction` outside [0, 1], bad times, a bad
     body or state, a base acceleration reaching g.
     """
+    check_no_coulomb(contact, "harvest")
     if y0 is None:
         y0 = upright_state()
     traced = _is_traced(body, base, load, load_fraction, y0, t1, t_avg)
@@ -555,6 +576,7 @@ def harvest_dataset(
     method: str = "dopri8",
     steps_per_period: float | None = None,
     g: float = G,
+    contact=None,
     chunk_size: int = 64,
     devices: int | None = None,
     executor=None,
@@ -573,7 +595,7 @@ def harvest_dataset(
     - `accel_amplitude`: base amplitudes (m/s^2), 1-D.
     - `load`: load coefficients $c_e$ (N m s), 1-D.
     - `t1`, `t_avg`, `load_fraction`, `drag`, `y0`, `rtol`, `atol`, `max_steps`, `method`,
-        `steps_per_period`, `g`: as in `harvest`.
+        `steps_per_period`, `g`, `contact`: as in `harvest`.
     - `chunk_size`, `devices`, `executor`, `progress`: as in `sweep`.
 
     **Returns:**
@@ -584,12 +606,14 @@ def harvest_dataset(
 
     **Raises:**
 
-    `ValueError` for bad inputs (see `harvest`).
+    `ValueError` for bad inputs (see `harvest`), and for `contact=CoulombContact(...)` (not
+    built yet for the harvester).
     """
     import xarray as xr
 
     from . import _io
 
+    check_no_coulomb(contact, "harvest_dataset")
     f = np.atleast_1d(np.asarray(freq_hz, dtype=np.float64))
     A = np.atleast_1d(np.asarray(accel_amplitude, dtype=np.float64))
     c = np.atleast_1d(np.asarray(load, dtype=np.float64))

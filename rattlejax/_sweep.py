@@ -561,7 +561,7 @@ def sweep(
     dt_max: float | None = None,
     stats_rate_hz: float = 400.0,
     friction_limit: float | None = None,
-    chunk_size: int = 256,
+    chunk_size: int | None = None,
     sort_lanes: bool = True,
     devices=None,
     output=None,
@@ -572,6 +572,7 @@ def sweep(
     executor="auto",
     refine: bool = True,
     lyapunov: bool = False,
+    contact=None,
 ):
     r"""Steady spin rate over a grid of base frequencies (and bodies), in fixed-shape chunks.
 
@@ -584,7 +585,8 @@ def sweep(
     - `body`: a `Rattleback`, or a batch of them (leaves with one leading batch axis).
     - `freqs_hz`: 1-D array of base frequencies in Hz (> 0).
     - `accel_amplitude`: platform acceleration amplitude $A$ in m/s^2 at every
-        frequency (paper: 3), scalar or one value per frequency; must be below `g`.
+        frequency (paper: 3), scalar or one value per frequency; must be below `g`
+        (with `CoulombContact`: any value > 0).
     - `displacement_amplitude`: alternatively the displacement amplitude $A_0$ in m
         ($A = A_0 (2\pi f)^2$); overrides `accel_amplitude` when given.
     - `t1`: horizon and read-out time in s (paper: 10).
@@ -616,7 +618,8 @@ def sweep(
         per period of the highest frequency.
     - `friction_limit`: a lane whose friction demand ever exceeds this is `invalid`.
     - `chunk_size`: most lanes per compiled chunk (rounded up to a multiple of the device
-        count; a sweep with fewer lanes is one chunk of its own size).
+        count; a sweep with fewer lanes is one chunk of its own size); default 256 (2 with
+        `CoulombContact`, whose lanes run one after the other within a chunk).
     - `sort_lanes`: order lanes by expected cost (frequency) so chunks are homogeneous.
     - `devices`: number of local devices to use (default all).
     - `output`: path ending in `.nc` (written chunk by chunk, resumable) or `.csv`
@@ -626,6 +629,14 @@ def sweep(
     - `progress`: show a tqdm progress bar (lanes/s); `False` for quiet.
     - `body_dim`: name of the body-batch dimension.
     - `body_coords`: extra coordinates along the body dimension, e.g. `{"delta": deltas}`.
+    - `contact`: `None` or `RollingContact()` (the paper's rolling lanes, above), or
+        `CoulombContact(mu, restitution)`: each lane then slips, flies and lands as in
+        `simulate` (event-driven adaptive Dopri8, `rtol`, `atol`, `dtmax_periods`,
+        `max_steps` (default 200,000), and `accel_amplitude` may exceed `g`; `method`,
+        `steps_per_period`, `dt_max`, `stats_rate_hz`, `friction_limit`, `refine` and
+        `lyapunov` do not apply and are refused), and the dataset gains the fractions of
+        time rolling, slipping and in flight, impacts, first lift-off and slip times, mode
+        changes of each kind and the lane's error estimate (docs/sweeps.md, "Sweeps past g").
     - `executor`: a `concurrent.futures.Executor` or `dask.distributed.Client` that runs
         the chunks (each a task; finished chunks stream into `output` in any order); the
         result is the same as without one. `None`: here, on the local devices.
@@ -648,6 +659,25 @@ def sweep(
     `ValueError` / `TypeError` for bad input, before anything is compiled.
     """
     from . import _io
+    from ._contact_law import check_contact, is_coulomb
+
+    check_contact(contact)
+    if is_coulomb(contact):  # slip, flight and impacts: the contact lanes (rattlejax._contact_sweep)
+        from ._contact_sweep import check_rolling_only, contact_sweep
+
+        check_rolling_only(
+            dict(method=method, steps_per_period=steps_per_period, dt_max=dt_max, stats_rate_hz=stats_rate_hz,
+                 friction_limit=friction_limit, refine=refine, lyapunov=lyapunov)
+        )  # fmt: skip
+        return contact_sweep(
+            body, freqs_hz, contact=contact, accel_amplitude=accel_amplitude,
+            displacement_amplitude=displacement_amplitude, t1=t1, y0=y0, drag=drag, g=g, window=window, tol=tol,
+            rtol=rtol, atol=atol, dtmax_periods=dtmax_periods, max_steps=max_steps,
+            chunk_size=chunk_size, sort_lanes=sort_lanes, devices=devices,
+            output=output, resume=resume, progress=progress, body_dim=body_dim, body_coords=body_coords,
+            executor=executor,
+        )  # fmt: skip
+    chunk_size = 256 if chunk_size is None else chunk_size
 
     # ---------------- validation (eager, before any compile) ----------------
     if is_traced(body, freqs_hz, accel_amplitude, displacement_amplitude, t1, y0, drag, g, tol):
