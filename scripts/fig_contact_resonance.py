@@ -4,7 +4,7 @@ paper's drag (cgs reading).
 
 Usage: python scripts/fig_contact_resonance.py [--out out/figures] [--quick]
 
-About 10 minutes on one core (48 lanes of 5 s, each with its error-estimate companion).
+About 15 minutes of one core's time (48 lanes of 5 s, each with its error-estimate companion).
 """
 
 import argparse
