@@ -23,6 +23,8 @@ Pure numpy (host side): nothing here is traced.
 
 from __future__ import annotations
 
+import typing
+
 import equinox as eqx
 import numpy as np
 
@@ -174,3 +176,55 @@ def is_sensitive(log_growth, tol: float):
     g = np.asarray(log_growth, np.float64)
     with np.errstate(invalid="ignore"):
         return (np.isfinite(g) & (g + np.log(SENSITIVE_DELTA) >= np.log(tol))) | (g == np.inf)
+
+
+class LaneAccuracy(typing.NamedTuple):
+    """Per-lane accuracy of a sweep (flat lane order)."""
+
+    error: np.ndarray  # estimated |error| of the reported spin (rad/s)
+    code: np.ndarray  # `Accuracy` code
+    lyapunov: np.ndarray  # finite-time Lyapunov exponent (1/s), NaN where not computed
+    refinements: np.ndarray  # rounds of refinement the lane took
+    spread: np.ndarray  # std of the window mean over the ensemble (sensitive windowed lanes), else NaN
+
+
+def add_accuracy_variables(
+    ds, acc: LaneAccuracy, batched: bool, B: int, F: int, body_dim: str, tol, has_window: bool = False
+) -> None:
+    """The accuracy variables of a sweep dataset (in place): `spin_error`, `accuracy`,
+    `tol_met` (with `tol`), `sensitive`, `lyapunov`, `spin_spread` (with a window) and
+    `refinements`."""
+    shape = (B, F) if batched else (F,)
+    dims = (body_dim, "freq") if batched else ("freq",)
+    ds["spin_error"] = (dims, acc.error.reshape(shape))
+    ds["spin_error"].attrs.update(
+        units="rad/s",
+        long_name="estimated |error| of spin (global, from a companion run at half the steps)",
+    )
+    ds["accuracy"] = (dims, acc.code.reshape(shape))
+    ds["accuracy"].attrs.update(
+        long_name="what the error estimate says about tol (flag_values / flag_meanings; rattlejax.Accuracy)",
+        flag_values=np.array(sorted(ACCURACY_CODES), np.int32),
+        flag_meanings=" ".join(ACCURACY_CODES[c][0] for c in sorted(ACCURACY_CODES)),
+    )
+    if tol is not None:
+        ds["tol_met"] = (dims, (acc.code == MET).reshape(shape))
+        ds["tol_met"].attrs.update(long_name=f"spin_error <= tol = {float(tol):g} rad/s")
+    ds["sensitive"] = (dims, (acc.code == SENSITIVE).reshape(shape))
+    ds["sensitive"].attrs.update(long_name="the spin at t1 is not computable to tol in float64 (see accuracy)")
+    ds["lyapunov"] = (dims, acc.lyapunov.reshape(shape))
+    ds["lyapunov"].attrs.update(
+        units="1/s",
+        long_name="finite-time Lyapunov exponent over [0, t1] (NaN: not computed; computed on refined lanes, "
+        "or on all with lyapunov=True)",
+    )
+    if has_window:
+        ds["spin_spread"] = (dims, acc.spread.reshape(shape))
+        ds["spin_spread"].attrs.update(
+            units="rad/s",
+            long_name=f"sensitive lanes: standard deviation of the window mean over {ENSEMBLE_SIZE} perturbed "
+            f"initial states (tilt moved by {ENSEMBLE_DELTA:g} rad; spin is their mean, spin_error its "
+            "standard error); NaN elsewhere",
+        )
+    ds["refinements"] = (dims, acc.refinements.reshape(shape))
+    ds["refinements"].attrs.update(long_name="rounds of refinement the lane took", units="1")

@@ -316,3 +316,25 @@ def lane_step_estimate(freqs_hz, body_hz, *, t1: float, steps_per_period, dt_max
         )
     n = n_float.astype(np.int64)
     return -(-n // multiple) * multiple
+
+
+def body_batch(body):
+    """`(batched, B, leaves)` of a sweep's body: whether it carries one batch axis, the number
+    of bodies, and its fields as float64 arrays with a leading axis of B (checked shapes)."""
+    if not isinstance(body, Rattleback):
+        raise TypeError(f"body must be a rattlejax.Rattleback, got {type(body).__name__}")
+    nd = np.ndim(body.mass)
+    if nd > 1:
+        raise ValueError(f"body may carry at most one batch axis, got mass of shape {np.shape(body.mass)}")
+    shapes = {"mass": (), "semi_axes": (3,), "principal_inertia": (3,), "delta": (), "com_offset": ()}
+    batch = np.shape(body.mass)
+    for name, tail in shapes.items():
+        s = np.shape(getattr(body, name))
+        if s != batch + tail and s != tail:
+            raise ValueError(f"body.{name} has shape {s}; expected {batch + tail} (batch {batch})")
+    B = batch[0] if nd == 1 else 1
+    leaves = {
+        name: np.broadcast_to(np.asarray(getattr(body, name), np.float64), (B,) + tail).copy()
+        for name, tail in shapes.items()
+    }
+    return (nd == 1), B, leaves

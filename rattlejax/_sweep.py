@@ -19,9 +19,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._accuracy import (
-    ACCURACY_CODES,
     COARSE_RATIO,
-    ENSEMBLE_DELTA,
     ENSEMBLE_SIZE,
     ESTIMATE_ORDER,
     MAX_ROUNDS,
@@ -32,6 +30,8 @@ from ._accuracy import (
     NOT_MET,
     SENSITIVE,
     UNCHECKED,
+    LaneAccuracy,
+    add_accuracy_variables,
     companion_stepping,
     ensemble_summary,
     estimate,
@@ -73,6 +73,7 @@ from ._simulate import upright_state
 from ._stepping import BODY_FIELDS as _BODY_FIELDS
 from ._stepping import (
     MAX_LANE_STEPS,
+    body_batch,
     body_mode_hz,
     lane_step_estimate,
     plan_stepping,
@@ -81,11 +82,6 @@ from ._validate import check_body
 
 #: Highest base frequency a sweep accepts (Hz).
 MAX_FREQ_HZ = 1e6
-
-#: Names a batched body's dimension must not take (the result's own variables and coordinates).
-_RESERVED_DIMS = frozenset(
-    {"freq", "spin", "spin_t1", "status", "failed", "num_steps", "accel_amplitude", "spin_error", "accuracy"}
-)
 
 
 class _Cfg(typing.NamedTuple):
@@ -211,36 +207,6 @@ def _lane(cfg: _Cfg, lane: _Lanes, shared: _Shared, n_loop):
     return res
 
 
-def _as_body_batch(body):
-    if not isinstance(body, Rattleback):
-        raise TypeError(f"body must be a rattlejax.Rattleback, got {type(body).__name__}")
-    nd = np.ndim(body.mass)
-    if nd > 1:
-        raise ValueError(f"body may carry at most one batch axis, got mass of shape {np.shape(body.mass)}")
-    shapes = {"mass": (), "semi_axes": (3,), "principal_inertia": (3,), "delta": (), "com_offset": ()}
-    batch = np.shape(body.mass)
-    for name, tail in shapes.items():
-        s = np.shape(getattr(body, name))
-        if s != batch + tail and s != tail:
-            raise ValueError(f"body.{name} has shape {s}; expected {batch + tail} (batch {batch})")
-    B = batch[0] if nd == 1 else 1
-    leaves = {
-        name: np.broadcast_to(np.asarray(getattr(body, name), np.float64), (B,) + tail).copy()
-        for name, tail in shapes.items()
-    }
-    return (nd == 1), B, leaves
-
-
-class _LaneAccuracy(typing.NamedTuple):
-    """Per-lane accuracy of a sweep (flat lane order)."""
-
-    error: np.ndarray  # estimated |error| of the reported spin (rad/s)
-    code: np.ndarray  # `Accuracy` code
-    lyapunov: np.ndarray  # finite-time Lyapunov exponent (1/s), NaN where not computed
-    refinements: np.ndarray  # rounds of refinement the lane took
-    spread: np.ndarray  # std of the window mean over the ensemble (sensitive windowed lanes), else NaN
-
-
 def _lane_error(flat, core: str, has_window: bool) -> np.ndarray:
     """The estimate of every lane from its companion (inf where the companion blew up)."""
     fine = flat["spin_window" if has_window else "spin_t1"]
@@ -266,7 +232,7 @@ def _refine(
     devices,
     progress,
     executor,
-) -> _LaneAccuracy:
+) -> LaneAccuracy:
     """Estimate every lane's error; run the lanes that miss `tol` again, with more steps
     (adaptive: tighter tolerances) and a tangent, until they meet it, turn out sensitive, or
     reach the limits of `rattlejax._accuracy`. Updates `flat` in place."""
@@ -357,7 +323,7 @@ def _refine(
         code = np.where(ok, UNCHECKED, NOT_ESTIMATED)
     else:
         code = np.select([~ok, sens, err <= tol], [NOT_ESTIMATED, SENSITIVE, MET], default=NOT_MET)
-    return _LaneAccuracy(err, code.astype(np.int32), lyap_growth / t1, rounds, spread)
+    return LaneAccuracy(err, code.astype(np.int32), lyap_growth / t1, rounds, spread)
 
 
 def _rerun(lanes, rows, cfg: _Cfg, shared, *, y0=None, n_steps=None, min_size=2, desc, **run):
@@ -410,46 +376,6 @@ def _ensemble(flat, lanes, idx, n_steps, cfg: _Cfg, shared, **run):
     return ensemble_summary(members)
 
 
-def _add_accuracy(
-    ds, acc: _LaneAccuracy, batched: bool, B: int, F: int, body_dim: str, tol, has_window: bool = False
-) -> None:
-    """The accuracy variables of a sweep dataset."""
-    shape = (B, F) if batched else (F,)
-    dims = (body_dim, "freq") if batched else ("freq",)
-    ds["spin_error"] = (dims, acc.error.reshape(shape))
-    ds["spin_error"].attrs.update(
-        units="rad/s",
-        long_name="estimated |error| of spin (global, from a companion run at half the steps)",
-    )
-    ds["accuracy"] = (dims, acc.code.reshape(shape))
-    ds["accuracy"].attrs.update(
-        long_name="what the error estimate says about tol (flag_values / flag_meanings; rattlejax.Accuracy)",
-        flag_values=np.array(sorted(ACCURACY_CODES), np.int32),
-        flag_meanings=" ".join(ACCURACY_CODES[c][0] for c in sorted(ACCURACY_CODES)),
-    )
-    if tol is not None:
-        ds["tol_met"] = (dims, (acc.code == MET).reshape(shape))
-        ds["tol_met"].attrs.update(long_name=f"spin_error <= tol = {float(tol):g} rad/s")
-    ds["sensitive"] = (dims, (acc.code == SENSITIVE).reshape(shape))
-    ds["sensitive"].attrs.update(long_name="the spin at t1 is not computable to tol in float64 (see accuracy)")
-    ds["lyapunov"] = (dims, acc.lyapunov.reshape(shape))
-    ds["lyapunov"].attrs.update(
-        units="1/s",
-        long_name="finite-time Lyapunov exponent over [0, t1] (NaN: not computed; computed on refined lanes, "
-        "or on all with lyapunov=True)",
-    )
-    if has_window:
-        ds["spin_spread"] = (dims, acc.spread.reshape(shape))
-        ds["spin_spread"].attrs.update(
-            units="rad/s",
-            long_name=f"sensitive lanes: standard deviation of the window mean over {ENSEMBLE_SIZE} perturbed "
-            f"initial states (tilt moved by {ENSEMBLE_DELTA:g} rad; spin is their mean, spin_error its "
-            "standard error); NaN elsewhere",
-        )
-    ds["refinements"] = (dims, acc.refinements.reshape(shape))
-    ds["refinements"].attrs.update(long_name="rounds of refinement the lane took", units="1")
-
-
 def sweep(
     body: Rattleback,
     freqs_hz,
@@ -471,7 +397,7 @@ def sweep(
     dt_max: float | None = None,
     stats_rate_hz: float = 400.0,
     friction_limit: float | None = None,
-    chunk_size: int = 256,
+    chunk_size: int | None = None,
     sort_lanes: bool = True,
     devices=None,
     output=None,
@@ -482,6 +408,7 @@ def sweep(
     executor="auto",
     refine: bool = True,
     lyapunov: bool = False,
+    contact=None,
 ):
     r"""Steady spin rate over a grid of base frequencies (and bodies), in fixed-shape chunks.
 
@@ -494,7 +421,8 @@ def sweep(
     - `body`: a `Rattleback`, or a batch of them (leaves with one leading batch axis).
     - `freqs_hz`: 1-D array of base frequencies in Hz (> 0).
     - `accel_amplitude`: platform acceleration amplitude $A$ in m/s^2 at every
-        frequency (paper: 3), scalar or one value per frequency; must be below `g`.
+        frequency (paper: 3), scalar or one value per frequency; must be below `g`
+        (with `CoulombContact`: any value > 0).
     - `displacement_amplitude`: alternatively the displacement amplitude $A_0$ in m
         ($A = A_0 (2\pi f)^2$); overrides `accel_amplitude` when given.
     - `t1`: horizon and read-out time in s (paper: 10).
@@ -531,7 +459,8 @@ def sweep(
         per period of the highest frequency.
     - `friction_limit`: a lane whose friction demand ever exceeds this is `invalid`.
     - `chunk_size`: most lanes per compiled chunk (rounded up to a multiple of the device
-        count; a sweep with fewer lanes is one chunk of its own size).
+        count; a sweep with fewer lanes is one chunk of its own size); default 256 (2 with
+        `CoulombContact`, whose lanes run one after the other within a chunk).
     - `sort_lanes`: order lanes by expected cost (frequency) so chunks are homogeneous.
     - `devices`: number of local devices to use (default all).
     - `output`: path ending in `.nc` (written chunk by chunk, resumable) or `.csv`
@@ -541,6 +470,14 @@ def sweep(
     - `progress`: show a tqdm progress bar (lanes/s); `False` for quiet.
     - `body_dim`: name of the body-batch dimension.
     - `body_coords`: extra coordinates along the body dimension, e.g. `{"delta": deltas}`.
+    - `contact`: `None` or `RollingContact()` (the paper's rolling lanes, above), or
+        `CoulombContact(mu, restitution)`: each lane then slips, flies and lands as in
+        `simulate` (event-driven adaptive Dopri8, `rtol`, `atol`, `dtmax_periods`,
+        `max_steps` (default 200,000), and `accel_amplitude` may exceed `g`; `method`,
+        `steps_per_period`, `dt_max`, `stats_rate_hz`, `friction_limit`, `refine` and
+        `lyapunov` do not apply and are refused), and the dataset gains the fractions of
+        time rolling, slipping and in flight, impacts, first lift-off and slip times, mode
+        changes of each kind and the lane's error estimate (docs/sweeps.md, "Sweeps past g").
     - `executor`: a `concurrent.futures.Executor` or `dask.distributed.Client` that runs
         the chunks (each a task; finished chunks stream into `output` in any order); the
         result is the same as without one. `None`: here, on the local devices.
@@ -563,6 +500,25 @@ def sweep(
     `ValueError` / `TypeError` for bad input, before anything is compiled.
     """
     from . import _io
+    from ._contact_law import check_contact, is_coulomb
+
+    check_contact(contact)
+    if is_coulomb(contact):  # slip, flight and impacts: the contact lanes (rattlejax._contact_sweep)
+        from ._contact_sweep import check_rolling_only, contact_sweep
+
+        check_rolling_only(
+            dict(method=method, steps_per_period=steps_per_period, dt_max=dt_max, stats_rate_hz=stats_rate_hz,
+                 friction_limit=friction_limit, refine=refine, lyapunov=lyapunov)
+        )  # fmt: skip
+        return contact_sweep(
+            body, freqs_hz, contact=contact, accel_amplitude=accel_amplitude,
+            displacement_amplitude=displacement_amplitude, t1=t1, y0=y0, drag=drag, g=g, window=window, tol=tol,
+            rtol=rtol, atol=atol, dtmax_periods=dtmax_periods, max_steps=max_steps,
+            chunk_size=chunk_size, sort_lanes=sort_lanes, devices=devices,
+            output=output, resume=resume, progress=progress, body_dim=body_dim, body_coords=body_coords,
+            executor=executor,
+        )  # fmt: skip
+    chunk_size = 256 if chunk_size is None else chunk_size
 
     # ---------------- validation (eager, before any compile) ----------------
     if is_traced(body, freqs_hz, accel_amplitude, displacement_amplitude, t1, y0, drag, g, tol):
@@ -571,7 +527,7 @@ def sweep(
             "with concrete arrays, not under jax.jit, jax.vmap or jax.grad; for a traceable batch, jax.vmap "
             "rattlejax.simulate or rattlejax.integrate"
         )
-    batched, B, leaves = _as_body_batch(body)
+    batched, B, leaves = body_batch(body)
     check_body(body)
     freqs = as_real("freqs_hz", freqs_hz, "Hz")
     assert freqs is not None
@@ -658,10 +614,10 @@ def sweep(
                 raise ValueError(f"body_coords[{k!r}] must have shape ({B},), got {np.shape(v)}")
     if not isinstance(body_dim, str) or not body_dim:
         raise ValueError(f"body_dim must be a non-empty string, got {body_dim!r}")
-    if batched and body_dim in _RESERVED_DIMS:
+    if batched and body_dim in _io.RESERVED_DIMS:
         raise ValueError(
             f"body_dim must not be the name of a variable or coordinate of the result, got {body_dim!r} "
-            f"(reserved: {', '.join(sorted(_RESERVED_DIMS))}; a body parameter such as 'delta' is fine)"
+            f"(reserved: {', '.join(sorted(_io.RESERVED_DIMS))}; a body parameter such as 'delta' is fine)"
         )
 
     # ---------------- lanes ----------------
@@ -807,7 +763,7 @@ def sweep(
             body_coords,
             displacement_amplitude,
         )
-        _add_accuracy(ds, acc, batched, B, F, body_dim, tol, window is not None)
+        add_accuracy_variables(ds, acc, batched, B, F, body_dim, tol, window is not None)
         ds.attrs["sweep_key"] = key
         ds.attrs["drag"] = _io.describe(drag)
         y0_u = np.unique(y0_flat, axis=0)
