@@ -39,24 +39,17 @@ from ._batch import store as store_mod
 from ._batch.runner import choose_executor, run_lanes
 from ._body import Rattleback
 from ._checks import (
-    as_real,
-    check_finite,
-    check_in_range,
     check_int,
-    check_nonnegative,
     check_positive,
     check_scalar,
-    check_state,
     is_traced,
 )
 from ._contact_law import CoulombContact, check_contact
 from ._dynamics import Model
 from ._excitation import Sinusoid
 from ._integrate import NOT_COMPUTED, SUCCESSFUL, LaneStatus, _code
-from ._simulate import upright_state
 from ._stepping import BODY_FIELDS as _BODY_FIELDS
-from ._stepping import body_batch, check_tol
-from ._validate import check_body
+from ._stepping import check_tol, sweep_grid
 
 #: The companion of a contact lane runs at this many times looser rtol and atol ...
 COMPANION_RATIO = 16.0
@@ -333,49 +326,28 @@ def contact_sweep(
     check_contact(contact)
     for name, x in (("mu", contact.mu), ("restitution", contact.restitution)):
         check_scalar(f"contact.{name}", x)
-    batched, B, leaves = body_batch(body)
-    check_body(body)
-    freqs = as_real("freqs_hz", freqs_hz, "Hz")
-    assert freqs is not None
-    if freqs.ndim != 1 or freqs.size == 0:
-        raise ValueError(f"freqs_hz must be a non-empty 1-D array in Hz, got shape {freqs.shape}")
-    check_in_range("freqs_hz", freqs, 0.0, 1e6, "Hz", closed=(False, True))
-    F = freqs.size
-    check_scalar("g", g, "m/s^2")
-    check_positive("g", g, "m/s^2")
-    g = float(g)
-    check_scalar("t1", t1, "s")
-    check_positive("t1", t1, "s")
-    t1 = float(t1)
-
-    def per_frequency(name, x, unit):
-        a = as_real(name, x, unit)
-        assert a is not None
-        if a.ndim > 1 or (a.ndim == 1 and a.size not in (1, F)):
-            raise ValueError(f"{name} must be a scalar or one value per frequency, shape ({F},), got shape {a.shape}")
-        return np.broadcast_to(a, freqs.shape).copy()
-
-    if displacement_amplitude is not None:
-        A0 = per_frequency("displacement_amplitude", displacement_amplitude, "m")
-        check_positive("displacement_amplitude", A0, "m")
-        amp = A0 * (2 * np.pi * freqs) ** 2
-    else:
-        amp = per_frequency("accel_amplitude", accel_amplitude, "m/s^2")
-        check_finite("accel_amplitude", amp, "m/s^2")
-        check_positive("accel_amplitude", amp, "m/s^2")
+    grid = sweep_grid(
+        body,
+        freqs_hz,
+        accel_amplitude=accel_amplitude,
+        displacement_amplitude=displacement_amplitude,
+        t1=t1,
+        y0=y0,
+        drag=drag,
+        g=g,
+        window=window,
+        body_dim=body_dim,
+        body_coords=body_coords,
+        reserved_dims=_io.RESERVED_DIMS,
+        below_g=False,
+    )
+    batched, B, F, leaves, freqs, amp = grid.batched, grid.B, grid.F, grid.leaves, grid.freqs, grid.amp
+    g, t1, window_arr, y0_flat = grid.g, grid.t1, grid.window, grid.y0
     if tol is not None:
         check_tol(tol)
     for name, val in (("rtol", rtol), ("atol", atol), ("dtmax_periods", dtmax_periods)):
         check_scalar(name, val)
         check_positive(name, val)
-    if window is not None:
-        w = as_real("window", window, "s")
-        assert w is not None
-        if w.shape != (2,) or not (0 <= w[0] < w[1] <= t1):
-            raise ValueError(f"window must be (t_a, t_b) in s with 0 <= t_a < t_b <= t1 = {t1}, got {window!r}")
-        window_arr = w
-    else:
-        window_arr = np.array([t1, t1])
     max_steps = DEFAULT_MAX_STEPS if max_steps is None else max_steps
     check_int("max_steps", max_steps, minimum=1)
     chunk_size = DEFAULT_CHUNK_SIZE if chunk_size is None else chunk_size
@@ -384,34 +356,10 @@ def contact_sweep(
         check_int("devices", devices, minimum=1)
     if output is not None:
         store_mod.check_output(output)
-    if y0 is None:
-        y0 = np.asarray(upright_state())
-    y0 = np.asarray(y0, np.float64)
-    check_state(y0, batched=True)
-    grid = (B, F) if batched else (F,)
-    try:
-        y0_lanes = np.broadcast_to(y0, grid + (6,))
-    except ValueError:
-        raise ValueError(f"y0 of shape {y0.shape} does not broadcast to the lane grid {grid} + (6,)") from None
-    if drag is not None:
-        for leaf in jax.tree_util.tree_leaves(drag):
-            check_nonnegative("drag coefficients", leaf)
-    if body_coords is not None:
-        if not batched:
-            raise ValueError("body_coords needs a batched body")
-        for k, v in body_coords.items():
-            if np.shape(v) != (B,):
-                raise ValueError(f"body_coords[{k!r}] must have shape ({B},), got {np.shape(v)}")
-    if not isinstance(body_dim, str) or not body_dim:
-        raise ValueError(f"body_dim must be a non-empty string, got {body_dim!r}")
-    if batched and body_dim in _io.RESERVED_DIMS:
-        raise ValueError(f"body_dim must not be the name of a variable or coordinate of the result, got {body_dim!r}")
-
     # ---------------- lanes ----------------
     L = B * F
     bi, fi = np.divmod(np.arange(L), F)
     shared_body = B == 1
-    y0_flat = np.asarray(y0_lanes, np.float64).reshape(L, 6)
     bodies_l = Rattleback(*(jnp.asarray(leaves[k][bi]) for k in _BODY_FIELDS))
     y0_full = np.asarray(jax.vmap(C.contact_state)(jnp.asarray(y0_flat), bodies_l))
     mu, e = float(contact.mu), float(contact.restitution)

@@ -38,9 +38,22 @@ import numpy as np
 from ._accuracy import auto_steps_per_period
 from ._batch.cache import DiskCached
 from ._body import Rattleback
-from ._checks import check_in_range, check_int, check_scalar, is_traced
+from ._checks import (
+    as_real,
+    check_below_g,
+    check_finite,
+    check_in_range,
+    check_int,
+    check_nonnegative,
+    check_positive,
+    check_scalar,
+    check_state,
+    is_traced,
+)
 from ._integrate import ADAPTIVE_SOLVERS as ADAPTIVE_METHODS
 from ._integrate import FIXED_METHODS
+from ._simulate import upright_state
+from ._validate import check_body
 
 #: Default fixed-step density (steps per period of max(base frequency, fastest body mode)),
 #: chosen for a spin error at t = 10 s of about 1e-4 (rk4), 6e-5 (tsit5), 1e-7 (dopri8)
@@ -338,3 +351,117 @@ def body_batch(body):
         for name, tail in shapes.items()
     }
     return (nd == 1), B, leaves
+
+
+#: Highest base frequency a sweep accepts (Hz).
+MAX_FREQ_HZ = 1e6
+
+
+class LaneGrid(typing.NamedTuple):
+    """The checked lane grid of a sweep (`sweep_grid`): lane = body * F + frequency."""
+
+    batched: bool  # the body carries a batch axis
+    B: int  # bodies
+    F: int  # frequencies
+    leaves: dict  # the body's fields, leading axis B
+    freqs: np.ndarray  # (F,) Hz
+    amp: np.ndarray  # (F,) platform acceleration amplitude, m/s^2
+    g: float
+    t1: float
+    window: np.ndarray  # (2,) s; (t1, t1) without a window
+    y0: np.ndarray  # (B * F, 6) initial state of every lane
+
+
+def sweep_grid(
+    body,
+    freqs_hz,
+    *,
+    accel_amplitude,
+    displacement_amplitude,
+    t1,
+    y0,
+    drag,
+    g,
+    window,
+    body_dim,
+    body_coords,
+    reserved_dims,
+    below_g: bool,
+) -> LaneGrid:
+    """Check the lane grid of a sweep (rolling or contact lanes) and lay it out, before
+    anything compiles. `below_g`: the rolling model's amplitudes must stay below g (a contact
+    law's may exceed it, and must be > 0); `y0` None is the paper's upright state.
+
+    **Raises:** `ValueError` / `TypeError` naming the argument, its value and what is valid."""
+    batched, B, leaves = body_batch(body)
+    check_body(body)
+    freqs = as_real("freqs_hz", freqs_hz, "Hz")
+    assert freqs is not None
+    if freqs.ndim != 1 or freqs.size == 0:
+        raise ValueError(f"freqs_hz must be a non-empty 1-D array in Hz, got shape {freqs.shape}")
+    check_in_range("freqs_hz", freqs, 0.0, MAX_FREQ_HZ, "Hz", closed=(False, True))
+    F = freqs.size
+    check_scalar("g", g, "m/s^2")
+    check_positive("g", g, "m/s^2")
+    g = float(g)
+    check_scalar("t1", t1, "s")
+    check_positive("t1", t1, "s")
+    t1 = float(t1)
+
+    def per_frequency(name, x, unit):
+        a = as_real(name, x, unit)
+        assert a is not None
+        if a.ndim > 1 or (a.ndim == 1 and a.size not in (1, F)):
+            raise ValueError(f"{name} must be a scalar or one value per frequency, shape ({F},), got shape {a.shape}")
+        return np.broadcast_to(a, freqs.shape).copy()
+
+    if displacement_amplitude is not None:
+        A0 = per_frequency("displacement_amplitude", displacement_amplitude, "m")
+        (check_nonnegative if below_g else check_positive)("displacement_amplitude", A0, "m")
+        amp = A0 * (2 * np.pi * freqs) ** 2
+    else:
+        amp = per_frequency("accel_amplitude", accel_amplitude, "m/s^2")
+        check_finite("accel_amplitude", amp, "m/s^2")
+        if not below_g:
+            check_positive("accel_amplitude", amp, "m/s^2")
+    if below_g:
+        bad = ~(np.abs(amp) < g)
+        if bad.any():
+            i = int(np.argmax(bad))
+            what = "accel_amplitude" if displacement_amplitude is None else "displacement_amplitude * (2 pi f)^2"
+            check_below_g(what, amp[i], g, f" at {float(freqs[i])!r} Hz")
+    if window is not None:
+        w = as_real("window", window, "s")
+        assert w is not None
+        if w.shape != (2,) or not (0 <= w[0] < w[1] <= t1):
+            raise ValueError(f"window must be (t_a, t_b) in s with 0 <= t_a < t_b <= t1 = {t1}, got {window!r}")
+        window_arr = w
+    else:
+        window_arr = np.array([t1, t1])
+    y0 = np.asarray(upright_state() if y0 is None else y0, np.float64)
+    check_state(y0, batched=True)
+    grid = (B, F) if batched else (F,)
+    try:
+        y0_lanes = np.broadcast_to(y0, grid + (6,))
+    except ValueError:
+        raise ValueError(f"y0 of shape {y0.shape} does not broadcast to the lane grid {grid} + (6,)") from None
+    if drag is not None:
+        for leaf in jax.tree_util.tree_leaves(drag):
+            check_nonnegative("drag coefficients", leaf)
+    if body_coords is not None:
+        if not batched:
+            raise ValueError("body_coords needs a batched body")
+        for k, v in body_coords.items():
+            if np.shape(v) != (B,):
+                raise ValueError(f"body_coords[{k!r}] must have shape ({B},), got {np.shape(v)}")
+    if not isinstance(body_dim, str) or not body_dim:
+        raise ValueError(f"body_dim must be a non-empty string, got {body_dim!r}")
+    if batched and body_dim in reserved_dims:
+        raise ValueError(
+            f"body_dim must not be the name of a variable or coordinate of the result, got {body_dim!r} "
+            f"(reserved: {', '.join(sorted(reserved_dims))}; a body parameter such as 'delta' is fine)"
+        )
+    L = B * F
+    return LaneGrid(
+        batched, B, F, leaves, freqs, amp, g, t1, window_arr, np.asarray(y0_lanes, np.float64).reshape(L, 6)
+    )

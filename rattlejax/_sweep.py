@@ -43,16 +43,10 @@ from ._batch import store as store_mod
 from ._batch.runner import choose_executor, run_lanes
 from ._body import Rattleback
 from ._checks import (
-    as_real,
-    check_below_g,
     check_bool,
-    check_finite,
-    check_in_range,
     check_int,
-    check_nonnegative,
     check_positive,
     check_scalar,
-    check_state,
     is_traced,
 )
 from ._constants import G
@@ -69,19 +63,14 @@ from ._integrate import (
     WindowMean,
     integrate,
 )
-from ._simulate import upright_state
 from ._stepping import BODY_FIELDS as _BODY_FIELDS
 from ._stepping import (
     MAX_LANE_STEPS,
-    body_batch,
     body_mode_hz,
     lane_step_estimate,
     plan_stepping,
+    sweep_grid,
 )
-from ._validate import check_body
-
-#: Highest base frequency a sweep accepts (Hz).
-MAX_FREQ_HZ = 1e6
 
 
 class _Cfg(typing.NamedTuple):
@@ -527,40 +516,23 @@ def sweep(
             "with concrete arrays, not under jax.jit, jax.vmap or jax.grad; for a traceable batch, jax.vmap "
             "rattlejax.simulate or rattlejax.integrate"
         )
-    batched, B, leaves = body_batch(body)
-    check_body(body)
-    freqs = as_real("freqs_hz", freqs_hz, "Hz")
-    assert freqs is not None
-    if freqs.ndim != 1 or freqs.size == 0:
-        raise ValueError(f"freqs_hz must be a non-empty 1-D array in Hz, got shape {freqs.shape}")
-    check_in_range("freqs_hz", freqs, 0.0, MAX_FREQ_HZ, "Hz", closed=(False, True))
-    F = freqs.size
-    check_scalar("g", g, "m/s^2")
-    check_positive("g", g, "m/s^2")
-    g = float(g)
-    check_scalar("t1", t1, "s")
-    check_positive("t1", t1, "s")
-    t1 = float(t1)
-
-    def per_frequency(name, x, unit):
-        a = as_real(name, x, unit)
-        assert a is not None
-        if a.ndim > 1 or (a.ndim == 1 and a.size not in (1, F)):
-            raise ValueError(f"{name} must be a scalar or one value per frequency, shape ({F},), got shape {a.shape}")
-        return np.broadcast_to(a, freqs.shape).copy()
-
-    if displacement_amplitude is not None:
-        A0 = per_frequency("displacement_amplitude", displacement_amplitude, "m")
-        check_nonnegative("displacement_amplitude", A0, "m")
-        amp = A0 * (2 * np.pi * freqs) ** 2
-    else:
-        amp = per_frequency("accel_amplitude", accel_amplitude, "m/s^2")
-        check_finite("accel_amplitude", amp, "m/s^2")
-    bad = ~(np.abs(amp) < g)
-    if bad.any():
-        i = int(np.argmax(bad))
-        what = "accel_amplitude" if displacement_amplitude is None else "displacement_amplitude * (2 pi f)^2"
-        check_below_g(what, amp[i], g, f" at {float(freqs[i])!r} Hz")
+    grid = sweep_grid(
+        body,
+        freqs_hz,
+        accel_amplitude=accel_amplitude,
+        displacement_amplitude=displacement_amplitude,
+        t1=t1,
+        y0=y0,
+        drag=drag,
+        g=g,
+        window=window,
+        body_dim=body_dim,
+        body_coords=body_coords,
+        reserved_dims=_io.RESERVED_DIMS,
+        below_g=True,
+    )
+    batched, B, F, leaves, freqs, amp = grid.batched, grid.B, grid.F, grid.leaves, grid.freqs, grid.amp
+    g, t1, window_arr, y0_flat = grid.g, grid.t1, grid.window, grid.y0
     plan = plan_stepping(
         "sweep",
         method=method,
@@ -578,14 +550,6 @@ def sweep(
     check_bool("lyapunov", lyapunov)
     if not (np.ndim(stats_rate_hz) == 0 and np.isfinite(stats_rate_hz) and stats_rate_hz > 0):
         raise ValueError(f"stats_rate_hz must be a finite scalar > 0, got {stats_rate_hz!r}")
-    if window is not None:
-        w = as_real("window", window, "s")
-        assert w is not None
-        if w.shape != (2,) or not (0 <= w[0] < w[1] <= t1):
-            raise ValueError(f"window must be (t_a, t_b) in s with 0 <= t_a < t_b <= t1 = {t1}, got {window!r}")
-        window_arr = w
-    else:
-        window_arr = np.array([t1, t1])
     if friction_limit is not None:
         check_scalar("friction_limit", friction_limit)
         check_positive("friction_limit (a friction coefficient)", friction_limit)
@@ -594,32 +558,6 @@ def sweep(
         check_int("devices", devices, minimum=1)
     if output is not None:
         store_mod.check_output(output)
-    if y0 is None:
-        y0 = np.asarray(upright_state())
-    y0 = np.asarray(y0, np.float64)
-    check_state(y0, batched=True)
-    grid = (B, F) if batched else (F,)
-    try:
-        y0_lanes = np.broadcast_to(y0, grid + (6,))
-    except ValueError:
-        raise ValueError(f"y0 of shape {y0.shape} does not broadcast to the lane grid {grid} + (6,)") from None
-    if drag is not None:
-        for leaf in jax.tree_util.tree_leaves(drag):
-            check_nonnegative("drag coefficients", leaf)
-    if body_coords is not None:
-        if not batched:
-            raise ValueError("body_coords needs a batched body")
-        for k, v in body_coords.items():
-            if np.shape(v) != (B,):
-                raise ValueError(f"body_coords[{k!r}] must have shape ({B},), got {np.shape(v)}")
-    if not isinstance(body_dim, str) or not body_dim:
-        raise ValueError(f"body_dim must be a non-empty string, got {body_dim!r}")
-    if batched and body_dim in _io.RESERVED_DIMS:
-        raise ValueError(
-            f"body_dim must not be the name of a variable or coordinate of the result, got {body_dim!r} "
-            f"(reserved: {', '.join(sorted(_io.RESERVED_DIMS))}; a body parameter such as 'delta' is fine)"
-        )
-
     # ---------------- lanes ----------------
     fmax = float(freqs.max())
     L = B * F
@@ -677,7 +615,6 @@ def sweep(
         body=Rattleback(*(jnp.asarray(leaves[k][0]) for k in _BODY_FIELDS)) if shared_body else None,
         dt_max=jnp.asarray(np.inf if dt_max is None else float(dt_max)),
     )
-    y0_flat = np.asarray(y0_lanes, np.float64).reshape(L, 6)
 
     meta = dict(
         **_io.stepping_attrs(plan, max_steps),
