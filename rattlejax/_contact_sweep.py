@@ -34,7 +34,7 @@ import numpy as np
 
 from . import _contact as C
 from . import _io
-from ._accuracy import LaneAccuracy, add_accuracy_variables
+from ._accuracy import MET, NOT_ESTIMATED, NOT_MET, SENSITIVE, UNCHECKED, LaneAccuracy, add_accuracy_variables
 from ._batch import store as store_mod
 from ._batch.runner import choose_executor, run_lanes
 from ._body import Rattleback
@@ -49,7 +49,7 @@ from ._dynamics import Model
 from ._excitation import Sinusoid
 from ._integrate import NOT_COMPUTED, SUCCESSFUL, LaneStatus, _code
 from ._stepping import BODY_FIELDS as _BODY_FIELDS
-from ._stepping import check_tol, sweep_grid
+from ._stepping import STEPPING_DEFAULTS, check_tol, sweep_grid
 
 #: The companion of a contact lane runs at this many times looser rtol and atol ...
 COMPANION_RATIO = 16.0
@@ -79,9 +79,7 @@ DEFAULT_MAX_STEPS = 200_000
 #: Options of `sweep` that apply to rolling lanes only, with their defaults: a contact sweep
 #: refuses any other value.
 ROLLING_ONLY = {
-    "method": "auto",
-    "steps_per_period": None,
-    "dt_max": None,
+    **{k: STEPPING_DEFAULTS[k] for k in ("method", "steps_per_period", "dt_max")},
     "stats_rate_hz": 400.0,
     "friction_limit": None,
     "refine": True,
@@ -239,8 +237,6 @@ ESTIMATE_FLAGS = {1: "mode_sequence", 2: "grazing_event", 4: "companion_failed"}
 
 def lane_accuracy(flat, has_window: bool, tol) -> ContactAccuracy:
     """The estimate, sensitivity and `Accuracy` code of every contact lane (host side)."""
-    from ._accuracy import MET, NOT_ESTIMATED, NOT_MET, SENSITIVE, UNCHECKED
-
     key = "spin_window" if has_window else "spin_t1"
     ok = np.asarray(flat["status"]) == SUCCESSFUL
     fine = np.asarray(flat[key], np.float64)
@@ -338,7 +334,6 @@ def contact_sweep(
         window=window,
         body_dim=body_dim,
         body_coords=body_coords,
-        reserved_dims=_io.RESERVED_DIMS,
         below_g=False,
     )
     batched, B, F, leaves, freqs, amp = grid.batched, grid.B, grid.F, grid.leaves, grid.freqs, grid.amp

@@ -319,18 +319,14 @@ def harvest(
     if not batched_base:
         bases = jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, (n,) + jnp.shape(x)), base)
     dt = lane_dtmax(bases, n, plan.dtmax_periods)
+    # each lane's forcing frequency (Hz; 0 for a base without one), on the host
+    f_lane = None if traced else np.where(np.isfinite(np.asarray(dt)), plan.dtmax_periods / np.asarray(dt), 0.0)
     if adaptive:
         n_steps = jnp.zeros(n, jnp.int64)
-        f_max = (
-            np.inf
-            if traced
-            else float(np.max(np.where(np.isfinite(np.asarray(dt)), plan.dtmax_periods / np.asarray(dt), 0.0)))
-        )
-        max_steps = plan.step_limit(t1, f_max, "harvest")
+        max_steps = plan.step_limit(t1, np.inf if f_lane is None else float(np.max(f_lane)), "harvest")
     else:
-        if traced:
+        if f_lane is None:
             raise ValueError("the fixed-step harvester needs concrete inputs (its step counts are chosen on the host)")
-        f_lane = np.where(np.isfinite(np.asarray(dt)), plan.dtmax_periods / np.asarray(dt), 0.0)
         f_body = body_mode_hz({k: np.asarray(getattr(body, k))[None] for k in _BODY_FIELDS}, float(g))
         n_steps = jnp.asarray(
             lane_step_estimate(

@@ -511,10 +511,11 @@ def _integrate_fixed(y0, t0, t1, args, st: Fixed, field, ts, save_fn, extrema, w
     )
 
 
-def default_dtmax(base) -> float:
-    """Largest adaptive step (s) for an excitation: a tenth of its shortest period
-    (`max_freq_hz`, else `freq_hz`), so steps cannot skip over forcing cycles; `inf` for
-    a base without a frequency. Works on a batched base (the largest frequency)."""
+def default_dtmax(base, periods=0.1) -> float:
+    """Largest adaptive step (s) for an excitation: `periods` (default a tenth) of its
+    shortest period (`max_freq_hz`, else `freq_hz`), so steps cannot skip over forcing
+    cycles; `inf` for a base without a frequency. Works on a batched base (the largest
+    frequency)."""
     freq = getattr(base, "max_freq_hz", None)
     if freq is None:
         freq = getattr(base, "freq_hz", None)
@@ -525,9 +526,9 @@ def default_dtmax(base) -> float:
     if any(isinstance(x, Tracer) for x in jax.tree_util.tree_leaves(freq)):  # under jit/vmap/grad
         fa = jnp.max(jnp.abs(jnp.asarray(freq, jnp.float64)))
         ok = (fa > 0) & jnp.isfinite(fa)
-        return jnp.where(ok, 0.1 / jnp.where(ok, fa, 1.0), jnp.inf)  # pyright: ignore[reportReturnType]
+        return jnp.where(ok, periods / jnp.where(ok, fa, 1.0), jnp.inf)  # pyright: ignore[reportReturnType]
     f = float(np.max(np.abs(np.asarray(freq, dtype=np.float64))))
-    return float("inf") if f == 0 or not np.isfinite(f) else 0.1 / f
+    return float("inf") if f == 0 or not np.isfinite(f) else periods / f
 
 
 def lane_dtmax(base, n: int, periods=0.1):

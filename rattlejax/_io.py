@@ -67,12 +67,6 @@ _LONG = {
 }
 
 
-#: Names a batched body's dimension must not take (the result's own variables and coordinates).
-RESERVED_DIMS = frozenset(
-    {"freq", "spin", "spin_t1", "status", "failed", "num_steps", "accel_amplitude", "spin_error", "accuracy"}
-)
-
-
 def software_attrs() -> dict:
     """Versions of the software that produced a file (attributes)."""
     from importlib.metadata import version

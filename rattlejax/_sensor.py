@@ -436,7 +436,7 @@ def read_array(
         steps_per_period=steps_per_period,
         dt_max=dt_max,
     )
-    dtmax = default_dtmax(base) * (plan.dtmax_periods / 0.1)
+    dtmax = default_dtmax(base, plan.dtmax_periods)
     K = array.size
     bases = jax.tree_util.tree_map(lambda x: np.broadcast_to(np.asarray(x), (K,) + np.shape(x)), base)
     bodies = jax.tree_util.tree_map(np.asarray, array.bodies)

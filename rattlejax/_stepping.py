@@ -190,7 +190,7 @@ def parse_method(method: str, steps_per_period: float | None = None) -> tuple[st
     raise ValueError(f"method must be one of {valid}, got {method!r}")
 
 
-def _positive(name: str, val) -> None:
+def check_positive_option(name: str, val) -> None:
     """`val`: a finite real scalar > 0 (a Python or NumPy number, or a 0-d array)."""
     ok = not isinstance(val, (str, bytes, bool)) and np.ndim(val) == 0
     if ok:
@@ -255,12 +255,12 @@ def plan_stepping(
             f"{', '.join(repr(m) for m in ADAPTIVE_METHODS)}, got {requested!r}"
         )
     if not is_traced(rtol, atol):
-        _positive("rtol", rtol)
-        _positive("atol", atol)
-    _positive("dtmax_periods", dtmax_periods)
-    _positive("steps_per_period", spp)
+        check_positive_option("rtol", rtol)
+        check_positive_option("atol", atol)
+    check_positive_option("dtmax_periods", dtmax_periods)
+    check_positive_option("steps_per_period", spp)
     if dt_max is not None:
-        _positive("dt_max", dt_max)
+        check_positive_option("dt_max", dt_max)
     if max_steps is not None:
         check_int("max_steps", max_steps, minimum=1)
         max_steps = int(max_steps)
@@ -356,6 +356,11 @@ def body_batch(body):
 #: Highest base frequency a sweep accepts (Hz).
 MAX_FREQ_HZ = 1e6
 
+#: Names a batched body's dimension must not take (the result's own variables and coordinates).
+RESERVED_DIMS = frozenset(
+    {"freq", "spin", "spin_t1", "status", "failed", "num_steps", "accel_amplitude", "spin_error", "accuracy"}
+)
+
 
 class LaneGrid(typing.NamedTuple):
     """The checked lane grid of a sweep (`sweep_grid`): lane = body * F + frequency."""
@@ -385,7 +390,6 @@ def sweep_grid(
     window,
     body_dim,
     body_coords,
-    reserved_dims,
     below_g: bool,
 ) -> LaneGrid:
     """Check the lane grid of a sweep (rolling or contact lanes) and lay it out, before
@@ -456,10 +460,10 @@ def sweep_grid(
                 raise ValueError(f"body_coords[{k!r}] must have shape ({B},), got {np.shape(v)}")
     if not isinstance(body_dim, str) or not body_dim:
         raise ValueError(f"body_dim must be a non-empty string, got {body_dim!r}")
-    if batched and body_dim in reserved_dims:
+    if batched and body_dim in RESERVED_DIMS:
         raise ValueError(
             f"body_dim must not be the name of a variable or coordinate of the result, got {body_dim!r} "
-            f"(reserved: {', '.join(sorted(reserved_dims))}; a body parameter such as 'delta' is fine)"
+            f"(reserved: {', '.join(sorted(RESERVED_DIMS))}; a body parameter such as 'delta' is fine)"
         )
     L = B * F
     return LaneGrid(

@@ -67,6 +67,7 @@ from ._stepping import BODY_FIELDS as _BODY_FIELDS
 from ._stepping import (
     MAX_LANE_STEPS,
     body_mode_hz,
+    check_positive_option,
     lane_step_estimate,
     plan_stepping,
     sweep_grid,
@@ -528,7 +529,6 @@ def sweep(
         window=window,
         body_dim=body_dim,
         body_coords=body_coords,
-        reserved_dims=_io.RESERVED_DIMS,
         below_g=True,
     )
     batched, B, F, leaves, freqs, amp = grid.batched, grid.B, grid.F, grid.leaves, grid.freqs, grid.amp
@@ -548,8 +548,7 @@ def sweep(
     core, adaptive = plan.core, plan.adaptive
     check_bool("refine", refine)
     check_bool("lyapunov", lyapunov)
-    if not (np.ndim(stats_rate_hz) == 0 and np.isfinite(stats_rate_hz) and stats_rate_hz > 0):
-        raise ValueError(f"stats_rate_hz must be a finite scalar > 0, got {stats_rate_hz!r}")
+    check_positive_option("stats_rate_hz", stats_rate_hz)
     if friction_limit is not None:
         check_scalar("friction_limit", friction_limit)
         check_positive("friction_limit (a friction coefficient)", friction_limit)
